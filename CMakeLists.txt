@@ -1,0 +1,24 @@
+cmake_minimum_required(VERSION 3.20)
+project(graspd VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(GRASPD_BUILD_TESTS "Build the tests" ON)
+option(GRASPD_BUILD_BENCHMARKS "Build the benchmarks" ON)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+
+add_subdirectory(core)
+add_subdirectory(proto)
+add_subdirectory(client)
+
+if(GRASPD_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

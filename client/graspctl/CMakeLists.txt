@@ -1,0 +1,6 @@
+add_executable(graspctl
+  main.cc
+  output.cc
+  request_file.cc)
+target_link_libraries(graspctl PRIVATE grasp::convert)
+target_compile_options(graspctl PRIVATE -Wall -Wextra)

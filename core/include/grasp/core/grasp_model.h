@@ -1,0 +1,67 @@
+// A validated grasp: contact frames, the grasp matrix G of eq. (5) and a
+// numerically stable pseudo-inverse, all in O(k) memory.
+//
+// Forces are stored flat, four slots per contact [t, tau, n, torsion]; slots a
+// contact model lacks are "inactive": their columns of G are zero and every
+// algorithm keeps them at zero.
+#pragma once
+
+#include <array>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "grasp/core/types.h"
+
+namespace grasp {
+
+struct ContactFrame {
+  ContactModel model = ContactModel::kSoftFinger;
+  Eigen::Vector3d position, tangent, bitangent, normal;
+  double friction = 0.0;
+  double torsional_friction = 0.0;
+  double alpha = 0.0;  // sqrt(1 / mu) of eq. (2)
+  double beta = 0.0;   // sqrt(1 / mu_t) of eq. (2)
+  double max_normal_force = 0.0;  // 0: none
+  std::array<bool, 4> active{};   // which of [t, tau, n, torsion] exist
+};
+
+class GraspModel {
+ public:
+  // Validates the grasp. On failure returns false and sets *error to a
+  // message naming the contact index and the field.
+  static bool Build(const Grasp& grasp, GraspModel* model, std::string* error);
+
+  int contact_count() const { return static_cast<int>(frames_.size()); }
+  int size() const { return 4 * contact_count(); }
+  const std::vector<ContactFrame>& frames() const { return frames_; }
+  const ContactFrame& frame(int i) const { return frames_[i]; }
+
+  // G of eq. (5): 6 x 4k, inactive columns zero.
+  const Eigen::Matrix<double, 6, Eigen::Dynamic>& matrix() const { return g_; }
+  int rank() const { return rank_; }
+
+  // G f.
+  Vector6d Apply(const Eigen::VectorXd& f) const;
+  // The minimum-norm solution of G f = w, i.e. G^+ w.
+  Eigen::VectorXd PseudoInverseApply(const Vector6d& w) const;
+  // (I - G^+ G) x: projection onto the internal forces (null space of G).
+  Eigen::VectorXd ProjectToNullSpace(const Eigen::VectorXd& x) const;
+  // Largest relative distance of w from the range of G (0 when rank 6).
+  double RangeResidual(const Vector6d& w) const;
+
+  // Characteristic length used to balance the torque rows against the force
+  // rows; it changes neither the solution set nor G^+ w.
+  double length_scale() const { return length_scale_; }
+
+ private:
+  std::vector<ContactFrame> frames_;
+  Eigen::Matrix<double, 6, Eigen::Dynamic> g_;
+  Eigen::Matrix<double, Eigen::Dynamic, 6> q_;  // orthonormal basis of range(G^T)
+  Eigen::Matrix<double, 6, 6> r_inv_t_;        // maps scaled w to Q coordinates
+  double length_scale_ = 1.0;
+  int rank_ = 0;
+};
+
+}  // namespace grasp

@@ -1,0 +1,92 @@
+// What a solve reports: an explicit status, the forces, and how it got there.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "grasp/core/types.h"
+
+namespace grasp {
+
+enum class Status {
+  kOptimal,            // Newton certificate met (or the flow's end point meets it)
+  kIterationLimit,     // stopped at max_iterations; forces are valid but not optimal
+  kInfeasibleWrench,   // rank(G) < 6 or f_e not in the range of G
+  kMarginUnreachable,  // no equilibrium force reaches the requested margin
+  kInvalidInput,       // the message names the contact and field
+  kCancelled,          // the iteration callback asked to stop
+};
+
+const char* StatusName(Status status);
+
+// Which start the optimisation used.
+enum class Initializer {
+  kNone,            // no start was produced (the solve failed before)
+  kPaperIteration,  // eqs. (12)-(16)
+  kMaxMargin,       // phase-I: internal force maximising the smallest margin
+  kWarmStart,       // the caller's previous answer, corrected onto equilibrium
+};
+
+const char* InitializerName(Initializer initializer);
+
+enum class Phase { kInitial, kOptimize };
+
+// One iterate, for tracing (the paper's Fig. 2 and 3).
+struct IterationEvent {
+  Phase phase = Phase::kInitial;
+  int index = 0;          // 1-based within the phase
+  ForceMatrix forces;     // k x 4
+  Eigen::VectorXd margins;
+  double cost = 0.0;      // psi at this iterate (NaN where undefined)
+  double step = 0.0;      // step length actually taken
+};
+
+// Return false to cancel the solve; it then ends with Status::kCancelled.
+using IterationCallback = std::function<bool(const IterationEvent&)>;
+
+// Per contact: where the flow's detector (rho_i > 0 and f3 > 0) failed.
+struct ContactViolation {
+  int contact = 0;
+  int first_iteration = 0;
+  int last_iteration = 0;
+  int count = 0;
+};
+
+struct InitialValues {
+  ForceMatrix forces;
+  Eigen::VectorXd margins;
+  int iterations = 0;  // counted as the paper counts them
+  Initializer initializer = Initializer::kNone;
+  double seconds = 0.0;
+};
+
+struct SolveSummary {
+  Status status = Status::kInvalidInput;
+  std::string message;
+
+  ForceMatrix forces;       // k x 4
+  Eigen::VectorXd margins;  // rho_i of eq. (4)
+  InitialValues initial;
+
+  double cost = 0.0;  // psi of the problem solved (cones tightened by the floor)
+  int iterations = 0; // optimisation iterations
+  double min_margin = 0.0;
+  double equilibrium_residual = 0.0;  // ||G f + f_e||
+  bool warm_started = false;
+  std::string warm_start_note;  // why a warm start was used or rejected
+  std::vector<ContactViolation> violations;
+  double newton_decrement = 0.0;  // at the answer (also computed for the flow)
+
+  double setup_seconds = 0.0;
+  double optimize_seconds = 0.0;
+  double total_seconds = 0.0;
+
+  bool ok() const {
+    return status == Status::kOptimal || status == Status::kIterationLimit;
+  }
+};
+
+}  // namespace grasp

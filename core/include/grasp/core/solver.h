@@ -1,0 +1,28 @@
+// The one entry point of the core: solve a grasp for a wrench.
+//
+// Never throws, asserts or aborts on input: every problem comes back as a
+// Status with a message.
+#pragma once
+
+#include "grasp/core/solve_summary.h"
+#include "grasp/core/solver_options.h"
+#include "grasp/core/types.h"
+
+namespace grasp {
+
+// warm_start: a previous answer (k x 4) for the same grasp, or nullptr. It is
+// corrected onto the new equilibrium and used when strictly inside the
+// (tightened) cones; otherwise the solve starts cold. callback: optional
+// trace of every iterate of both phases.
+SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
+                   const SolverOptions& options,
+                   const ForceMatrix* warm_start = nullptr,
+                   const IterationCallback& callback = {});
+
+// rho = lambda / f3 of eqs. (3)-(4) for one contact force [t, tau, n, torsion].
+// Frictionless: 1 whenever f3 > 0. For f3 <= 0 the margin is negative
+// (lambda / |f3|, or -infinity at f3 = 0), so "rho > 0" alone is the detector.
+double SafetyMargin(ContactModel model, double friction,
+                    double torsional_friction, const Eigen::Vector4d& force);
+
+}  // namespace grasp

@@ -1,0 +1,40 @@
+// Newton steps for problems whose Hessian is block diagonal (4x4 per contact)
+// plus a few global variables, under a few equality rows:
+//
+//   [ H    C   A_h^T ] [dh]   [-g_h]
+//   [ C^T  E   A_g^T ] [dg] = [-g_g]
+//   [ A_h  A_g   0   ] [nu]   [  0 ]
+//
+// Eliminating the blocks leaves a dense (m + r) system (m globals, r rows),
+// so a step costs O(k): no (4k) x (4k) matrix is formed.
+#pragma once
+
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace grasp::internal {
+
+struct BlockKktProblem {
+  const std::vector<Eigen::Matrix4d>* blocks = nullptr;  // H, k blocks
+  const Eigen::VectorXd* gradient = nullptr;             // g_h, 4k
+  // Optional globals (m may be 0).
+  const Eigen::MatrixXd* coupling = nullptr;  // C, 4k x m
+  const Eigen::MatrixXd* global_hessian = nullptr;  // E, m x m
+  const Eigen::VectorXd* global_gradient = nullptr; // g_g, m
+  // Equality rows.
+  const Eigen::MatrixXd* rows = nullptr;         // A_h, r x 4k
+  const Eigen::MatrixXd* global_rows = nullptr;  // A_g, r x m (or nullptr)
+};
+
+struct BlockKktStep {
+  Eigen::VectorXd dh;
+  Eigen::VectorXd dg;
+  // Newton decrement squared: -(g . step), equal to step^T H step.
+  double decrement_squared = 0.0;
+};
+
+// Returns false when a block or the reduced system is singular.
+bool SolveBlockKkt(const BlockKktProblem& problem, BlockKktStep* step);
+
+}  // namespace grasp::internal

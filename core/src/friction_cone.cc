@@ -1,0 +1,222 @@
+#include "friction_cone.h"
+
+#include <Eigen/LU>
+
+#include <cmath>
+#include <limits>
+
+#include "grasp/core/solver.h"
+
+namespace grasp {
+
+double SafetyMargin(ContactModel model, double friction,
+                    double torsional_friction, const Eigen::Vector4d& f) {
+  double q = 0.0;
+  if (model != ContactModel::kFrictionless) {
+    q += (f[0] * f[0] + f[1] * f[1]) / friction;
+  }
+  if (model == ContactModel::kSoftFinger) q += f[3] * f[3] / torsional_friction;
+  const double lambda = f[2] - std::sqrt(q);  // eq. (3)
+  if (f[2] > 0.0) return lambda / f[2];      // eq. (4)
+  if (f[2] < 0.0) return lambda / -f[2];     // <= -1: never mistaken for safe
+  return q > 0.0 ? -std::numeric_limits<double>::infinity() : -1.0;
+}
+
+namespace internal {
+
+ConeSet::ConeSet(const GraspModel& model, const SolverOptions& options,
+                 double sigma)
+    : sigma_(sigma) {
+  const int k = model.contact_count();
+  blocks_.resize(k);
+  for (int i = 0; i < k; ++i) {
+    const ContactFrame& f = model.frame(i);
+    ConeBlock& b = blocks_[i];
+    b.active = f.active;
+    b.real_row = {f.active[0], f.active[1], f.active[3], true};
+    b.scale = Vector4(f.alpha * sigma, f.alpha * sigma, 0.0, f.beta * sigma);
+    for (int s = 0; s < 4; ++s) {
+      if (!f.active[s]) b.scale[s] = 0.0;
+    }
+    b.max_normal = f.max_normal_force;
+    Vector4 wp = Vector4::Constant(options.force_weight);
+    Vector4 wi = Vector4::Constant(options.barrier_weight);
+    if (!options.contact_weights.empty()) {
+      wp = options.contact_weights[i].force;
+      wi = options.contact_weights[i].barrier;
+    }
+    for (int r = 0; r < 4; ++r) {
+      b.force_weight[r] = b.real_row[r] ? wp[r] : 0.0;
+      b.barrier_weight[r] = b.real_row[r] ? wi[r] : 0.0;
+    }
+    b.linear = b.force_weight.sum();
+  }
+}
+
+double ConeSet::Eigenvalue(int i, const double* f) const {
+  const ConeBlock& b = blocks_[i];
+  const double v0 = b.scale[0] * f[0], v1 = b.scale[1] * f[1],
+               v3 = b.scale[3] * f[3];
+  return f[kNormalSlot] - std::sqrt(v0 * v0 + v1 * v1 + v3 * v3);
+}
+
+bool ConeSet::StrictlyInside(const Eigen::VectorXd& x) const {
+  for (int i = 0; i < contact_count(); ++i) {
+    const double* f = x.data() + 4 * i;
+    if (!(f[kNormalSlot] > 0.0) || !(Eigenvalue(i, f) > 0.0)) return false;
+    const double fmax = blocks_[i].max_normal;
+    if (fmax > 0.0 && !(f[kNormalSlot] < fmax)) return false;
+  }
+  return true;
+}
+
+Matrix4 ConeSet::BuildP(int i, const double* f) const {
+  const ConeBlock& b = blocks_[i];
+  Matrix4 p = Matrix4::Identity();
+  for (int r = 0; r < 4; ++r) {
+    if (b.real_row[r]) p(r, r) = f[kNormalSlot];
+  }
+  for (int s : {0, 1, 3}) {
+    if (!b.active[s]) continue;
+    const int row = kRowOfSlot[s];
+    p(row, kLastRow) = p(kLastRow, row) = b.scale[s] * f[s];
+  }
+  return p;
+}
+
+double ConeSet::Cost(const Eigen::VectorXd& x) const {
+  double psi = 0.0;
+  for (int i = 0; i < contact_count(); ++i) {
+    const ConeBlock& b = blocks_[i];
+    const double* f = x.data() + 4 * i;
+    const Matrix4 inv = BuildP(i, f).inverse();
+    psi += b.linear * f[kNormalSlot] + b.barrier_weight.dot(inv.diagonal());
+    if (b.max_normal > 0.0) {
+      psi += b.barrier_weight[kLastRow] / (b.max_normal - f[kNormalSlot]);
+    }
+  }
+  return psi;
+}
+
+void ConeSet::Gradient(const Eigen::VectorXd& x,
+                       Eigen::VectorXd* gradient) const {
+  gradient->setZero(x.size());
+  for (int i = 0; i < contact_count(); ++i) {
+    const ConeBlock& b = blocks_[i];
+    const double* f = x.data() + 4 * i;
+    const Matrix4 inv = BuildP(i, f).inverse();
+    // Y = P^-1 W_i P^-1; d tr(W_i P^-1) / d f_j = -tr(Y E_j).
+    const Matrix4 y = inv * b.barrier_weight.asDiagonal() * inv;
+    double* g = gradient->data() + 4 * i;
+    double trace = 0.0;
+    for (int r = 0; r < 4; ++r) {
+      if (b.real_row[r]) trace += y(r, r);
+    }
+    g[kNormalSlot] = b.linear - trace;
+    if (b.max_normal > 0.0) {
+      const double q = b.max_normal - f[kNormalSlot];
+      g[kNormalSlot] += b.barrier_weight[kLastRow] / (q * q);
+    }
+    for (int s : {0, 1, 3}) {
+      if (b.active[s]) g[s] = -2.0 * b.scale[s] * y(kRowOfSlot[s], kLastRow);
+    }
+  }
+}
+
+double ConeSet::Derivatives(const Eigen::VectorXd& x,
+                            Eigen::VectorXd* gradient,
+                            std::vector<Matrix4>* hessian) const {
+  const int k = contact_count();
+  gradient->setZero(x.size());
+  hessian->resize(k);
+  double psi = 0.0;
+  for (int i = 0; i < k; ++i) {
+    const ConeBlock& b = blocks_[i];
+    const double* f = x.data() + 4 * i;
+    const Matrix4 inv = BuildP(i, f).inverse();
+    const Matrix4 y = inv * b.barrier_weight.asDiagonal() * inv;
+    psi += b.linear * f[kNormalSlot] + b.barrier_weight.dot(inv.diagonal());
+
+    // E_j for each active slot, then X E_j and Y E_j.
+    std::array<Matrix4, 4> xe, ye;
+    for (int s = 0; s < 4; ++s) {
+      if (!b.active[s]) continue;
+      Matrix4 e = Matrix4::Zero();
+      if (s == kNormalSlot) {
+        for (int r = 0; r < 4; ++r) e(r, r) = b.real_row[r] ? 1.0 : 0.0;
+      } else {
+        e(kRowOfSlot[s], kLastRow) = e(kLastRow, kRowOfSlot[s]) = b.scale[s];
+      }
+      xe[s] = inv * e;
+      ye[s] = y * e;
+    }
+    double* g = gradient->data() + 4 * i;
+    Matrix4& h = (*hessian)[i];
+    h.setIdentity();
+    for (int s = 0; s < 4; ++s) {
+      if (!b.active[s]) continue;
+      g[s] = (s == kNormalSlot ? b.linear : 0.0) - ye[s].trace();
+      for (int t = 0; t <= s; ++t) {
+        if (!b.active[t]) continue;
+        // d^2 tr(W_i P^-1) / df_s df_t = 2 tr(Y E_s X E_t).
+        const double v = 2.0 * (ye[s].cwiseProduct(xe[t].transpose())).sum();
+        h(s, t) = h(t, s) = v;
+      }
+    }
+    if (b.max_normal > 0.0) {
+      const double w = b.barrier_weight[kLastRow];
+      const double q = b.max_normal - f[kNormalSlot];
+      psi += w / q;
+      g[kNormalSlot] += w / (q * q);
+      h(kNormalSlot, kNormalSlot) += 2.0 * w / (q * q * q);
+    }
+  }
+  return psi;
+}
+
+Eigen::VectorXd ConeSet::FrobeniusWeights() const {
+  Eigen::VectorXd d = Eigen::VectorXd::Ones(4 * contact_count());
+  for (int i = 0; i < contact_count(); ++i) {
+    const ConeBlock& b = blocks_[i];
+    double diag = 0.0;
+    for (int r = 0; r < 4; ++r) diag += b.real_row[r] ? 1.0 : 0.0;
+    if (b.max_normal > 0.0) diag += 1.0;  // the limit block's entry
+    d[4 * i + kNormalSlot] = diag;
+    for (int s : {0, 1, 3}) {
+      if (b.active[s]) d[4 * i + s] = 2.0 * b.scale[s] * b.scale[s];
+    }
+  }
+  return d;
+}
+
+double ConeSet::MaxAbsEntry(const Eigen::VectorXd& d) const {
+  double m = 0.0;
+  for (int i = 0; i < contact_count(); ++i) {
+    const ConeBlock& b = blocks_[i];
+    const double* v = d.data() + 4 * i;
+    m = std::max(m, std::abs(v[kNormalSlot]));
+    for (int s : {0, 1, 3}) {
+      if (b.active[s]) m = std::max(m, std::abs(b.scale[s] * v[s]));
+    }
+  }
+  return m;
+}
+
+Eigen::VectorXd Margins(const GraspModel& model, const Eigen::VectorXd& x) {
+  const int k = model.contact_count();
+  Eigen::VectorXd rho(k);
+  for (int i = 0; i < k; ++i) {
+    const ContactFrame& f = model.frame(i);
+    rho[i] = SafetyMargin(f.model, f.friction, f.torsional_friction,
+                          x.segment<4>(4 * i));
+  }
+  return rho;
+}
+
+ForceMatrix ToForceMatrix(const Eigen::VectorXd& x) {
+  const int k = static_cast<int>(x.size() / 4);
+  return Eigen::Map<const ForceMatrix>(x.data(), k, 4);
+}
+
+}  // namespace internal
+}  // namespace grasp

@@ -1,0 +1,97 @@
+// Eq. (22) read literally, without forming A or its (4k)^2 projector.
+//
+// The structured matrices are vec(P) = B f, where B's columns vec(E_j) are
+// mutually orthogonal with ||E_j||_F^2 = w_j. The Euclidean projection of a
+// vector z of vec(P) space onto {B f : G f = 0} is therefore B d with
+//   d = W^-1/2 (I - Gt^+ Gt) W^-1/2 B^T z,   Gt = G W^-1/2,
+// and B^T vec(P^-1 W_i P^-1 - W_p) is minus the gradient of psi in force
+// space. So one step costs a gradient, a rank-6 projection and a scan.
+#include <cmath>
+#include <limits>
+
+#include <Eigen/QR>
+
+#include "optimizer.h"
+
+namespace grasp::internal {
+
+OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
+  OptimizeResult r;
+  const GraspModel& model = *c.model;
+  const int k = model.contact_count();
+  const int n = model.size();
+
+  const Eigen::VectorXd w_inv_sqrt =
+      c.cones->FrobeniusWeights().cwiseSqrt().cwiseInverse();
+  Eigen::Matrix<double, 6, 6> rows = Eigen::Matrix<double, 6, 6>::Identity();
+  rows.diagonal().tail<3>().setConstant(1.0 / model.length_scale());
+  const Eigen::MatrixXd gt_t =
+      ((rows * model.matrix()) * w_inv_sqrt.asDiagonal()).transpose();
+  const Eigen::HouseholderQR<Eigen::MatrixXd> qr(gt_t);
+  const Eigen::MatrixXd q = qr.householderQ() * Eigen::MatrixXd::Identity(n, 6);
+
+  bool has_limits = false;
+  for (int i = 0; i < k; ++i) has_limits |= model.frame(i).max_normal_force > 0.0;
+  const auto below_limits = [&](const Eigen::VectorXd& v) {
+    for (int i = 0; i < k; ++i) {
+      const double fmax = model.frame(i).max_normal_force;
+      if (fmax > 0.0 && !(v[4 * i + 2] < fmax)) return false;
+    }
+    return true;
+  };
+
+  std::vector<ContactViolation> v(k);
+  for (int i = 0; i < k; ++i) v[i].contact = i;
+
+  const int max_iterations = c.options->ResolvedMaxIterations();
+  const double theta = c.options->step;
+  Eigen::VectorXd g, z, d;
+  for (int it = 1; it <= max_iterations; ++it) {
+    c.cones->Gradient(x, &g);
+    z = -(w_inv_sqrt.cwiseProduct(g));
+    z -= q * (q.transpose() * z);
+    d = w_inv_sqrt.cwiseProduct(z);
+    const double scale = c.cones->MaxAbsEntry(d);
+    if (!(scale > 0.0) || !std::isfinite(scale)) {
+      r.message = scale > 0.0 ? "flow direction is not finite"
+                              : "flow direction vanished";
+      break;
+    }
+    double step = theta / scale;
+    Eigen::VectorXd next = x + step * d;
+    // The literal flow only keeps the normal-force limits; with a margin floor
+    // it also stays strictly inside the tightened cones.
+    for (int halving = 0; halving < 60; ++halving) {
+      const bool ok = c.guard_cones ? c.cones->StrictlyInside(next)
+                                    : (!has_limits || below_limits(next));
+      if (ok) break;
+      step *= 0.5;
+      next = x + step * d;
+    }
+    ProjectOntoEquilibrium(c, &next);
+    x = next;
+    r.iterations = it;
+
+    // The paper's detector: rho_i > 0 and f3 > 0.
+    const Eigen::VectorXd rho = Margins(model, x);
+    for (int i = 0; i < k; ++i) {
+      if (rho[i] > 0.0 && x[4 * i + 2] > 0.0) continue;
+      if (v[i].count == 0) v[i].first_iteration = it;
+      v[i].last_iteration = it;
+      ++v[i].count;
+    }
+    if (!Emit(c, Phase::kOptimize, it, x, c.cones->Cost(x), step * scale)) {
+      r.cancelled = true;
+      break;
+    }
+  }
+  for (const ContactViolation& cv : v) {
+    if (cv.count > 0) r.violations.push_back(cv);
+  }
+  r.decrement = NewtonDecrement(c, x);
+  r.converged = MeetsCertificate(c, r.decrement, c.cones->Cost(x));
+  r.x = std::move(x);
+  return r;
+}
+
+}  // namespace grasp::internal

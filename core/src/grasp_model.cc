@@ -1,0 +1,222 @@
+#include "grasp/core/grasp_model.h"
+
+#include <cmath>
+#include <sstream>
+
+#include <Eigen/Geometry>
+#include <Eigen/LU>
+#include <Eigen/QR>
+
+namespace grasp {
+namespace {
+
+constexpr double kOrthonormalTolerance = 1e-3;
+constexpr double kRankTolerance = 1e-10;
+
+bool Finite(const Eigen::Vector3d& v) { return v.allFinite(); }
+
+std::string Field(int index, const char* field, const std::string& what) {
+  std::ostringstream out;
+  out << "contact " << index << ": " << field << " " << what;
+  return out.str();
+}
+
+// Unit vector orthogonal to n, from the world axis least aligned with it.
+Eigen::Vector3d AnyTangent(const Eigen::Vector3d& n) {
+  Eigen::Index axis = 0;
+  n.cwiseAbs().minCoeff(&axis);
+  Eigen::Vector3d a = Eigen::Vector3d::Unit(axis);
+  return (a - a.dot(n) * n).normalized();
+}
+
+}  // namespace
+
+const char* ContactModelName(ContactModel model) {
+  switch (model) {
+    case ContactModel::kSoftFinger: return "SOFT_FINGER";
+    case ContactModel::kHardFinger: return "HARD_FINGER";
+    case ContactModel::kFrictionless: return "FRICTIONLESS";
+  }
+  return "UNKNOWN";
+}
+
+int ComponentCount(ContactModel model) {
+  switch (model) {
+    case ContactModel::kSoftFinger: return 4;
+    case ContactModel::kHardFinger: return 3;
+    case ContactModel::kFrictionless: return 1;
+  }
+  return 0;
+}
+
+bool GraspModel::Build(const Grasp& grasp, GraspModel* model,
+                       std::string* error) {
+  const int k = static_cast<int>(grasp.contacts.size());
+  if (k == 0) {
+    *error = "grasp has no contacts";
+    return false;
+  }
+  model->frames_.clear();
+  model->frames_.reserve(k);
+  for (int i = 0; i < k; ++i) {
+    const Contact& c = grasp.contacts[i];
+    ContactFrame f;
+    f.model = c.model;
+    if (c.model != ContactModel::kSoftFinger &&
+        c.model != ContactModel::kHardFinger &&
+        c.model != ContactModel::kFrictionless) {
+      *error = Field(i, "model", "is not a known contact model");
+      return false;
+    }
+    if (!Finite(c.position)) {
+      *error = Field(i, "position", "is not finite");
+      return false;
+    }
+    if (!Finite(c.normal)) {
+      *error = Field(i, "normal", "is not finite");
+      return false;
+    }
+    const double normal_length = c.normal.norm();
+    if (!(normal_length > 1e-12)) {
+      *error = Field(i, "normal", "is zero");
+      return false;
+    }
+    f.position = c.position;
+    f.normal = c.normal / normal_length;
+
+    const bool has_friction = c.model != ContactModel::kFrictionless;
+    if (has_friction && !(std::isfinite(c.friction) && c.friction > 0.0)) {
+      *error = Field(i, "friction", "must be finite and > 0");
+      return false;
+    }
+    if (c.model == ContactModel::kSoftFinger &&
+        !(std::isfinite(c.torsional_friction) && c.torsional_friction > 0.0)) {
+      *error = Field(i, "torsional_friction", "must be finite and > 0");
+      return false;
+    }
+    if (!(std::isfinite(c.max_normal_force) && c.max_normal_force >= 0.0)) {
+      *error = Field(i, "max_normal_force", "must be finite and >= 0 (0: none)");
+      return false;
+    }
+
+    // Tangent frame: given vectors are checked, missing ones are built.
+    if (c.tangent) {
+      if (!Finite(*c.tangent) || !(c.tangent->norm() > 1e-12)) {
+        *error = Field(i, "tangent", "is zero or not finite");
+        return false;
+      }
+      f.tangent = c.tangent->normalized();
+      if (std::abs(f.tangent.dot(f.normal)) > kOrthonormalTolerance) {
+        *error = Field(i, "tangent", "is not orthogonal to the normal");
+        return false;
+      }
+    }
+    if (c.bitangent) {
+      if (!Finite(*c.bitangent) || !(c.bitangent->norm() > 1e-12)) {
+        *error = Field(i, "bitangent", "is zero or not finite");
+        return false;
+      }
+      f.bitangent = c.bitangent->normalized();
+      if (std::abs(f.bitangent.dot(f.normal)) > kOrthonormalTolerance) {
+        *error = Field(i, "bitangent", "is not orthogonal to the normal");
+        return false;
+      }
+    }
+    if (c.tangent && c.bitangent) {
+      if (std::abs(f.tangent.dot(f.bitangent)) > kOrthonormalTolerance) {
+        *error = Field(i, "bitangent", "is not orthogonal to the tangent");
+        return false;
+      }
+    } else if (c.tangent) {
+      f.bitangent = f.normal.cross(f.tangent);
+    } else if (c.bitangent) {
+      f.tangent = f.bitangent.cross(f.normal);
+    } else {
+      f.tangent = AnyTangent(f.normal);
+      f.bitangent = f.normal.cross(f.tangent);
+    }
+
+    f.friction = has_friction ? c.friction : 0.0;
+    f.torsional_friction =
+        c.model == ContactModel::kSoftFinger ? c.torsional_friction : 0.0;
+    f.alpha = has_friction ? std::sqrt(1.0 / c.friction) : 0.0;
+    f.beta = c.model == ContactModel::kSoftFinger
+                 ? std::sqrt(1.0 / c.torsional_friction)
+                 : 0.0;
+    f.max_normal_force = c.max_normal_force;
+    f.active = {has_friction, has_friction, true,
+                c.model == ContactModel::kSoftFinger};
+    model->frames_.push_back(f);
+  }
+
+  // G of eq. (5).
+  const int n = 4 * k;
+  model->g_.setZero(6, n);
+  double sum_r2 = 0.0;
+  for (int i = 0; i < k; ++i) {
+    const ContactFrame& f = model->frames_[i];
+    const Eigen::Vector3d* dirs[3] = {&f.tangent, &f.bitangent, &f.normal};
+    for (int j = 0; j < 3; ++j) {
+      if (!f.active[j]) continue;
+      model->g_.block<3, 1>(0, 4 * i + j) = *dirs[j];
+      model->g_.block<3, 1>(3, 4 * i + j) = f.position.cross(*dirs[j]);
+    }
+    if (f.active[3]) model->g_.block<3, 1>(3, 4 * i + 3) = f.normal;
+    sum_r2 += f.position.squaredNorm();
+  }
+  const double length = std::sqrt(sum_r2 / k);
+  model->length_scale_ = length > 1e-12 ? length : 1.0;
+
+  // Pseudo-inverse through a QR factorisation of the row-scaled G^T:
+  // (D G)^T Pi = Q R, so G^+ w = Q R^-T Pi^T D w. Row scaling changes neither
+  // the solution set of G f = w nor its minimum-norm element.
+  Eigen::Matrix<double, 6, 6> d = Eigen::Matrix<double, 6, 6>::Identity();
+  d.diagonal().tail<3>().setConstant(1.0 / model->length_scale_);
+  const Eigen::MatrixXd gs_t = (d * model->g_).transpose();
+  Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(gs_t);
+  qr.setThreshold(kRankTolerance);
+  model->rank_ = static_cast<int>(qr.rank());
+  if (model->rank_ == 6) {
+    model->q_ = qr.householderQ() * Eigen::MatrixXd::Identity(n, 6);
+    const Eigen::Matrix<double, 6, 6> r =
+        qr.matrixR().topLeftCorner(6, 6).triangularView<Eigen::Upper>();
+    const Eigen::Matrix<double, 6, 6> r_inv = r.inverse();
+    const Eigen::Matrix<double, 6, 6> perm_t =
+        qr.colsPermutation().transpose().toDenseMatrix().cast<double>();
+    model->r_inv_t_ = r_inv.transpose() * perm_t * d;
+  } else {
+    model->q_.resize(0, 6);
+    model->r_inv_t_.setZero();
+  }
+  return true;
+}
+
+Vector6d GraspModel::Apply(const Eigen::VectorXd& f) const { return g_ * f; }
+
+Eigen::VectorXd GraspModel::PseudoInverseApply(const Vector6d& w) const {
+  if (rank_ < 6) {
+    return g_.completeOrthogonalDecomposition().solve(w);
+  }
+  return q_ * (r_inv_t_ * w);
+}
+
+Eigen::VectorXd GraspModel::ProjectToNullSpace(const Eigen::VectorXd& x) const {
+  if (rank_ < 6) {
+    Eigen::MatrixXd pinv = g_.completeOrthogonalDecomposition().pseudoInverse();
+    return x - pinv * (g_ * x);
+  }
+  return x - q_ * (q_.transpose() * x);
+}
+
+double GraspModel::RangeResidual(const Vector6d& w) const {
+  if (rank_ == 6) return 0.0;
+  Eigen::Matrix<double, 6, 6> d = Eigen::Matrix<double, 6, 6>::Identity();
+  d.diagonal().tail<3>().setConstant(1.0 / length_scale_);
+  const Eigen::MatrixXd gs = d * g_;
+  const Vector6d ws = d * w;
+  const Eigen::VectorXd x = gs.completeOrthogonalDecomposition().solve(ws);
+  const double scale = std::max(ws.norm(), 1e-300);
+  return (gs * x - ws).norm() / scale;
+}
+
+}  // namespace grasp

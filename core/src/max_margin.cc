@@ -1,0 +1,318 @@
+#include "max_margin.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <optional>
+#include <sstream>
+#include <vector>
+
+#include "block_kkt.h"
+#include "friction_cone.h"
+
+namespace grasp::internal {
+namespace {
+
+constexpr int kS = 0;  // global variable indices
+constexpr int kU = 1;
+
+struct PhaseOneResult {
+  bool feasible = false;  // found u > 0
+  double u = -std::numeric_limits<double>::infinity();
+  double u_upper = std::numeric_limits<double>::infinity();
+  Eigen::VectorXd h;
+  double s = 0.0;
+  int steps = 0;
+};
+
+class PhaseOne {
+ public:
+  PhaseOne(const GraspModel& model, const Vector6d& rhs)
+      : model_(model), k_(model.contact_count()) {
+    Eigen::Matrix<double, 6, 6> d = Eigen::Matrix<double, 6, 6>::Identity();
+    d.diagonal().tail<3>().setConstant(1.0 / model.length_scale());
+    rows_.setZero(7, 4 * k_);
+    rows_.topRows(6) = d * model.matrix();
+    for (int i = 0; i < k_; ++i) rows_(6, 4 * i + kNormalSlot) = 1.0;
+    global_rows_.setZero(7, 2);
+    global_rows_.block<6, 1>(0, kS) = -(d * rhs);
+    global_rows_(6, kS) = 1.0;
+    degree_ = 1.0;  // log s
+    for (int i = 0; i < k_; ++i) {
+      const ContactFrame& f = model.frame(i);
+      degree_ += f.model == ContactModel::kFrictionless ? 1.0 : 2.0;
+      if (f.max_normal_force > 0.0) degree_ += 1.0;
+    }
+  }
+
+  // Barrier F = -T u - sum log det-like terms; returns +inf outside.
+  double Value(const Eigen::VectorXd& h, double s, double u, double sigma,
+               double t_weight) const {
+    if (!(s > 0.0)) return kInfinity;
+    double value = -t_weight * u - std::log(s);
+    for (int i = 0; i < k_; ++i) {
+      const ContactFrame& f = model_.frame(i);
+      const double* x = h.data() + 4 * i;
+      const double w = x[kNormalSlot] - u;
+      if (!(w > 0.0)) return kInfinity;
+      if (f.model == ContactModel::kFrictionless) {
+        value -= std::log(w);
+      } else {
+        const double d = w * w - sigma * sigma * TangentialSq(f, x);
+        if (!(d > 0.0)) return kInfinity;
+        value -= std::log(d);
+      }
+      if (f.max_normal_force > 0.0) {
+        const double q = f.max_normal_force * s - x[kNormalSlot];
+        if (!(q > 0.0)) return kInfinity;
+        value -= std::log(q);
+      }
+    }
+    return value;
+  }
+
+  void Derivatives(const Eigen::VectorXd& h, double s, double u, double sigma,
+                   double t_weight, Eigen::VectorXd* g,
+                   std::vector<Eigen::Matrix4d>* blocks, Eigen::MatrixXd* c,
+                   Eigen::Matrix2d* e, Eigen::Vector2d* gg) const {
+    g->setZero(4 * k_);
+    blocks->assign(k_, Eigen::Matrix4d::Identity());
+    c->setZero(4 * k_, 2);
+    e->setZero();
+    gg->setZero();
+    (*gg)[kU] = -t_weight;
+    (*gg)[kS] = -1.0 / s;
+    (*e)(kS, kS) = 1.0 / (s * s);
+    for (int i = 0; i < k_; ++i) {
+      const ContactFrame& f = model_.frame(i);
+      const double* x = h.data() + 4 * i;
+      double* gi = g->data() + 4 * i;
+      Eigen::Matrix4d& hb = (*blocks)[i];
+      const double w = x[kNormalSlot] - u;
+      const int a = kNormalSlot;
+      double l_w, l_ww;
+      if (f.model == ContactModel::kFrictionless) {
+        l_w = 1.0 / w;
+        l_ww = -1.0 / (w * w);
+        hb(a, a) = -l_ww;
+      } else {
+        const double d = w * w - sigma * sigma * TangentialSq(f, x);
+        l_w = 2.0 * w / d;
+        l_ww = 2.0 / d - 4.0 * w * w / (d * d);
+        hb(a, a) = -l_ww;
+        const int slots[3] = {0, 1, 3};
+        double kappa[4] = {sigma * f.alpha, sigma * f.alpha, 0.0,
+                           sigma * f.beta};
+        for (int j : slots) {
+          if (!f.active[j]) continue;
+          const double vj = kappa[j] * x[j];
+          gi[j] = 2.0 * vj / d * kappa[j];  // -L_v * kappa
+          const double l_wv = 4.0 * w * vj / (d * d);
+          hb(a, j) = hb(j, a) = -l_wv * kappa[j];
+          (*c)(4 * i + j, kU) = l_wv * kappa[j];
+          for (int l : slots) {
+            if (!f.active[l]) continue;
+            const double vl = kappa[l] * x[l];
+            const double l_vv =
+                (j == l ? -2.0 / d : 0.0) - 4.0 * vj * vl / (d * d);
+            hb(j, l) = -l_vv * kappa[j] * kappa[l];
+          }
+        }
+      }
+      gi[a] += -l_w;
+      (*gg)[kU] += l_w;
+      (*c)(4 * i + a, kU) += l_ww;
+      (*e)(kU, kU) += -l_ww;
+      if (f.max_normal_force > 0.0) {
+        const double q = f.max_normal_force * s - x[a];
+        gi[a] += 1.0 / q;
+        (*gg)[kS] += -f.max_normal_force / q;
+        hb(a, a) += 1.0 / (q * q);
+        (*c)(4 * i + a, kS) += -f.max_normal_force / (q * q);
+        (*e)(kS, kS) += f.max_normal_force * f.max_normal_force / (q * q);
+      }
+    }
+  }
+
+  // Maximises u for the margin t (sigma = 1 / (1 - t)). With stop_on_positive
+  // it returns as soon as an iterate has u > 0.
+  PhaseOneResult Run(Eigen::VectorXd h, double s, double sigma,
+                     bool stop_on_positive) const {
+    PhaseOneResult r;
+    double u = MinEigenvalue(h, sigma) - 1.0;
+    Eigen::VectorXd g;
+    std::vector<Eigen::Matrix4d> blocks;
+    Eigen::MatrixXd c;
+    Eigen::Matrix2d e;
+    Eigen::Vector2d gg;
+    BlockKktStep step;
+    for (double t_weight = 1.0; t_weight < 1e13; t_weight *= 10.0) {
+      for (int inner = 0; inner < 60; ++inner) {
+        Derivatives(h, s, u, sigma, t_weight, &g, &blocks, &c, &e, &gg);
+        BlockKktProblem p;
+        p.blocks = &blocks;
+        p.gradient = &g;
+        p.coupling = &c;
+        Eigen::MatrixXd e_dyn = e;
+        Eigen::VectorXd gg_dyn = gg;
+        p.global_hessian = &e_dyn;
+        p.global_gradient = &gg_dyn;
+        p.rows = &rows_;
+        p.global_rows = &global_rows_;
+        if (!SolveBlockKkt(p, &step)) break;
+        ++r.steps;
+        if (step.decrement_squared < 1e-10) break;
+        const double f0 = Value(h, s, u, sigma, t_weight);
+        double alpha = 1.0;
+        bool moved = false;
+        for (int ls = 0; ls < 60; ++ls, alpha *= 0.5) {
+          const Eigen::VectorXd hn = h + alpha * step.dh;
+          const double sn = s + alpha * step.dg[kS];
+          const double un = u + alpha * step.dg[kU];
+          const double fn = Value(hn, sn, un, sigma, t_weight);
+          if (fn <= f0 - 0.25 * alpha * step.decrement_squared) {
+            h = hn, s = sn, u = un;
+            moved = true;
+            break;
+          }
+        }
+        if (!moved) break;
+        if (stop_on_positive && u > 0.0) {
+          r.feasible = true;
+          r.u = u, r.h = h, r.s = s;
+          return r;
+        }
+      }
+      const double gap = degree_ / t_weight;
+      r.u = u, r.h = h, r.s = s;
+      r.u_upper = u + gap;
+      if (u > 0.0 && (stop_on_positive || gap < 1e-9 * std::max(1.0, u))) {
+        r.feasible = true;
+        return r;
+      }
+      if (r.u_upper < 0.0) return r;  // certified: no force for this margin
+    }
+    r.feasible = u > 0.0;
+    return r;
+  }
+
+  double MinEigenvalue(const Eigen::VectorXd& h, double sigma) const {
+    double m = std::numeric_limits<double>::infinity();
+    for (int i = 0; i < k_; ++i) {
+      const double* x = h.data() + 4 * i;
+      m = std::min(m, x[kNormalSlot] -
+                          sigma * std::sqrt(TangentialSq(model_.frame(i), x)));
+    }
+    return m;
+  }
+
+ private:
+  static constexpr double kInfinity = std::numeric_limits<double>::infinity();
+
+  static double TangentialSq(const ContactFrame& f, const double* x) {
+    double q = 0.0;
+    if (f.active[0]) q += f.alpha * f.alpha * (x[0] * x[0] + x[1] * x[1]);
+    if (f.active[3]) q += f.beta * f.beta * x[3] * x[3];
+    return q;
+  }
+
+  const GraspModel& model_;
+  int k_;
+  Eigen::MatrixXd rows_, global_rows_;
+  double degree_ = 0.0;
+};
+
+double Sigma(double t) { return 1.0 / (1.0 - t); }
+
+}  // namespace
+
+MaxMarginResult FindMaxMarginStart(const GraspModel& model,
+                                   const Vector6d& external_wrench,
+                                   double target) {
+  MaxMarginResult result;
+  const int n = model.size();
+  const Vector6d rhs = -external_wrench;
+  PhaseOne phase_one(model, rhs);
+
+  // A strictly feasible homogenised point: f = -G^+ f_e plus internal normal
+  // forces so that sum f3 is positive, then h = s f with sum h3 + s = 1.
+  Eigen::VectorXd f = model.PseudoInverseApply(rhs);
+  Eigen::VectorXd normals = Eigen::VectorXd::Zero(n);
+  for (int i = 0; i < model.contact_count(); ++i) normals[4 * i + 2] = 1.0;
+  const Eigen::VectorXd dir = model.ProjectToNullSpace(normals);
+  const double push = dir.dot(normals);
+  double sum_normal = f.dot(normals);
+  if (sum_normal < 1.0 && push > 1e-12) {
+    f += ((1.0 - sum_normal) / push) * dir;
+    sum_normal = f.dot(normals);
+  }
+  if (!(sum_normal > -0.5)) {
+    result.message = "no internal force raises the normal forces";
+    return result;
+  }
+  double s0 = 1.0 / (1.0 + sum_normal);
+  Eigen::VectorXd h0 = s0 * f;
+  for (int i = 0; i < model.contact_count(); ++i) {
+    const double fmax = model.frame(i).max_normal_force;
+    if (fmax > 0.0 && !(h0[4 * i + 2] < fmax * s0)) {
+      // Start the barrier from inside the limit: more weight on s.
+      s0 = std::max(s0, 2.0 * h0[4 * i + 2] / fmax);
+    }
+  }
+
+  const auto margin_of = [&](const PhaseOneResult& r) {
+    const Eigen::VectorXd rho = Margins(model, r.h / r.s);
+    return rho.minCoeff();
+  };
+
+  // Dinkelbach from a margin t: while feasible, t <- min rho(h*).
+  const auto climb = [&](double t, PhaseOneResult* last) {
+    PhaseOneResult r = phase_one.Run(h0, s0, Sigma(t), false);
+    result.iterations += r.steps;
+    if (!r.feasible) return std::optional<double>();
+    *last = r;
+    for (int it = 0; it < 40; ++it) {
+      const double next = std::min(margin_of(r), 0.999999);
+      if (!(next > t + 1e-7)) break;
+      t = next;
+      PhaseOneResult rn = phase_one.Run(r.h, r.s, Sigma(t), false);
+      result.iterations += rn.steps;
+      if (!rn.feasible) break;
+      r = rn;
+      *last = r;
+    }
+    return std::optional<double>(std::max(t, margin_of(*last)));
+  };
+
+  PhaseOneResult last;
+  std::optional<double> best = climb(target, &last);
+  if (!best) {
+    // Unreachable: say how far one can get.
+    std::optional<double> from_zero = target > 0.0 ? climb(0.0, &last)
+                                                   : std::optional<double>();
+    if (from_zero) {
+      result.best_margin = *from_zero;
+    } else {
+      result.best_is_negative = true;
+      result.best_margin = 0.0;
+    }
+    return result;
+  }
+  result.best_margin = *best;
+  if (!(result.best_margin > target)) return result;
+
+  // A start between the target and the best margin, from early on the
+  // barrier path, so that its forces stay moderate.
+  const double mid = target + 0.5 * (result.best_margin - target);
+  PhaseOneResult start = phase_one.Run(last.h, last.s, Sigma(mid), true);
+  result.iterations += start.steps;
+  if (!start.feasible) start = last;
+  result.forces = start.h / start.s;
+  // Put the force back exactly onto the equilibrium.
+  result.forces -= model.PseudoInverseApply(model.Apply(result.forces) - rhs);
+  result.found = Margins(model, result.forces).minCoeff() > target;
+  if (!result.found) result.message = "max-margin start lost its margin";
+  return result;
+}
+
+}  // namespace grasp::internal

@@ -1,0 +1,36 @@
+// The max-margin start: an equilibrium force whose smallest safety margin is
+// as large as any equilibrium force can have, found where the paper's
+// one-direction iteration cannot reach the desired margin.
+//
+// Margins are scale-free, so the search is over the homogenised set
+// {(h, s) : G h = s (-f_e), s >= 0, sum f3 + s = 1} (s -> 0 covers margins
+// reached only as the internal forces grow without bound). For a margin t the
+// cones tightened by 1 / (1 - t) admit a force iff the phase-I problem
+//   max u  s.t.  P_i(h; t) >= u I  for every contact
+// has u* > 0; it is solved by a log-barrier Newton method through the same
+// O(k) block elimination as the optimizer. The largest margin is then found
+// by Dinkelbach's iteration t <- min_i rho_i(h*(t)).
+#pragma once
+
+#include <string>
+
+#include <Eigen/Core>
+
+#include "grasp/core/grasp_model.h"
+
+namespace grasp::internal {
+
+struct MaxMarginResult {
+  bool found = false;        // forces has every margin > target
+  double best_margin = 0.0;  // the largest reachable smallest margin
+  bool best_is_negative = false;  // no force is inside every cone
+  Eigen::VectorXd forces;
+  int iterations = 0;  // Newton steps in all
+  std::string message;
+};
+
+MaxMarginResult FindMaxMarginStart(const GraspModel& model,
+                                   const Vector6d& external_wrench,
+                                   double target);
+
+}  // namespace grasp::internal

@@ -1,0 +1,123 @@
+// Feasible damped Newton for psi on {G f = -f_e}: the block-diagonal Hessian
+// and G's 6 rows are eliminated through a 6x6 system (block_kkt.h), the step
+// is cut to stay strictly inside the (tightened) cones, and the method stops
+// on the Newton-decrement certificate.
+#include <cmath>
+#include <limits>
+
+#include "block_kkt.h"
+#include "optimizer.h"
+
+namespace grasp::internal {
+namespace {
+
+Eigen::MatrixXd ScaledRows(const GraspModel& model) {
+  Eigen::Matrix<double, 6, 6> d = Eigen::Matrix<double, 6, 6>::Identity();
+  d.diagonal().tail<3>().setConstant(1.0 / model.length_scale());
+  return d * model.matrix();
+}
+
+bool NewtonStep(const OptimizeContext& c, const Eigen::MatrixXd& rows,
+                const Eigen::VectorXd& x, double* cost,
+                Eigen::VectorXd* gradient, BlockKktStep* step) {
+  std::vector<Eigen::Matrix4d> blocks;
+  *cost = c.cones->Derivatives(x, gradient, &blocks);
+  BlockKktProblem p;
+  p.blocks = &blocks;
+  p.gradient = gradient;
+  p.rows = &rows;
+  return SolveBlockKkt(p, step);
+}
+
+}  // namespace
+
+void ProjectOntoEquilibrium(const OptimizeContext& c, Eigen::VectorXd* x) {
+  const Vector6d r = c.model->Apply(*x) - c.rhs;
+  *x -= c.model->PseudoInverseApply(r);
+}
+
+bool Emit(const OptimizeContext& c, Phase phase, int index,
+          const Eigen::VectorXd& x, double cost, double step) {
+  if (c.callback == nullptr || !*c.callback) return true;
+  IterationEvent e;
+  e.phase = phase;
+  e.index = index;
+  e.forces = ToForceMatrix(x);
+  e.margins = Margins(*c.model, x);
+  e.cost = cost;
+  e.step = step;
+  return (*c.callback)(e);
+}
+
+bool MeetsCertificate(const OptimizeContext& c, double decrement, double cost) {
+  return std::isfinite(decrement) &&
+         0.5 * decrement * decrement <=
+             c.options->tolerance * std::max(1.0, std::abs(cost));
+}
+
+double NewtonDecrement(const OptimizeContext& c, const Eigen::VectorXd& x) {
+  if (!c.cones->StrictlyInside(x)) return std::numeric_limits<double>::quiet_NaN();
+  const Eigen::MatrixXd rows = ScaledRows(*c.model);
+  double cost;
+  Eigen::VectorXd g;
+  BlockKktStep step;
+  if (!NewtonStep(c, rows, x, &cost, &g, &step)) {
+    return std::numeric_limits<double>::quiet_NaN();
+  }
+  return std::sqrt(std::max(0.0, step.decrement_squared));
+}
+
+OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
+  OptimizeResult r;
+  const Eigen::MatrixXd rows = ScaledRows(*c.model);
+  const int max_iterations = c.options->ResolvedMaxIterations();
+  Eigen::VectorXd g;
+  BlockKktStep step;
+  double cost = 0.0;
+  for (;;) {
+    if (!NewtonStep(c, rows, x, &cost, &g, &step)) {
+      r.message = "Newton system is singular";
+      break;
+    }
+    r.decrement = std::sqrt(std::max(0.0, step.decrement_squared));
+    if (MeetsCertificate(c, r.decrement, cost)) {
+      r.converged = true;
+      break;
+    }
+    if (r.iterations >= max_iterations) break;
+
+    // Largest step (halving from 1) that stays strictly inside, then Armijo.
+    double alpha = 1.0;
+    Eigen::VectorXd trial;
+    bool accepted = false;
+    for (int ls = 0; ls < 80; ++ls, alpha *= 0.5) {
+      trial = x + alpha * step.dh;
+      if (!c.cones->StrictlyInside(trial)) continue;
+      const double trial_cost = c.cones->Cost(trial);
+      if (trial_cost <= cost - 0.25 * alpha * step.decrement_squared) {
+        accepted = true;
+        break;
+      }
+    }
+    if (!accepted) {
+      // No decrease is measurable in floating point: at the optimum up to
+      // round-off when the decrement is tiny.
+      r.converged = 0.5 * step.decrement_squared <=
+                    1e-6 * std::max(1.0, std::abs(cost));
+      if (!r.converged) r.message = "line search stalled";
+      break;
+    }
+    Eigen::VectorXd corrected = trial;
+    ProjectOntoEquilibrium(c, &corrected);
+    x = c.cones->StrictlyInside(corrected) ? corrected : trial;
+    ++r.iterations;
+    if (!Emit(c, Phase::kOptimize, r.iterations, x, c.cones->Cost(x), alpha)) {
+      r.cancelled = true;
+      break;
+    }
+  }
+  r.x = std::move(x);
+  return r;
+}
+
+}  // namespace grasp::internal

@@ -1,0 +1,54 @@
+// The two optimisers of psi(P) = tr(W_p P + W_i P^-1) s.t. G f(P) = -f_e:
+// the paper's gradient flow (eq. 22) and a feasible damped Newton method.
+// Both work in force space, block by block: O(k) per iteration.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "friction_cone.h"
+#include "grasp/core/grasp_model.h"
+#include "grasp/core/solve_summary.h"
+#include "grasp/core/solver_options.h"
+
+namespace grasp::internal {
+
+struct OptimizeContext {
+  const GraspModel* model = nullptr;
+  const ConeSet* cones = nullptr;
+  Vector6d rhs = Vector6d::Zero();  // -f_e: equilibrium is G f = rhs
+  const SolverOptions* options = nullptr;
+  bool guard_cones = false;  // keep every iterate strictly inside the cones
+  const IterationCallback* callback = nullptr;
+};
+
+struct OptimizeResult {
+  Eigen::VectorXd x;
+  int iterations = 0;
+  bool converged = false;
+  bool cancelled = false;
+  double decrement = 0.0;  // Newton decrement at x (NaN outside the cones)
+  std::vector<ContactViolation> violations;
+  std::string message;
+};
+
+OptimizeResult RunNewton(const OptimizeContext& context, Eigen::VectorXd x);
+OptimizeResult RunGradientFlow(const OptimizeContext& context,
+                               Eigen::VectorXd x);
+
+// Newton decrement of psi at x on the equilibrium set; NaN outside the cones.
+double NewtonDecrement(const OptimizeContext& context, const Eigen::VectorXd& x);
+// True when decrement^2 / 2 <= tolerance * max(1, |psi|).
+bool MeetsCertificate(const OptimizeContext& context, double decrement,
+                      double cost);
+
+// Puts x back exactly onto G x = rhs (removes round-off drift).
+void ProjectOntoEquilibrium(const OptimizeContext& context, Eigen::VectorXd* x);
+
+// Emits one trace event; returns false when the caller cancels.
+bool Emit(const OptimizeContext& context, Phase phase, int index,
+          const Eigen::VectorXd& x, double cost, double step);
+
+}  // namespace grasp::internal

@@ -1,0 +1,38 @@
+# grasp::proto — code generated from grasp/v1/grasp.proto (messages and the
+# gRPC service), in one library so that it is generated and compiled once.
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
+find_program(GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
+
+set(GRASP_PROTO ${CMAKE_CURRENT_SOURCE_DIR}/grasp/v1/grasp.proto)
+set(GEN_DIR ${CMAKE_CURRENT_BINARY_DIR}/gen)
+set(GEN_SRCS
+  ${GEN_DIR}/grasp/v1/grasp.pb.cc
+  ${GEN_DIR}/grasp/v1/grasp.grpc.pb.cc)
+set(GEN_HDRS
+  ${GEN_DIR}/grasp/v1/grasp.pb.h
+  ${GEN_DIR}/grasp/v1/grasp.grpc.pb.h)
+
+add_custom_command(
+  OUTPUT ${GEN_SRCS} ${GEN_HDRS}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${GEN_DIR}
+  COMMAND protobuf::protoc
+    --proto_path=${CMAKE_CURRENT_SOURCE_DIR}
+    --cpp_out=${GEN_DIR}
+    --grpc_out=${GEN_DIR}
+    --plugin=protoc-gen-grpc=${GRPC_CPP_PLUGIN}
+    ${GRASP_PROTO}
+  DEPENDS ${GRASP_PROTO}
+  COMMENT "Generating C++ code from grasp/v1/grasp.proto")
+
+add_library(grasp_proto ${GEN_SRCS} ${GEN_HDRS})
+add_library(grasp::proto ALIAS grasp_proto)
+target_include_directories(grasp_proto PUBLIC ${GEN_DIR})
+target_link_libraries(grasp_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+
+# grasp::convert — grasp.v1 messages <-> the core's types, shared by graspctl
+# and graspd so that the offline and remote answers are the same.
+add_library(grasp_convert convert/conversion.cc)
+add_library(grasp::convert ALIAS grasp_convert)
+target_include_directories(grasp_convert PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(grasp_convert PUBLIC grasp::proto grasp::core)
