@@ -84,12 +84,35 @@ Matrix4 ConeSet::BuildP(int i, const double* f) const {
   return p;
 }
 
+Matrix4 ConeSet::InverseP(int i, const double* f) const {
+  const ConeBlock& b = blocks_[i];
+  const double a = f[kNormalSlot];
+  Vector4 v = Vector4::Zero();  // off-diagonal column, by row
+  for (int s : {0, 1, 3}) {
+    if (b.active[s]) v[kRowOfSlot[s]] = b.scale[s] * f[s];
+  }
+  const double nv = v.norm();
+  // d = a^2 - |v|^2, factored to keep its digits near the boundary.
+  const double d = (a - nv) * (a + nv);
+  Matrix4 x = Matrix4::Identity();
+  for (int r = 0; r < 3; ++r) {
+    if (!b.real_row[r]) continue;
+    for (int c = 0; c < 3; ++c) {
+      if (!b.real_row[c]) continue;
+      x(r, c) = (r == c ? 1.0 / a : 0.0) + v[r] * v[c] / (a * d);
+    }
+    x(r, kLastRow) = x(kLastRow, r) = -v[r] / d;
+  }
+  x(kLastRow, kLastRow) = a / d;
+  return x;
+}
+
 double ConeSet::Cost(const Eigen::VectorXd& x) const {
   double psi = 0.0;
   for (int i = 0; i < contact_count(); ++i) {
     const ConeBlock& b = blocks_[i];
     const double* f = x.data() + 4 * i;
-    const Matrix4 inv = BuildP(i, f).inverse();
+    const Matrix4 inv = InverseP(i, f);
     psi += b.linear * f[kNormalSlot] + b.barrier_weight.dot(inv.diagonal());
     if (b.max_normal > 0.0) {
       psi += b.barrier_weight[kLastRow] / (b.max_normal - f[kNormalSlot]);
@@ -104,7 +127,7 @@ void ConeSet::Gradient(const Eigen::VectorXd& x,
   for (int i = 0; i < contact_count(); ++i) {
     const ConeBlock& b = blocks_[i];
     const double* f = x.data() + 4 * i;
-    const Matrix4 inv = BuildP(i, f).inverse();
+    const Matrix4 inv = InverseP(i, f);
     // Y = P^-1 W_i P^-1; d tr(W_i P^-1) / d f_j = -tr(Y E_j).
     const Matrix4 y = inv * b.barrier_weight.asDiagonal() * inv;
     double* g = gradient->data() + 4 * i;
@@ -133,7 +156,7 @@ double ConeSet::Derivatives(const Eigen::VectorXd& x,
   for (int i = 0; i < k; ++i) {
     const ConeBlock& b = blocks_[i];
     const double* f = x.data() + 4 * i;
-    const Matrix4 inv = BuildP(i, f).inverse();
+    const Matrix4 inv = InverseP(i, f);
     const Matrix4 y = inv * b.barrier_weight.asDiagonal() * inv;
     psi += b.linear * f[kNormalSlot] + b.barrier_weight.dot(inv.diagonal());
 

@@ -53,6 +53,9 @@ class ConeSet {
   bool StrictlyInside(const Eigen::VectorXd& x) const;
 
   Matrix4 BuildP(int i, const double* f) const;
+  // P_i^-1 in closed form (P_i is an arrow matrix): accurate up to the cone's
+  // boundary, where a general 4x4 inverse loses digits.
+  Matrix4 InverseP(int i, const double* f) const;
 
   // psi(x) = sum tr(W_p P_i + W_i P_i^-1) (+ limit terms); computed from the
   // inverse even where P is indefinite (the literal flow may go there).

@@ -164,6 +164,10 @@ bool GraspModel::Build(const Grasp& grasp, GraspModel* model,
     if (f.active[3]) model->g_.block<3, 1>(3, 4 * i + 3) = f.normal;
     sum_r2 += f.position.squaredNorm();
   }
+  model->active_.setZero(n);
+  for (int i = 0; i < k; ++i) {
+    for (int j = 0; j < 4; ++j) model->active_[4 * i + j] = model->frames_[i].active[j];
+  }
   const double length = std::sqrt(sum_r2 / k);
   model->length_scale_ = length > 1e-12 ? length : 1.0;
 
@@ -197,7 +201,8 @@ Eigen::VectorXd GraspModel::PseudoInverseApply(const Vector6d& w) const {
   if (rank_ < 6) {
     return g_.completeOrthogonalDecomposition().solve(w);
   }
-  return q_ * (r_inv_t_ * w);
+  // Inactive slots are exactly zero, not round-off.
+  return (q_ * (r_inv_t_ * w)).cwiseProduct(active_);
 }
 
 Eigen::VectorXd GraspModel::ProjectToNullSpace(const Eigen::VectorXd& x) const {
@@ -205,7 +210,7 @@ Eigen::VectorXd GraspModel::ProjectToNullSpace(const Eigen::VectorXd& x) const {
     Eigen::MatrixXd pinv = g_.completeOrthogonalDecomposition().pseudoInverse();
     return x - pinv * (g_ * x);
   }
-  return x - q_ * (q_.transpose() * x);
+  return (x - q_ * (q_.transpose() * x)).cwiseProduct(active_);
 }
 
 double GraspModel::RangeResidual(const Vector6d& w) const {

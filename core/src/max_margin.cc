@@ -247,7 +247,9 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model,
     sum_normal = f.dot(normals);
   }
   if (!(sum_normal > -0.5)) {
-    result.message = "no internal force raises the normal forces";
+    // The normal forces sum to a fixed non-positive value: some contact would
+    // have to pull.
+    result.best_is_negative = true;
     return result;
   }
   double s0 = 1.0 / (1.0 + sum_normal);

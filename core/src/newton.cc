@@ -50,6 +50,7 @@ bool Emit(const OptimizeContext& c, Phase phase, int index,
 }
 
 bool MeetsCertificate(const OptimizeContext& c, double decrement, double cost) {
+  // lambda^2 / 2 estimates psi - psi*: a relative suboptimality bound.
   return std::isfinite(decrement) &&
          0.5 * decrement * decrement <=
              c.options->tolerance * std::max(1.0, std::abs(cost));
@@ -74,42 +75,74 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
   Eigen::VectorXd g;
   BlockKktStep step;
   double cost = 0.0;
+  // After the certificate, up to kPolish more steps: in the quadratic region
+  // each squares the error, taking the projected gradient from the tolerance
+  // down to round-off.
+  constexpr int kPolish = 6;
+  int polished = 0;
   for (;;) {
     if (!NewtonStep(c, rows, x, &cost, &g, &step)) {
       r.message = "Newton system is singular";
       break;
     }
     r.decrement = std::sqrt(std::max(0.0, step.decrement_squared));
-    if (MeetsCertificate(c, r.decrement, cost)) {
-      r.converged = true;
+    if (!r.converged && MeetsCertificate(c, r.decrement, cost)) r.converged = true;
+    if (r.converged) {
+      // Polish: psi no longer resolves the decrease (it is below psi's
+      // rounding), so the merit is the decrement itself: the longest step
+      // that stays inside and shrinks it is kept.
+      for (; polished < kPolish; ++polished) {
+        bool improved = false;
+        double alpha = 1.0;
+        for (int ls = 0; ls < 40 && !improved; ++ls, alpha *= 0.5) {
+          Eigen::VectorXd trial = x + alpha * step.dh;
+          ProjectOntoEquilibrium(c, &trial);
+          if (!c.cones->StrictlyInside(trial)) continue;
+          double trial_cost;
+          Eigen::VectorXd trial_g;
+          BlockKktStep trial_step;
+          if (!NewtonStep(c, rows, trial, &trial_cost, &trial_g, &trial_step)) break;
+          const double trial_decrement =
+              std::sqrt(std::max(0.0, trial_step.decrement_squared));
+          if (!(trial_decrement < r.decrement)) continue;
+          x = trial, cost = trial_cost, step = trial_step;
+          r.decrement = trial_decrement;
+          improved = true;
+        }
+        if (!improved) break;
+      }
       break;
     }
     if (r.iterations >= max_iterations) break;
 
     // Largest step (halving from 1) that stays strictly inside, then Armijo.
+    // Trial points are put back onto G f = -f_e before they are compared:
+    // psi's gradient is large across the equilibrium set (the multipliers),
+    // so round-off off the set would swamp the decrease near the optimum.
+    const double slack = 1e-14 * std::max(1.0, std::abs(cost));
     double alpha = 1.0;
     Eigen::VectorXd trial;
     bool accepted = false;
     for (int ls = 0; ls < 80; ++ls, alpha *= 0.5) {
       trial = x + alpha * step.dh;
+      ProjectOntoEquilibrium(c, &trial);
       if (!c.cones->StrictlyInside(trial)) continue;
       const double trial_cost = c.cones->Cost(trial);
-      if (trial_cost <= cost - 0.25 * alpha * step.decrement_squared) {
+      if (trial_cost <= cost - 0.25 * alpha * step.decrement_squared + slack) {
         accepted = true;
         break;
       }
     }
     if (!accepted) {
-      // No decrease is measurable in floating point: at the optimum up to
-      // round-off when the decrement is tiny.
-      r.converged = 0.5 * step.decrement_squared <=
-                    1e-6 * std::max(1.0, std::abs(cost));
-      if (!r.converged) r.message = "line search stalled";
+      if (!r.converged) {
+        // No decrease is measurable in floating point: optimal up to
+        // round-off when the decrement is that small.
+        r.converged = step.decrement_squared <= 1e-12 * std::max(1.0, std::abs(cost));
+        if (!r.converged) r.message = "line search stalled";
+      }
       break;
     }
-    Eigen::VectorXd corrected = trial;
-    ProjectOntoEquilibrium(c, &corrected);
-    x = c.cones->StrictlyInside(corrected) ? corrected : trial;
+    x = trial;
     ++r.iterations;
     if (!Emit(c, Phase::kOptimize, r.iterations, x, c.cones->Cost(x), alpha)) {
       r.cancelled = true;

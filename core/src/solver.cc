@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <exception>
+#include <limits>
 #include <sstream>
 
 #include "friction_cone.h"
@@ -164,6 +165,7 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
   const bool optimizing = options.method != Method::kInitialOnly;
 
   // 1. Warm start, corrected onto the new equilibrium.
+  Eigen::VectorXd rejected_warm;  // corrected but outside a cone
   if (warm_start != nullptr && optimizing) {
     if (warm_start->rows() != k) {
       s.warm_start_note = "warm start has a different number of contacts";
@@ -183,6 +185,7 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
         s.warm_start_note = "warm start accepted";
         s.initial.initializer = Initializer::kWarmStart;
       } else {
+        rejected_warm = w;
         s.warm_start_note =
             "warm start rejected: corrected forces leave a friction cone";
       }
@@ -240,6 +243,26 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
         return Fail(Status::kCancelled, "cancelled during the initial values");
       }
     }
+    // An optimum hugs its cones' edges, so after a change of wrench the
+    // corrected previous answer is often just outside. The segment from it
+    // to the safe initial values lies in the equilibrium set, and near its
+    // safe end inside every cone: take the point closest to the previous
+    // answer that is strictly inside.
+    if (rejected_warm.size() > 0 && cones.StrictlyInside(x)) {
+      for (double tau = 1.0 / 1024; tau <= 0.5; tau *= 2.0) {
+        const Eigen::VectorXd blend = (1.0 - tau) * rejected_warm + tau * x;
+        if (cones.StrictlyInside(blend)) {
+          x = blend;
+          s.warm_started = true;
+          s.initial.initializer = Initializer::kWarmStart;
+          std::ostringstream note;
+          note << "warm start moved " << tau
+               << " of the way to the safe initial values to enter the cones";
+          s.warm_start_note = note.str();
+          break;
+        }
+      }
+    }
     s.initial.seconds = Seconds(ti, Clock::now());
   }
   s.initial.forces = internal::ToForceMatrix(x);
@@ -283,6 +306,21 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
 }
 
 }  // namespace
+
+double Cost(const Grasp& grasp, const ForceMatrix& forces,
+            const SolverOptions& options) {
+  GraspModel model;
+  std::string error;
+  const int k = static_cast<int>(grasp.contacts.size());
+  if (!options.Validate(k).empty() || !GraspModel::Build(grasp, &model, &error) ||
+      forces.rows() != k) {
+    return std::numeric_limits<double>::quiet_NaN();
+  }
+  const internal::ConeSet cones(model, options,
+                                1.0 / (1.0 - options.margin_floor.value_or(0.0)));
+  const Eigen::VectorXd x = Eigen::Map<const Eigen::VectorXd>(forces.data(), 4 * k);
+  return cones.Cost(x);
+}
 
 SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
                    const SolverOptions& options, const ForceMatrix* warm_start,

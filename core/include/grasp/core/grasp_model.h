@@ -60,6 +60,7 @@ class GraspModel {
   Eigen::Matrix<double, 6, Eigen::Dynamic> g_;
   Eigen::Matrix<double, Eigen::Dynamic, 6> q_;  // orthonormal basis of range(G^T)
   Eigen::Matrix<double, 6, 6> r_inv_t_;        // maps scaled w to Q coordinates
+  Eigen::VectorXd active_;  // 1 on active slots, 0 on inactive ones
   double length_scale_ = 1.0;
   int rank_ = 0;
 };

@@ -19,6 +19,12 @@ SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
                    const ForceMatrix* warm_start = nullptr,
                    const IterationCallback& callback = {});
 
+// psi = tr(W_p P + W_i P^-1) of eq. (21) at the given forces, with the weights
+// and (when set) the margin floor's tightening of options. NaN when the input
+// is invalid.
+double Cost(const Grasp& grasp, const ForceMatrix& forces,
+            const SolverOptions& options);
+
 // rho = lambda / f3 of eqs. (3)-(4) for one contact force [t, tau, n, torsion].
 // Frictionless: 1 whenever f3 > 0. For f3 <= 0 the margin is negative
 // (lambda / |f3|, or -infinity at f3 = 0), so "rho > 0" alone is the detector.

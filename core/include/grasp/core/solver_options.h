@@ -49,7 +49,9 @@ struct SolverOptions {
   // gradient flow runs unguarded, as in the paper.
   std::optional<double> margin_floor;
 
-  double tolerance = 1e-9;  // Newton: decrement^2 / 2 <= tolerance * max(1, |psi|)
+  // Newton certificate: decrement^2 / 2 (an estimate of psi - psi*) <=
+  // tolerance * max(1, |psi|); then up to two polishing steps.
+  double tolerance = 1e-9;
 
   int ResolvedMaxIterations() const {
     if (max_iterations > 0) return max_iterations;

@@ -1,0 +1,27 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Grasps and the dense reference flow, shared by tests and benchmarks.
+add_library(grasp_test_support support/grasps.cc support/dense_flow.cc)
+target_include_directories(grasp_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(grasp_test_support PUBLIC grasp::core)
+
+add_executable(core_tests
+  core/grasp_model_test.cc
+  core/safety_margin_test.cc
+  core/initial_values_test.cc
+  core/max_margin_test.cc
+  core/gradient_flow_test.cc
+  core/newton_test.cc
+  core/random_grasp_test.cc
+  core/warm_start_test.cc
+  core/bad_input_test.cc)
+target_link_libraries(core_tests PRIVATE grasp_test_support GTest::gtest_main)
+gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60)
+
+add_subdirectory(client)
+
+if(GRASPD_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()

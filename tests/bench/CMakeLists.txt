@@ -1,0 +1,2 @@
+add_executable(core_benchmark core_benchmark.cc)
+target_link_libraries(core_benchmark PRIVATE grasp_test_support benchmark::benchmark)

@@ -1,0 +1,65 @@
+// Benchmarks of the core, each for k contacts (the argument): the paper's
+// case for k = 4, evenly spread soft fingers on a sphere otherwise, gravity.
+// BM_NaiveFlow is the baseline: eq. (22) with an explicit dense projector.
+#include <benchmark/benchmark.h>
+
+#include "grasp/core/grasp_model.h"
+#include "grasp/core/solver.h"
+#include "support/dense_flow.h"
+#include "support/grasps.h"
+
+namespace {
+
+using namespace grasp;
+
+Grasp GraspFor(int k) { return k == 4 ? testing::PaperGrasp() : testing::SphereGrasp(k); }
+
+void RunSolve(benchmark::State& state, Method method) {
+  const Grasp g = GraspFor(static_cast<int>(state.range(0)));
+  const Wrench w = testing::PaperGravity();
+  SolverOptions o;
+  o.method = method;
+  int iterations = 0;
+  for (auto _ : state) {
+    const SolveSummary s = Solve(g, w, o);
+    if (!s.ok()) state.SkipWithError(s.message.c_str());
+    iterations = s.iterations + s.initial.iterations;
+    benchmark::DoNotOptimize(s.forces.data());
+  }
+  state.counters["iterations"] = iterations;
+  state.counters["contacts"] = static_cast<double>(state.range(0));
+}
+
+void BM_Initial(benchmark::State& state) { RunSolve(state, Method::kInitialOnly); }
+void BM_Flow(benchmark::State& state) { RunSolve(state, Method::kGradientFlow); }
+void BM_Newton(benchmark::State& state) { RunSolve(state, Method::kNewton); }
+
+// 300 steps of the literal dense flow from the same safe initial values.
+void BM_NaiveFlow(benchmark::State& state) {
+  const Grasp g = GraspFor(static_cast<int>(state.range(0)));
+  GraspModel m;
+  std::string error;
+  GraspModel::Build(g, &m, &error);
+  SolverOptions o;
+  o.method = Method::kInitialOnly;
+  const SolveSummary init = Solve(g, testing::PaperGravity(), o);
+  const Eigen::VectorXd f0 =
+      Eigen::Map<const Eigen::VectorXd>(init.forces.data(), init.forces.size());
+  const testing::DenseGradientFlow dense(
+      m, 1.0, 1e-3, testing::DenseGradientFlow::Projector::kFromBasis);
+  for (auto _ : state) {
+    Eigen::MatrixXd p = dense.PFromForces(f0);
+    for (int it = 0; it < 300; ++it) dense.Step(&p, 0.05);
+    benchmark::DoNotOptimize(p.data());
+  }
+  state.counters["contacts"] = static_cast<double>(state.range(0));
+}
+
+BENCHMARK(BM_Initial)->Arg(4)->Arg(16)->Arg(64)->Arg(256)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Newton)->Arg(4)->Arg(16)->Arg(64)->Arg(256)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Flow)->Arg(4)->Arg(16)->Arg(64)->Arg(256)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_NaiveFlow)->Arg(4)->Arg(16)->Unit(benchmark::kMicrosecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();

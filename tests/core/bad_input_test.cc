@@ -1,0 +1,97 @@
+// Every bad input comes back as INVALID_INPUT naming the contact and field.
+#include <cmath>
+#include <limits>
+
+#include <gtest/gtest.h>
+
+#include "grasp/core/solver.h"
+#include "support/grasps.h"
+
+namespace grasp {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+void ExpectInvalid(const Grasp& g, const Wrench& w, const SolverOptions& o,
+                   const std::string& needle) {
+  const SolveSummary s = Solve(g, w, o);
+  EXPECT_EQ(s.status, Status::kInvalidInput) << needle;
+  EXPECT_NE(s.message.find(needle), std::string::npos)
+      << "message '" << s.message << "' lacks '" << needle << "'";
+}
+
+TEST(BadInput, ContactFieldsAreNamed) {
+  const Wrench w = testing::PaperGravity();
+  const SolverOptions o;
+  struct Case {
+    std::function<void(Contact&)> spoil;
+    std::string needle;
+  };
+  const std::vector<Case> cases = {
+      {[](Contact& c) { c.position.x() = kNaN; }, "contact 2: position"},
+      {[](Contact& c) { c.position.z() = kInf; }, "contact 2: position"},
+      {[](Contact& c) { c.normal = Eigen::Vector3d::Zero(); }, "contact 2: normal is zero"},
+      {[](Contact& c) { c.normal.y() = kNaN; }, "contact 2: normal"},
+      {[](Contact& c) { c.friction = 0.0; }, "contact 2: friction"},
+      {[](Contact& c) { c.friction = -0.5; }, "contact 2: friction"},
+      {[](Contact& c) { c.friction = kNaN; }, "contact 2: friction"},
+      {[](Contact& c) { c.torsional_friction = 0.0; }, "contact 2: torsional_friction"},
+      {[](Contact& c) { c.tangent = c.normal; }, "contact 2: tangent"},
+      {[](Contact& c) { c.bitangent = *c.tangent; }, "contact 2: bitangent"},
+      {[](Contact& c) { c.tangent = Eigen::Vector3d(kNaN, 0, 0); }, "contact 2: tangent"},
+      {[](Contact& c) { c.max_normal_force = -1.0; }, "contact 2: max_normal_force"},
+      {[](Contact& c) { c.model = static_cast<ContactModel>(17); }, "contact 2: model"},
+  };
+  for (const Case& c : cases) {
+    Grasp g = testing::PaperGrasp();
+    c.spoil(g.contacts[2]);
+    ExpectInvalid(g, w, o, c.needle);
+  }
+}
+
+TEST(BadInput, NoContacts) {
+  ExpectInvalid(Grasp(), testing::PaperGravity(), SolverOptions(), "no contacts");
+}
+
+TEST(BadInput, WrenchNotFinite) {
+  Wrench w = testing::PaperGravity();
+  w.torque.y() = kInf;
+  ExpectInvalid(testing::PaperGrasp(), w, SolverOptions(), "wrench.torque");
+  w = testing::PaperGravity();
+  w.force.x() = kNaN;
+  ExpectInvalid(testing::PaperGrasp(), w, SolverOptions(), "wrench.force");
+}
+
+TEST(BadInput, OptionsOutOfRange) {
+  struct Case {
+    std::function<void(SolverOptions&)> spoil;
+    std::string needle;
+  };
+  const std::vector<Case> cases = {
+      {[](SolverOptions& o) { o.initial_margin = 1.0; }, "options.initial_margin"},
+      {[](SolverOptions& o) { o.initial_margin = -0.1; }, "options.initial_margin"},
+      {[](SolverOptions& o) { o.epsilon = 1.0; }, "options.epsilon"},
+      {[](SolverOptions& o) { o.delta0 = 0.0; }, "options.delta0"},
+      {[](SolverOptions& o) { o.step = kNaN; }, "options.step"},
+      {[](SolverOptions& o) { o.max_iterations = -1; }, "options.max_iterations"},
+      {[](SolverOptions& o) { o.force_weight = 0.0; }, "options.force_weight"},
+      {[](SolverOptions& o) { o.barrier_weight = -1.0; }, "options.barrier_weight"},
+      {[](SolverOptions& o) { o.margin_floor = 1.0; }, "options.margin_floor"},
+      {[](SolverOptions& o) { o.tolerance = 0.0; }, "options.tolerance"},
+      {[](SolverOptions& o) { o.contact_weights.resize(2); }, "options.contact_weights"},
+      {[](SolverOptions& o) { o.method = static_cast<Method>(9); }, "options.method"},
+  };
+  for (const Case& c : cases) {
+    SolverOptions o;
+    c.spoil(o);
+    ExpectInvalid(testing::PaperGrasp(), testing::PaperGravity(), o, c.needle);
+  }
+}
+
+TEST(BadInput, CostOfInvalidInputIsNaN) {
+  EXPECT_TRUE(std::isnan(Cost(Grasp(), ForceMatrix(), SolverOptions())));
+}
+
+}  // namespace
+}  // namespace grasp

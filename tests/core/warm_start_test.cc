@@ -1,0 +1,91 @@
+// Warm starts along a trajectory of slowly changing wrenches.
+#include <gtest/gtest.h>
+
+#include "grasp/core/solver.h"
+#include "support/grasps.h"
+
+namespace grasp {
+namespace {
+
+Wrench Along(double t) {
+  Wrench w = testing::PaperExternalWrench();
+  w.force += Eigen::Vector3d(0.3 * std::sin(t), 0.2 * std::cos(t), 0.5 * std::sin(2 * t));
+  w.torque *= 1.0 + 0.1 * std::sin(t);
+  return w;
+}
+
+TEST(WarmStart, TrajectoryNeedsFewerNewtonIterations) {
+  const Grasp g = testing::PaperGrasp();
+  SolverOptions o;
+  o.initial_margin = 0.2;
+  ForceMatrix previous;
+  int warm_total = 0, cold_total = 0;
+  for (int step = 0; step < 30; ++step) {
+    const Wrench w = Along(0.05 * step);
+    const SolveSummary cold = Solve(g, w, o);
+    ASSERT_EQ(cold.status, Status::kOptimal);
+    if (step == 0) {
+      previous = cold.forces;
+      continue;
+    }
+    const SolveSummary warm = Solve(g, w, o, &previous);
+    ASSERT_EQ(warm.status, Status::kOptimal) << warm.message;
+    EXPECT_TRUE(warm.warm_started) << warm.warm_start_note;
+    EXPECT_EQ(warm.initial.initializer, Initializer::kWarmStart);
+    EXPECT_LT((warm.forces - cold.forces).norm(), 1e-5 * cold.forces.norm());
+    warm_total += warm.iterations;
+    cold_total += cold.iterations;
+    previous = warm.forces;
+  }
+  EXPECT_LT(warm_total * 2, cold_total);
+}
+
+TEST(WarmStart, CorrectsOntoTheNewEquilibrium) {
+  const Grasp g = testing::PaperGrasp();
+  const SolveSummary first = Solve(g, testing::PaperGravity(), SolverOptions());
+  ASSERT_EQ(first.status, Status::kOptimal);
+  // A much larger wrench: the corrected previous answer leaves a cone.
+  Wrench big = testing::PaperGravity();
+  big.force *= 40.0;
+  big.torque = {80.0, 0, 0};
+  const SolveSummary s = Solve(g, big, SolverOptions(), &first.forces);
+  EXPECT_FALSE(s.warm_started);
+  EXPECT_NE(s.initial.initializer, Initializer::kWarmStart);
+  EXPECT_FALSE(s.warm_start_note.empty());
+  EXPECT_TRUE(s.ok()) << s.message;
+}
+
+TEST(WarmStart, RejectsAWrongShape) {
+  const ForceMatrix wrong = ForceMatrix::Ones(3, 4);
+  const SolveSummary s =
+      Solve(testing::PaperGrasp(), testing::PaperGravity(), SolverOptions(), &wrong);
+  EXPECT_EQ(s.status, Status::kOptimal);
+  EXPECT_FALSE(s.warm_started);
+}
+
+TEST(WarmStart, KeepsTheMarginFloor) {
+  const Grasp g = testing::PaperGrasp();
+  SolverOptions plain;
+  const SolveSummary first = Solve(g, testing::PaperGravity(), plain);
+  SolverOptions floored;
+  floored.margin_floor = 0.3;
+  // The plain optimum has margins far below 0.3: not usable as it is, only
+  // after moving towards the safe initial values.
+  double worst = 1.0;
+  const SolveSummary s = Solve(g, testing::PaperGravity(), floored, &first.forces,
+                               [&](const IterationEvent& e) {
+                                 if (e.phase == Phase::kOptimize)
+                                   worst = std::min(worst, e.margins.minCoeff());
+                                 return true;
+                               });
+  ASSERT_EQ(s.status, Status::kOptimal);
+  if (s.warm_started) {
+    EXPECT_NE(s.warm_start_note.find("moved"), std::string::npos) << s.warm_start_note;
+    EXPECT_GE(s.initial.margins.minCoeff(), 0.3);
+  }
+  EXPECT_GE(worst, 0.3);
+  EXPECT_GE(s.min_margin, 0.3);
+}
+
+}  // namespace
+}  // namespace grasp

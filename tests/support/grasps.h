@@ -1,0 +1,29 @@
+// Grasps for tests and benchmarks: the paper's section 5 example and random
+// grasps on spheres, boxes and cylinders.
+#pragma once
+
+#include <random>
+
+#include "grasp/core/types.h"
+
+namespace grasp::testing {
+
+// The paper's four soft fingers on a 50 mm sphere, inputs as printed (4
+// decimals), mu = 0.5, mu_t = 0.3.
+Grasp PaperGrasp();
+Wrench PaperGravity();         // f_e = [0, 0, -5, 0, 0, 0]
+Wrench PaperExternalWrench();  // f_e = [-1, -2.5, -6, 0.3, -0.2, 0.5]
+
+enum class Shape { kSphere, kBox, kCylinder };
+
+// k contacts spread over the surface of a shape of size ~radius, with inward
+// normals and no tangents given (the core builds the frames).
+Grasp SurfaceGrasp(Shape shape, int k, ContactModel model, double radius,
+                   std::mt19937* rng);
+// k soft fingers evenly spread on a sphere (Fibonacci lattice), like the
+// paper's but with any k.
+Grasp SphereGrasp(int k, double radius = 50.0);
+
+Wrench RandomWrench(double force_scale, double torque_scale, std::mt19937* rng);
+
+}  // namespace grasp::testing
