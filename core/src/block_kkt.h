@@ -6,7 +6,8 @@
 //   [ A_h  A_g   0   ] [nu]   [  0 ]
 //
 // Eliminating the blocks leaves a dense (m + r) system (m globals, r rows),
-// so a step costs O(k): no (4k) x (4k) matrix is formed.
+// so a step costs O(k): no (4k) x (4k) matrix is formed. Two shapes are
+// supported: (m, r) = (0, 6) for Newton and (2, 7) for the phase-I problem.
 #pragma once
 
 #include <vector>
@@ -34,7 +35,22 @@ struct BlockKktStep {
   double decrement_squared = 0.0;
 };
 
-// Returns false when a block or the reduced system is singular.
-bool SolveBlockKkt(const BlockKktProblem& problem, BlockKktStep* step);
+// Solves the system above with two rounds of iterative refinement. Keeps its
+// workspace between calls, so a solver reused across iterations allocates
+// nothing after the first.
+class BlockKktSolver {
+ public:
+  BlockKktSolver();
+  ~BlockKktSolver();
+  BlockKktSolver(const BlockKktSolver&) = delete;
+  BlockKktSolver& operator=(const BlockKktSolver&) = delete;
+
+  // Returns false when a block or the reduced system is singular.
+  bool Solve(const BlockKktProblem& problem, BlockKktStep* step);
+
+ private:
+  class Workspace;
+  Workspace* workspace_;
+};
 
 }  // namespace grasp::internal

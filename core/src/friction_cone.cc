@@ -87,23 +87,21 @@ Matrix4 ConeSet::BuildP(int i, const double* f) const {
 Matrix4 ConeSet::InverseP(int i, const double* f) const {
   const ConeBlock& b = blocks_[i];
   const double a = f[kNormalSlot];
-  Vector4 v = Vector4::Zero();  // off-diagonal column, by row
-  for (int s : {0, 1, 3}) {
-    if (b.active[s]) v[kRowOfSlot[s]] = b.scale[s] * f[s];
-  }
-  const double nv = v.norm();
+  // Off-diagonal column by row (padded rows have v = 0 and scale 0).
+  const double v0 = b.scale[0] * f[0], v1 = b.scale[1] * f[1],
+               v2 = b.scale[3] * f[3];
+  const double nv = std::sqrt(v0 * v0 + v1 * v1 + v2 * v2);
   // d = a^2 - |v|^2, factored to keep its digits near the boundary.
-  const double d = (a - nv) * (a + nv);
-  Matrix4 x = Matrix4::Identity();
-  for (int r = 0; r < 3; ++r) {
-    if (!b.real_row[r]) continue;
-    for (int c = 0; c < 3; ++c) {
-      if (!b.real_row[c]) continue;
-      x(r, c) = (r == c ? 1.0 / a : 0.0) + v[r] * v[c] / (a * d);
-    }
-    x(r, kLastRow) = x(kLastRow, r) = -v[r] / d;
-  }
-  x(kLastRow, kLastRow) = a / d;
+  const double inv_a = 1.0 / a;
+  const double inv_d = 1.0 / ((a - nv) * (a + nv));
+  const double w = inv_a * inv_d;
+  Matrix4 x;
+  x << v0 * v0 * w, v0 * v1 * w, v0 * v2 * w, -v0 * inv_d,
+       v1 * v0 * w, v1 * v1 * w, v1 * v2 * w, -v1 * inv_d,
+       v2 * v0 * w, v2 * v1 * w, v2 * v2 * w, -v2 * inv_d,
+       -v0 * inv_d, -v1 * inv_d, -v2 * inv_d, a * inv_d;
+  // Diagonal: 1/a on real rows, 1 on padding.
+  for (int r = 0; r < 3; ++r) x(r, r) += b.real_row[r] ? inv_a : 1.0;
   return x;
 }
 
@@ -128,12 +126,15 @@ void ConeSet::Gradient(const Eigen::VectorXd& x,
     const ConeBlock& b = blocks_[i];
     const double* f = x.data() + 4 * i;
     const Matrix4 inv = InverseP(i, f);
-    // Y = P^-1 W_i P^-1; d tr(W_i P^-1) / d f_j = -tr(Y E_j).
-    const Matrix4 y = inv * b.barrier_weight.asDiagonal() * inv;
+    // Y = P^-1 W_i P^-1; d tr(W_i P^-1) / d f_j = -tr(Y E_j). Only Y's
+    // diagonal and last column are needed.
+    const Vector4 y_last = inv * b.barrier_weight.cwiseProduct(inv.col(kLastRow));
     double* g = gradient->data() + 4 * i;
     double trace = 0.0;
     for (int r = 0; r < 4; ++r) {
-      if (b.real_row[r]) trace += y(r, r);
+      if (b.real_row[r]) {
+        trace += inv.row(r).cwiseAbs2().dot(b.barrier_weight);  // Y(r, r)
+      }
     }
     g[kNormalSlot] = b.linear - trace;
     if (b.max_normal > 0.0) {
@@ -141,7 +142,7 @@ void ConeSet::Gradient(const Eigen::VectorXd& x,
       g[kNormalSlot] += b.barrier_weight[kLastRow] / (q * q);
     }
     for (int s : {0, 1, 3}) {
-      if (b.active[s]) g[s] = -2.0 * b.scale[s] * y(kRowOfSlot[s], kLastRow);
+      if (b.active[s]) g[s] = -2.0 * b.scale[s] * y_last[kRowOfSlot[s]];
     }
   }
 }

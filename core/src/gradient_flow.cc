@@ -11,6 +11,7 @@
 
 #include <Eigen/QR>
 
+#include "grasp/core/solver.h"
 #include "optimizer.h"
 
 namespace grasp::internal {
@@ -28,7 +29,8 @@ OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
   const Eigen::MatrixXd gt_t =
       ((rows * model.matrix()) * w_inv_sqrt.asDiagonal()).transpose();
   const Eigen::HouseholderQR<Eigen::MatrixXd> qr(gt_t);
-  const Eigen::MatrixXd q = qr.householderQ() * Eigen::MatrixXd::Identity(n, 6);
+  Eigen::MatrixXd q = Eigen::MatrixXd::Identity(n, 6);
+  qr.householderQ().applyThisOnTheLeft(q);
 
   bool has_limits = false;
   for (int i = 0; i < k; ++i) has_limits |= model.frame(i).max_normal_force > 0.0;
@@ -45,11 +47,13 @@ OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
 
   const int max_iterations = c.options->ResolvedMaxIterations();
   const double theta = c.options->step;
-  Eigen::VectorXd g, z, d;
+  Eigen::VectorXd g(n), z(n), d(n), next(n);
+  Eigen::Matrix<double, 6, 1> qz;
   for (int it = 1; it <= max_iterations; ++it) {
     c.cones->Gradient(x, &g);
     z = -(w_inv_sqrt.cwiseProduct(g));
-    z -= q * (q.transpose() * z);
+    qz.noalias() = q.transpose() * z;
+    z.noalias() -= q * qz;
     d = w_inv_sqrt.cwiseProduct(z);
     const double scale = c.cones->MaxAbsEntry(d);
     if (!(scale > 0.0) || !std::isfinite(scale)) {
@@ -58,7 +62,7 @@ OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
       break;
     }
     double step = theta / scale;
-    Eigen::VectorXd next = x + step * d;
+    next = x + step * d;
     // The literal flow only keeps the normal-force limits; with a margin floor
     // it also stays strictly inside the tightened cones.
     for (int halving = 0; halving < 60; ++halving) {
@@ -69,18 +73,23 @@ OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
       next = x + step * d;
     }
     ProjectOntoEquilibrium(c, &next);
-    x = next;
+    x.swap(next);
     r.iterations = it;
 
     // The paper's detector: rho_i > 0 and f3 > 0.
-    const Eigen::VectorXd rho = Margins(model, x);
     for (int i = 0; i < k; ++i) {
-      if (rho[i] > 0.0 && x[4 * i + 2] > 0.0) continue;
+      const ContactFrame& f = model.frame(i);
+      const Eigen::Vector4d fi = x.segment<4>(4 * i);
+      if (fi[2] > 0.0 &&
+          SafetyMargin(f.model, f.friction, f.torsional_friction, fi) > 0.0) {
+        continue;
+      }
       if (v[i].count == 0) v[i].first_iteration = it;
       v[i].last_iteration = it;
       ++v[i].count;
     }
-    if (!Emit(c, Phase::kOptimize, it, x, c.cones->Cost(x), step * scale)) {
+    if (HasCallback(c) &&
+        !Emit(c, Phase::kOptimize, it, x, c.cones->Cost(x), step * scale)) {
       r.cancelled = true;
       break;
     }

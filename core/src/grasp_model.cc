@@ -181,7 +181,14 @@ bool GraspModel::Build(const Grasp& grasp, GraspModel* model,
   qr.setThreshold(kRankTolerance);
   model->rank_ = static_cast<int>(qr.rank());
   if (model->rank_ == 6) {
-    model->q_ = qr.householderQ() * Eigen::MatrixXd::Identity(n, 6);
+    // Thin Q by applying the reflectors to 6 columns: O(k), never n x n.
+    model->q_ = Eigen::MatrixXd::Identity(n, 6);
+    qr.householderQ().applyThisOnTheLeft(model->q_);
+    // Inactive slots have zero columns in G: make their rows of Q exactly
+    // zero so that no algorithm moves them by round-off.
+    for (int j = 0; j < n; ++j) {
+      if (model->active_[j] == 0.0) model->q_.row(j).setZero();
+    }
     const Eigen::Matrix<double, 6, 6> r =
         qr.matrixR().topLeftCorner(6, 6).triangularView<Eigen::Upper>();
     const Eigen::Matrix<double, 6, 6> r_inv = r.inverse();
@@ -201,8 +208,16 @@ Eigen::VectorXd GraspModel::PseudoInverseApply(const Vector6d& w) const {
   if (rank_ < 6) {
     return g_.completeOrthogonalDecomposition().solve(w);
   }
-  // Inactive slots are exactly zero, not round-off.
-  return (q_ * (r_inv_t_ * w)).cwiseProduct(active_);
+  return q_ * (r_inv_t_ * w);
+}
+
+void GraspModel::SubtractPseudoInverse(const Vector6d& w, Eigen::VectorXd* x) const {
+  if (rank_ < 6) {
+    *x -= PseudoInverseApply(w);
+    return;
+  }
+  const Vector6d y = r_inv_t_ * w;
+  x->noalias() -= q_ * y;
 }
 
 Eigen::VectorXd GraspModel::ProjectToNullSpace(const Eigen::VectorXd& x) const {
@@ -210,7 +225,7 @@ Eigen::VectorXd GraspModel::ProjectToNullSpace(const Eigen::VectorXd& x) const {
     Eigen::MatrixXd pinv = g_.completeOrthogonalDecomposition().pseudoInverse();
     return x - pinv * (g_ * x);
   }
-  return (x - q_ * (q_.transpose() * x)).cwiseProduct(active_);
+  return x - q_ * (q_.transpose() * x);
 }
 
 double GraspModel::RangeResidual(const Vector6d& w) const {

@@ -146,6 +146,7 @@ class PhaseOne {
     Eigen::Matrix2d e;
     Eigen::Vector2d gg;
     BlockKktStep step;
+    BlockKktSolver solver;
     for (double t_weight = 1.0; t_weight < 1e13; t_weight *= 10.0) {
       for (int inner = 0; inner < 60; ++inner) {
         Derivatives(h, s, u, sigma, t_weight, &g, &blocks, &c, &e, &gg);
@@ -159,7 +160,7 @@ class PhaseOne {
         p.global_gradient = &gg_dyn;
         p.rows = &rows_;
         p.global_rows = &global_rows_;
-        if (!SolveBlockKkt(p, &step)) break;
+        if (!solver.Solve(p, &step)) break;
         ++r.steps;
         if (step.decrement_squared < 1e-10) break;
         const double f0 = Value(h, s, u, sigma, t_weight);

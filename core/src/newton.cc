@@ -17,28 +17,38 @@ Eigen::MatrixXd ScaledRows(const GraspModel& model) {
   return d * model.matrix();
 }
 
-bool NewtonStep(const OptimizeContext& c, const Eigen::MatrixXd& rows,
+// One Newton system: psi's derivatives at x and the step on G f = -f_e. The
+// workspace is reused across iterations.
+struct NewtonWorkspace {
+  Eigen::MatrixXd rows;
+  std::vector<Eigen::Matrix4d> blocks;
+  BlockKktSolver solver;
+};
+
+bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w,
                 const Eigen::VectorXd& x, double* cost,
                 Eigen::VectorXd* gradient, BlockKktStep* step) {
-  std::vector<Eigen::Matrix4d> blocks;
-  *cost = c.cones->Derivatives(x, gradient, &blocks);
+  *cost = c.cones->Derivatives(x, gradient, &w->blocks);
   BlockKktProblem p;
-  p.blocks = &blocks;
+  p.blocks = &w->blocks;
   p.gradient = gradient;
-  p.rows = &rows;
-  return SolveBlockKkt(p, step);
+  p.rows = &w->rows;
+  return w->solver.Solve(p, step);
 }
 
 }  // namespace
 
 void ProjectOntoEquilibrium(const OptimizeContext& c, Eigen::VectorXd* x) {
-  const Vector6d r = c.model->Apply(*x) - c.rhs;
-  *x -= c.model->PseudoInverseApply(r);
+  c.model->SubtractPseudoInverse(c.model->Apply(*x) - c.rhs, x);
+}
+
+bool HasCallback(const OptimizeContext& c) {
+  return c.callback != nullptr && static_cast<bool>(*c.callback);
 }
 
 bool Emit(const OptimizeContext& c, Phase phase, int index,
           const Eigen::VectorXd& x, double cost, double step) {
-  if (c.callback == nullptr || !*c.callback) return true;
+  if (!HasCallback(c)) return true;
   IterationEvent e;
   e.phase = phase;
   e.index = index;
@@ -58,11 +68,12 @@ bool MeetsCertificate(const OptimizeContext& c, double decrement, double cost) {
 
 double NewtonDecrement(const OptimizeContext& c, const Eigen::VectorXd& x) {
   if (!c.cones->StrictlyInside(x)) return std::numeric_limits<double>::quiet_NaN();
-  const Eigen::MatrixXd rows = ScaledRows(*c.model);
+  NewtonWorkspace w;
+  w.rows = ScaledRows(*c.model);
   double cost;
   Eigen::VectorXd g;
   BlockKktStep step;
-  if (!NewtonStep(c, rows, x, &cost, &g, &step)) {
+  if (!NewtonStep(c, &w, x, &cost, &g, &step)) {
     return std::numeric_limits<double>::quiet_NaN();
   }
   return std::sqrt(std::max(0.0, step.decrement_squared));
@@ -70,9 +81,10 @@ double NewtonDecrement(const OptimizeContext& c, const Eigen::VectorXd& x) {
 
 OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
   OptimizeResult r;
-  const Eigen::MatrixXd rows = ScaledRows(*c.model);
+  NewtonWorkspace w;
+  w.rows = ScaledRows(*c.model);
   const int max_iterations = c.options->ResolvedMaxIterations();
-  Eigen::VectorXd g;
+  Eigen::VectorXd g, trial;
   BlockKktStep step;
   double cost = 0.0;
   // After the certificate, up to kPolish more steps: in the quadratic region
@@ -81,7 +93,7 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
   constexpr int kPolish = 6;
   int polished = 0;
   for (;;) {
-    if (!NewtonStep(c, rows, x, &cost, &g, &step)) {
+    if (!NewtonStep(c, &w, x, &cost, &g, &step)) {
       r.message = "Newton system is singular";
       break;
     }
@@ -91,21 +103,25 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
       // Polish: psi no longer resolves the decrease (it is below psi's
       // rounding), so the merit is the decrement itself: the longest step
       // that stays inside and shrinks it is kept.
+      Eigen::VectorXd trial, trial_g;
+      BlockKktStep trial_step;
       for (; polished < kPolish; ++polished) {
+        // Nothing left to gain once psi - psi* is far below psi's rounding.
+        if (r.decrement * r.decrement <= 1e-24 * std::max(1.0, std::abs(cost))) break;
         bool improved = false;
         double alpha = 1.0;
-        for (int ls = 0; ls < 40 && !improved; ++ls, alpha *= 0.5) {
-          Eigen::VectorXd trial = x + alpha * step.dh;
+        for (int ls = 0; ls < 6 && !improved; ++ls, alpha *= 0.25) {
+          trial = x + alpha * step.dh;
           ProjectOntoEquilibrium(c, &trial);
           if (!c.cones->StrictlyInside(trial)) continue;
           double trial_cost;
-          Eigen::VectorXd trial_g;
-          BlockKktStep trial_step;
-          if (!NewtonStep(c, rows, trial, &trial_cost, &trial_g, &trial_step)) break;
+          if (!NewtonStep(c, &w, trial, &trial_cost, &trial_g, &trial_step)) break;
           const double trial_decrement =
               std::sqrt(std::max(0.0, trial_step.decrement_squared));
           if (!(trial_decrement < r.decrement)) continue;
-          x = trial, cost = trial_cost, step = trial_step;
+          x.swap(trial);
+          std::swap(step, trial_step);
+          cost = trial_cost;
           r.decrement = trial_decrement;
           improved = true;
         }
@@ -121,7 +137,6 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
     // so round-off off the set would swamp the decrease near the optimum.
     const double slack = 1e-14 * std::max(1.0, std::abs(cost));
     double alpha = 1.0;
-    Eigen::VectorXd trial;
     bool accepted = false;
     for (int ls = 0; ls < 80; ++ls, alpha *= 0.5) {
       trial = x + alpha * step.dh;
@@ -142,9 +157,10 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
       }
       break;
     }
-    x = trial;
+    x.swap(trial);
     ++r.iterations;
-    if (!Emit(c, Phase::kOptimize, r.iterations, x, c.cones->Cost(x), alpha)) {
+    if (HasCallback(c) &&
+        !Emit(c, Phase::kOptimize, r.iterations, x, c.cones->Cost(x), alpha)) {
       r.cancelled = true;
       break;
     }

@@ -47,6 +47,7 @@ bool MeetsCertificate(const OptimizeContext& context, double decrement,
 // Puts x back exactly onto G x = rhs (removes round-off drift).
 void ProjectOntoEquilibrium(const OptimizeContext& context, Eigen::VectorXd* x);
 
+bool HasCallback(const OptimizeContext& context);
 // Emits one trace event; returns false when the caller cancels.
 bool Emit(const OptimizeContext& context, Phase phase, int index,
           const Eigen::VectorXd& x, double cost, double step);

@@ -1,6 +1,10 @@
 // Benchmarks of the core, each for k contacts (the argument): the paper's
 // case for k = 4, evenly spread soft fingers on a sphere otherwise, gravity.
 // BM_NaiveFlow is the baseline: eq. (22) with an explicit dense projector.
+#include <malloc.h>
+
+#include <cstdlib>
+
 #include <benchmark/benchmark.h>
 
 #include "grasp/core/grasp_model.h"
@@ -62,4 +66,19 @@ BENCHMARK(BM_NaiveFlow)->Arg(4)->Arg(16)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 
-BENCHMARK_MAIN();
+// glibc returns freed heap to the kernel once more than 128 KiB is free at
+// the top; at k = 256 every solve then pays ~60 page faults, which on these
+// virtual machines cost more than the solve. graspd raises the thresholds
+// the same way (a long-running server keeps its heap). GRASPD_DEFAULT_MALLOC=1
+// measures with glibc's defaults.
+int main(int argc, char** argv) {
+  if (std::getenv("GRASPD_DEFAULT_MALLOC") == nullptr) {
+    mallopt(M_TRIM_THRESHOLD, 256 << 20);
+    mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  }
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

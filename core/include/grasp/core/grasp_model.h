@@ -46,6 +46,8 @@ class GraspModel {
   Vector6d Apply(const Eigen::VectorXd& f) const;
   // The minimum-norm solution of G f = w, i.e. G^+ w.
   Eigen::VectorXd PseudoInverseApply(const Vector6d& w) const;
+  // *x -= G^+ w, without temporaries.
+  void SubtractPseudoInverse(const Vector6d& w, Eigen::VectorXd* x) const;
   // (I - G^+ G) x: projection onto the internal forces (null space of G).
   Eigen::VectorXd ProjectToNullSpace(const Eigen::VectorXd& x) const;
   // Largest relative distance of w from the range of G (0 when rank 6).
