@@ -88,8 +88,7 @@ OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
       v[i].last_iteration = it;
       ++v[i].count;
     }
-    if (HasCallback(c) &&
-        !Emit(c, Phase::kOptimize, it, x, c.cones->Cost(x), step * scale)) {
+    if (!Emit(c, Phase::kOptimize, it, x, step * scale, it == max_iterations)) {
       r.cancelled = true;
       break;
     }

@@ -43,20 +43,24 @@ void ProjectOntoEquilibrium(const OptimizeContext& c, Eigen::VectorXd* x) {
 }
 
 bool HasCallback(const OptimizeContext& c) {
-  return c.callback != nullptr && static_cast<bool>(*c.callback);
+  return c.hooks != nullptr && static_cast<bool>(c.hooks->on_iteration);
 }
 
 bool Emit(const OptimizeContext& c, Phase phase, int index,
-          const Eigen::VectorXd& x, double cost, double step) {
+          const Eigen::VectorXd& x, double step, bool last) {
+  if (c.hooks == nullptr) return true;
+  if (c.hooks->should_stop && c.hooks->should_stop()) return false;
   if (!HasCallback(c)) return true;
+  const int every = std::max(1, c.hooks->trace_every);
+  if (!last && index % every != 0) return true;
   IterationEvent e;
   e.phase = phase;
   e.index = index;
   e.forces = ToForceMatrix(x);
   e.margins = Margins(*c.model, x);
-  e.cost = cost;
+  e.cost = c.cones->Cost(x);
   e.step = step;
-  return (*c.callback)(e);
+  return c.hooks->on_iteration(e);
 }
 
 bool MeetsCertificate(const OptimizeContext& c, double decrement, double cost) {
@@ -124,8 +128,13 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
           cost = trial_cost;
           r.decrement = trial_decrement;
           improved = true;
+          ++r.iterations;
+          if (!Emit(c, Phase::kOptimize, r.iterations, x, alpha)) {
+            r.cancelled = true;
+            break;
+          }
         }
-        if (!improved) break;
+        if (!improved || r.cancelled) break;
       }
       break;
     }
@@ -159,11 +168,16 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
     }
     x.swap(trial);
     ++r.iterations;
-    if (HasCallback(c) &&
-        !Emit(c, Phase::kOptimize, r.iterations, x, c.cones->Cost(x), alpha)) {
+    if (!Emit(c, Phase::kOptimize, r.iterations, x, alpha)) {
       r.cancelled = true;
       break;
     }
+  }
+  // The last iterate is always traced.
+  const int every = c.hooks ? std::max(1, c.hooks->trace_every) : 1;
+  if (!r.cancelled && r.iterations > 0 && r.iterations % every != 0 &&
+      HasCallback(c) && !Emit(c, Phase::kOptimize, r.iterations, x, 0.0, true)) {
+    r.cancelled = true;
   }
   r.x = std::move(x);
   return r;

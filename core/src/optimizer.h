@@ -21,7 +21,7 @@ struct OptimizeContext {
   Vector6d rhs = Vector6d::Zero();  // -f_e: equilibrium is G f = rhs
   const SolverOptions* options = nullptr;
   bool guard_cones = false;  // keep every iterate strictly inside the cones
-  const IterationCallback* callback = nullptr;
+  const SolveHooks* hooks = nullptr;
 };
 
 struct OptimizeResult {
@@ -48,8 +48,10 @@ bool MeetsCertificate(const OptimizeContext& context, double decrement,
 void ProjectOntoEquilibrium(const OptimizeContext& context, Eigen::VectorXd* x);
 
 bool HasCallback(const OptimizeContext& context);
-// Emits one trace event; returns false when the caller cancels.
+// Called once per iterate: polls should_stop and, for every trace_every-th
+// index (or when last is set), emits a trace event. Returns false when the
+// solve must stop.
 bool Emit(const OptimizeContext& context, Phase phase, int index,
-          const Eigen::VectorXd& x, double cost, double step);
+          const Eigen::VectorXd& x, double step, bool last = false);
 
 }  // namespace grasp::internal

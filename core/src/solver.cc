@@ -117,7 +117,7 @@ std::string Format(double v) {
 SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
                        const SolverOptions& options,
                        const ForceMatrix* warm_start,
-                       const IterationCallback& callback) {
+                       const SolveHooks& hooks) {
   const Clock::time_point t0 = Clock::now();
   const int k = static_cast<int>(grasp.contacts.size());
   if (!wrench.force.allFinite()) {
@@ -157,7 +157,7 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
   context.rhs = -fe;
   context.options = &options;
   context.guard_cones = guarded;
-  context.callback = &callback;
+  context.hooks = &hooks;
 
   SolveSummary s;
   s.status = Status::kOptimal;
@@ -211,11 +211,15 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
       x = paper.At(*count);
       s.initial.iterations = *count;
       s.initial.initializer = Initializer::kPaperIteration;
-      for (int c = 1; c <= *count && callback; ++c) {
-        const Eigen::VectorXd fc = paper.At(c);
-        if (!internal::Emit(context, Phase::kInitial, c, fc, cones.Cost(fc), 0.0)) {
-          return Fail(Status::kCancelled, "cancelled during the initial values");
+      if (internal::HasCallback(context)) {
+        for (int c = 1; c <= *count; ++c) {
+          if (!internal::Emit(context, Phase::kInitial, c, paper.At(c), 0.0,
+                              c == *count)) {
+            return Fail(Status::kCancelled, "cancelled during the initial values");
+          }
         }
+      } else if (!internal::Emit(context, Phase::kInitial, *count, x, 0.0)) {
+        return Fail(Status::kCancelled, "cancelled during the initial values");
       }
     } else {
       const internal::MaxMarginResult mm =
@@ -239,7 +243,7 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
       x = mm.forces;
       s.initial.iterations = mm.iterations;
       s.initial.initializer = Initializer::kMaxMargin;
-      if (!internal::Emit(context, Phase::kInitial, 1, x, cones.Cost(x), 0.0)) {
+      if (!internal::Emit(context, Phase::kInitial, 1, x, 0.0, /*last=*/true)) {
         return Fail(Status::kCancelled, "cancelled during the initial values");
       }
     }
@@ -325,8 +329,16 @@ double Cost(const Grasp& grasp, const ForceMatrix& forces,
 SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
                    const SolverOptions& options, const ForceMatrix* warm_start,
                    const IterationCallback& callback) {
+  SolveHooks hooks;
+  hooks.on_iteration = callback;
+  return Solve(grasp, wrench, options, warm_start, hooks);
+}
+
+SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
+                   const SolverOptions& options, const ForceMatrix* warm_start,
+                   const SolveHooks& hooks) {
   try {
-    return SolveImpl(grasp, wrench, options, warm_start, callback);
+    return SolveImpl(grasp, wrench, options, warm_start, hooks);
   } catch (const std::exception& e) {
     // Allocation failure or an exception from the callback: never escapes.
     return Fail(Status::kInvalidInput, std::string("internal error: ") + e.what());

@@ -17,7 +17,7 @@ enum class Status {
   kInfeasibleWrench,   // rank(G) < 6 or f_e not in the range of G
   kMarginUnreachable,  // no equilibrium force reaches the requested margin
   kInvalidInput,       // the message names the contact and field
-  kCancelled,          // the iteration callback asked to stop
+  kCancelled,          // the callback or should_stop asked to stop
 };
 
 const char* StatusName(Status status);
@@ -46,6 +46,17 @@ struct IterationEvent {
 
 // Return false to cancel the solve; it then ends with Status::kCancelled.
 using IterationCallback = std::function<bool(const IterationEvent&)>;
+
+// How a caller watches and stops a solve.
+struct SolveHooks {
+  // Called for every trace_every-th iterate of each phase and for the last
+  // iterate of each phase.
+  IterationCallback on_iteration;
+  int trace_every = 1;
+  // Polled once per iteration (cheap); returning true cancels the solve
+  // within one iteration (deadlines, client cancellation).
+  std::function<bool()> should_stop;
+};
 
 // Per contact: where the flow's detector (rho_i > 0 and f3 > 0) failed.
 struct ContactViolation {

@@ -19,6 +19,11 @@ SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
                    const ForceMatrix* warm_start = nullptr,
                    const IterationCallback& callback = {});
 
+// The same, with tracing decimation and a cancellation poll.
+SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
+                   const SolverOptions& options, const ForceMatrix* warm_start,
+                   const SolveHooks& hooks);
+
 // psi = tr(W_p P + W_i P^-1) of eq. (21) at the given forces, with the weights
 // and (when set) the margin floor's tightening of options. NaN when the input
 // is invalid.

@@ -1,0 +1,37 @@
+// graspd's configuration: command-line flags with environment fallbacks.
+#pragma once
+
+#include <string>
+
+namespace graspd {
+
+struct Config {
+  std::string listen = "127.0.0.1:50051";        // GRASPD_LISTEN
+  std::string metrics_listen = "127.0.0.1:9464";  // GRASPD_METRICS_LISTEN; "off" disables
+  int workers = 0;            // GRASPD_WORKERS; 0: one per core
+  int max_inflight = 0;       // GRASPD_MAX_INFLIGHT; 0: 4 per worker
+  int cache_capacity = 10000; // GRASPD_CACHE_CAPACITY
+  double cache_ttl_seconds = 600;  // GRASPD_CACHE_TTL
+  int max_contacts = 1024;    // GRASPD_MAX_CONTACTS
+  int max_message_bytes = 4 << 20;  // GRASPD_MAX_MESSAGE_BYTES
+  double drain_timeout_seconds = 10;  // GRASPD_DRAIN_TIMEOUT
+  std::string tls_cert;       // GRASPD_TLS_CERT
+  std::string tls_key;        // GRASPD_TLS_KEY
+  std::string auth_token_file;  // GRASPD_AUTH_TOKEN_FILE
+  std::string log_level = "info";  // GRASPD_LOG_LEVEL
+  bool log_json = false;      // GRASPD_LOG_JSON
+  std::string ready_file;     // GRASPD_READY_FILE: JSON with the bound ports
+
+  // Resolved values.
+  int ResolvedWorkers() const;
+  int ResolvedMaxInflight() const;
+};
+
+// Parses argv (and the environment for flags not given). On --help prints
+// the usage and sets *exit_now. On error returns false with a message.
+bool ParseConfig(int argc, char** argv, Config* config, bool* exit_now,
+                 std::string* error);
+
+std::string Usage();
+
+}  // namespace graspd

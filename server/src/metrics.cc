@@ -1,0 +1,99 @@
+#include "metrics.h"
+
+#include <cmath>
+
+namespace graspd {
+namespace {
+
+// 10 us to ~164 ms, doubling: resolves both microsecond solves and slow ones.
+prometheus::Histogram::BucketBoundaries LatencyBuckets() {
+  prometheus::Histogram::BucketBoundaries b;
+  for (double v = 10e-6; v < 0.2; v *= 2.0) b.push_back(v);
+  return b;
+}
+
+prometheus::Histogram::BucketBoundaries IterationBuckets() {
+  return {0, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 5000};
+}
+
+prometheus::Histogram::BucketBoundaries MarginBuckets() {
+  return {0, 0.001, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.75, 1.0};
+}
+
+}  // namespace
+
+Metrics::Metrics()
+    : registry_(std::make_shared<prometheus::Registry>()),
+      solve_seconds_(prometheus::BuildHistogram()
+                         .Name("graspd_solve_duration_seconds")
+                         .Help("Time to serve one solve, by RPC, method and outcome")
+                         .Register(*registry_)),
+      iterations_(prometheus::BuildHistogram()
+                      .Name("graspd_solve_iterations")
+                      .Help("Iterations per solve, by phase (initial, optimize)")
+                      .Register(*registry_)),
+      min_margin_(prometheus::BuildHistogram()
+                      .Name("graspd_answer_min_margin")
+                      .Help("Smallest safety margin rho of each successful answer")
+                      .Register(*registry_)),
+      requests_(prometheus::BuildCounter()
+                    .Name("graspd_requests_total")
+                    .Help("Requests by RPC and gRPC status code")
+                    .Register(*registry_)),
+      warm_starts_(prometheus::BuildCounter()
+                       .Name("graspd_warm_starts_total")
+                       .Help("Warm-start cache lookups by result (hit, miss, rejected)")
+                       .Register(*registry_)) {
+  stream_events_ = &prometheus::BuildCounter()
+                        .Name("graspd_stream_events_total")
+                        .Help("SolveEvent messages sent by StreamIterations")
+                        .Register(*registry_)
+                        .Add({});
+  cache_entries_ = &prometheus::BuildGauge()
+                        .Name("graspd_cache_entries")
+                        .Help("Entries in the warm-start cache")
+                        .Register(*registry_)
+                        .Add({});
+  inflight_ = &prometheus::BuildGauge()
+                   .Name("graspd_inflight_requests")
+                   .Help("Requests being served")
+                   .Register(*registry_)
+                   .Add({});
+  for (const char* r : {"hit", "miss", "rejected"}) warm_starts_.Add({{"result", r}});
+}
+
+int Metrics::Serve(const std::string& address) {
+  exposer_ = std::make_unique<prometheus::Exposer>(address, 1);
+  exposer_->RegisterCollectable(registry_);
+  const auto ports = exposer_->GetListeningPorts();
+  return ports.empty() ? 0 : ports.front();
+}
+
+void Metrics::ObserveSolve(const std::string& rpc, const std::string& method,
+                           const std::string& outcome, double seconds) {
+  solve_seconds_
+      .Add({{"rpc", rpc}, {"method", method}, {"outcome", outcome}}, LatencyBuckets())
+      .Observe(seconds);
+}
+
+void Metrics::ObserveIterations(const std::string& phase, int iterations) {
+  iterations_.Add({{"phase", phase}}, IterationBuckets()).Observe(iterations);
+}
+
+void Metrics::ObserveMinMargin(double margin) {
+  if (std::isfinite(margin)) min_margin_.Add({}, MarginBuckets()).Observe(margin);
+}
+
+void Metrics::CountRequest(const std::string& rpc, const std::string& code) {
+  requests_.Add({{"rpc", rpc}, {"code", code}}).Increment();
+}
+
+void Metrics::CountWarmStart(const std::string& result) {
+  warm_starts_.Add({{"result", result}}).Increment();
+}
+
+void Metrics::CountStreamEvent() { stream_events_->Increment(); }
+
+void Metrics::SetCacheEntries(double entries) { cache_entries_->Set(entries); }
+
+}  // namespace graspd

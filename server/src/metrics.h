@@ -1,0 +1,50 @@
+// graspd's Prometheus metrics (prometheus-cpp), named by Prometheus
+// conventions: base units, _seconds and _total suffixes, low-cardinality
+// labels only (never the grasp id).
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include <prometheus/counter.h>
+#include <prometheus/exposer.h>
+#include <prometheus/family.h>
+#include <prometheus/gauge.h>
+#include <prometheus/histogram.h>
+#include <prometheus/registry.h>
+
+namespace graspd {
+
+class Metrics {
+ public:
+  Metrics();
+
+  // Starts the HTTP endpoint (/metrics) on address; returns its bound port.
+  int Serve(const std::string& address);
+
+  void ObserveSolve(const std::string& rpc, const std::string& method,
+                    const std::string& outcome, double seconds);
+  void ObserveIterations(const std::string& phase, int iterations);
+  void ObserveMinMargin(double margin);
+  void CountRequest(const std::string& rpc, const std::string& code);
+  void CountWarmStart(const std::string& result);  // hit, miss, rejected
+  void CountStreamEvent();
+  void SetCacheEntries(double entries);
+  prometheus::Gauge& inflight() { return *inflight_; }
+
+  std::shared_ptr<prometheus::Registry> registry() { return registry_; }
+
+ private:
+  std::shared_ptr<prometheus::Registry> registry_;
+  std::unique_ptr<prometheus::Exposer> exposer_;
+  prometheus::Family<prometheus::Histogram>& solve_seconds_;
+  prometheus::Family<prometheus::Histogram>& iterations_;
+  prometheus::Family<prometheus::Histogram>& min_margin_;
+  prometheus::Family<prometheus::Counter>& requests_;
+  prometheus::Family<prometheus::Counter>& warm_starts_;
+  prometheus::Counter* stream_events_;
+  prometheus::Gauge* cache_entries_;
+  prometheus::Gauge* inflight_;
+};
+
+}  // namespace graspd
