@@ -13,9 +13,12 @@ option(GRASPD_BUILD_TESTS "Build the tests" ON)
 option(GRASPD_BUILD_BENCHMARKS "Build the benchmarks" ON)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
 
 add_subdirectory(core)
 add_subdirectory(proto)
+add_subdirectory(server)
 add_subdirectory(client)
 
 if(GRASPD_BUILD_TESTS)

@@ -1,7 +1,5 @@
 # grasp::proto — code generated from grasp/v1/grasp.proto (messages and the
 # gRPC service), in one library so that it is generated and compiled once.
-find_package(Protobuf REQUIRED)
-find_package(gRPC CONFIG REQUIRED)
 find_program(GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
 
 set(GRASP_PROTO ${CMAKE_CURRENT_SOURCE_DIR}/grasp/v1/grasp.proto)
@@ -25,7 +23,27 @@ add_custom_command(
   DEPENDS ${GRASP_PROTO}
   COMMENT "Generating C++ code from grasp/v1/grasp.proto")
 
-add_library(grasp_proto ${GEN_SRCS} ${GEN_HDRS})
+# The standard health-checking protocol, for graspctl health and the tests
+# (Debian's grpc-proto package).
+find_path(GRPC_PROTO_DIR grpc/health/v1/health.proto
+  PATHS /usr/share/grpc-proto REQUIRED)
+set(HEALTH_PROTO ${GRPC_PROTO_DIR}/grpc/health/v1/health.proto)
+set(HEALTH_SRCS
+  ${GEN_DIR}/grpc/health/v1/health.pb.cc
+  ${GEN_DIR}/grpc/health/v1/health.grpc.pb.cc)
+add_custom_command(
+  OUTPUT ${HEALTH_SRCS}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${GEN_DIR}
+  COMMAND protobuf::protoc
+    --proto_path=${GRPC_PROTO_DIR}
+    --cpp_out=${GEN_DIR}
+    --grpc_out=${GEN_DIR}
+    --plugin=protoc-gen-grpc=${GRPC_CPP_PLUGIN}
+    ${HEALTH_PROTO}
+  DEPENDS ${HEALTH_PROTO}
+  COMMENT "Generating C++ code from grpc/health/v1/health.proto")
+
+add_library(grasp_proto ${GEN_SRCS} ${GEN_HDRS} ${HEALTH_SRCS})
 add_library(grasp::proto ALIAS grasp_proto)
 target_include_directories(grasp_proto PUBLIC ${GEN_DIR})
 target_link_libraries(grasp_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)

@@ -1,0 +1,106 @@
+#include "remote.h"
+
+#include <chrono>
+#include <fstream>
+#include <sstream>
+
+#include "grasp/v1/grasp.grpc.pb.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+
+namespace graspctl {
+namespace {
+
+const char* CodeName(grpc::StatusCode code) {
+  switch (code) {
+    case grpc::OK: return "OK";
+    case grpc::CANCELLED: return "CANCELLED";
+    case grpc::INVALID_ARGUMENT: return "INVALID_ARGUMENT";
+    case grpc::DEADLINE_EXCEEDED: return "DEADLINE_EXCEEDED";
+    case grpc::UNAUTHENTICATED: return "UNAUTHENTICATED";
+    case grpc::PERMISSION_DENIED: return "PERMISSION_DENIED";
+    case grpc::RESOURCE_EXHAUSTED: return "RESOURCE_EXHAUSTED";
+    case grpc::FAILED_PRECONDITION: return "FAILED_PRECONDITION";
+    case grpc::UNIMPLEMENTED: return "UNIMPLEMENTED";
+    case grpc::UNAVAILABLE: return "UNAVAILABLE";
+    case grpc::INTERNAL: return "INTERNAL";
+    default: return "UNKNOWN";
+  }
+}
+
+}  // namespace
+
+Remote::Remote(const RemoteOptions& options) : options_(options) {
+  std::shared_ptr<grpc::ChannelCredentials> credentials;
+  if (options.tls || !options.tls_ca.empty()) {
+    grpc::SslCredentialsOptions ssl;
+    if (!options.tls_ca.empty()) {
+      std::ifstream in(options.tls_ca);
+      std::stringstream s;
+      s << in.rdbuf();
+      ssl.pem_root_certs = s.str();
+    }
+    credentials = grpc::SslCredentials(ssl);
+  } else {
+    credentials = grpc::InsecureChannelCredentials();
+  }
+  channel_ = grpc::CreateChannel(options.server, credentials);
+}
+
+void Remote::Prepare(grpc::ClientContext* context) const {
+  context->set_deadline(std::chrono::system_clock::now() +
+                        std::chrono::duration_cast<std::chrono::system_clock::duration>(
+                            std::chrono::duration<double>(options_.timeout_seconds)));
+  if (!options_.token.empty()) {
+    context->AddMetadata("authorization", "Bearer " + options_.token);
+  }
+}
+
+grpc::Status Remote::Solve(const grasp::v1::SolveRequest& request,
+                           grasp::v1::SolveResponse* response) {
+  grpc::ClientContext context;
+  Prepare(&context);
+  if (!request.grasp().id().empty()) context.AddMetadata("x-grasp-id", request.grasp().id());
+  return grasp::v1::GraspForceOptimizer::NewStub(channel_)->Solve(&context, request, response);
+}
+
+grpc::Status Remote::Stream(
+    const grasp::v1::SolveRequest& request,
+    const std::function<bool(const grasp::v1::SolveEvent&)>& on_event) {
+  grpc::ClientContext context;
+  Prepare(&context);
+  if (!request.grasp().id().empty()) context.AddMetadata("x-grasp-id", request.grasp().id());
+  auto stub = grasp::v1::GraspForceOptimizer::NewStub(channel_);
+  auto reader = stub->StreamIterations(&context, request);
+  grasp::v1::SolveEvent event;
+  while (reader->Read(&event)) {
+    if (!on_event(event)) {
+      context.TryCancel();
+      break;
+    }
+  }
+  return reader->Finish();
+}
+
+grpc::Status Remote::Health(const std::string& service, std::string* serving_status) {
+  grpc::ClientContext context;
+  Prepare(&context);
+  grpc::health::v1::HealthCheckRequest request;
+  request.set_service(service);
+  grpc::health::v1::HealthCheckResponse response;
+  const grpc::Status status =
+      grpc::health::v1::Health::NewStub(channel_)->Check(&context, request, &response);
+  *serving_status = grpc::health::v1::HealthCheckResponse::ServingStatus_Name(response.status());
+  return status;
+}
+
+std::string DescribeError(const std::string& server, const grpc::Status& status) {
+  std::string line = std::string(CodeName(status.error_code())) + ": " + status.error_message();
+  switch (status.error_code()) {
+    case grpc::UNAVAILABLE: return "cannot reach graspd at " + server + " (" + line + ")";
+    case grpc::DEADLINE_EXCEEDED: return "no answer from " + server + " before the deadline (" + line + ")";
+    case grpc::UNAUTHENTICATED: return line + " (pass --token-file)";
+    default: return line;
+  }
+}
+
+}  // namespace graspctl

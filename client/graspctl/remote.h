@@ -1,0 +1,44 @@
+// graspctl against a running graspd: channel set-up (TLS, bearer token,
+// deadline) and the three remote commands.
+#pragma once
+
+#include <memory>
+#include <ostream>
+#include <string>
+
+#include <grpcpp/grpcpp.h>
+
+#include "grasp/v1/grasp.pb.h"
+
+namespace graspctl {
+
+struct RemoteOptions {
+  std::string server;   // host:port
+  double timeout_seconds = 10.0;
+  bool tls = false;     // TLS with the system's roots (or tls_ca)
+  std::string tls_ca;   // PEM roots file; implies tls
+  std::string token;    // bearer token; empty: none
+};
+
+class Remote {
+ public:
+  explicit Remote(const RemoteOptions& options);
+
+  // Each returns a gRPC status; output goes to out.
+  grpc::Status Solve(const grasp::v1::SolveRequest& request,
+                     grasp::v1::SolveResponse* response);
+  // Calls on_event for every SolveEvent; stops early if it returns false.
+  grpc::Status Stream(const grasp::v1::SolveRequest& request,
+                      const std::function<bool(const grasp::v1::SolveEvent&)>& on_event);
+  grpc::Status Health(const std::string& service, std::string* serving_status);
+
+ private:
+  void Prepare(grpc::ClientContext* context) const;
+  RemoteOptions options_;
+  std::shared_ptr<grpc::Channel> channel_;
+};
+
+// One line for a failed call: code, message, and what it likely means.
+std::string DescribeError(const std::string& server, const grpc::Status& status);
+
+}  // namespace graspctl

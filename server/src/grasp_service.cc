@@ -1,0 +1,231 @@
+#include "grasp_service.h"
+
+#include <chrono>
+
+#include <spdlog/spdlog.h>
+
+#include "convert/conversion.h"
+#include "grasp/core/solver.h"
+
+namespace graspd {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// Counts a request in flight for its lifetime.
+class InflightGuard {
+ public:
+  InflightGuard(std::atomic<int>* counter, Metrics* metrics)
+      : counter_(counter), metrics_(metrics) {
+    count_ = counter_->fetch_add(1) + 1;
+    metrics_->inflight().Increment();
+  }
+  ~InflightGuard() {
+    counter_->fetch_sub(1);
+    metrics_->inflight().Decrement();
+  }
+  int count() const { return count_; }
+
+ private:
+  std::atomic<int>* counter_;
+  Metrics* metrics_;
+  int count_;
+};
+
+const char* MethodLabel(grasp::Method m) {
+  switch (m) {
+    case grasp::Method::kNewton: return "newton";
+    case grasp::Method::kGradientFlow: return "gradient_flow";
+    case grasp::Method::kInitialOnly: return "initial_only";
+  }
+  return "unknown";
+}
+
+bool DeadlinePassed(const grpc::ServerContext* context) {
+  return std::chrono::system_clock::now() > context->deadline();
+}
+
+}  // namespace
+
+const char* CodeName(grpc::StatusCode code) {
+  switch (code) {
+    case grpc::OK: return "OK";
+    case grpc::CANCELLED: return "CANCELLED";
+    case grpc::UNKNOWN: return "UNKNOWN";
+    case grpc::INVALID_ARGUMENT: return "INVALID_ARGUMENT";
+    case grpc::DEADLINE_EXCEEDED: return "DEADLINE_EXCEEDED";
+    case grpc::NOT_FOUND: return "NOT_FOUND";
+    case grpc::ALREADY_EXISTS: return "ALREADY_EXISTS";
+    case grpc::PERMISSION_DENIED: return "PERMISSION_DENIED";
+    case grpc::UNAUTHENTICATED: return "UNAUTHENTICATED";
+    case grpc::RESOURCE_EXHAUSTED: return "RESOURCE_EXHAUSTED";
+    case grpc::FAILED_PRECONDITION: return "FAILED_PRECONDITION";
+    case grpc::ABORTED: return "ABORTED";
+    case grpc::OUT_OF_RANGE: return "OUT_OF_RANGE";
+    case grpc::UNIMPLEMENTED: return "UNIMPLEMENTED";
+    case grpc::INTERNAL: return "INTERNAL";
+    case grpc::UNAVAILABLE: return "UNAVAILABLE";
+    case grpc::DATA_LOSS: return "DATA_LOSS";
+    default: return "UNKNOWN";
+  }
+}
+
+GraspService::GraspService(const Config& config, Metrics* metrics,
+                           WarmStartCache* cache, std::string token)
+    : config_(config),
+      metrics_(metrics),
+      cache_(cache),
+      token_(std::move(token)),
+      max_inflight_(config.ResolvedMaxInflight()) {}
+
+grpc::Status GraspService::Solve(grpc::ServerContext* context,
+                                 const grasp::v1::SolveRequest* request,
+                                 grasp::v1::SolveResponse* response) {
+  return Serve("Solve", context, *request, response, nullptr);
+}
+
+grpc::Status GraspService::StreamIterations(
+    grpc::ServerContext* context, const grasp::v1::SolveRequest* request,
+    grpc::ServerWriter<grasp::v1::SolveEvent>* writer) {
+  grasp::v1::SolveResponse response;
+  return Serve("StreamIterations", context, *request, &response, writer);
+}
+
+grpc::Status GraspService::Serve(const char* rpc, grpc::ServerContext* context,
+                                 const grasp::v1::SolveRequest& request,
+                                 grasp::v1::SolveResponse* response,
+                                 grpc::ServerWriter<grasp::v1::SolveEvent>* writer) {
+  const Clock::time_point start = Clock::now();
+  InflightGuard guard(&inflight_, metrics_);
+  std::string method = "unknown";
+  std::string outcome = "error";
+
+  const auto finish = [&](grpc::Status status) {
+    metrics_->CountRequest(rpc, CodeName(status.error_code()));
+    metrics_->ObserveSolve(rpc, method, outcome,
+                           std::chrono::duration<double>(Clock::now() - start).count());
+    if (!status.ok()) {
+      spdlog::warn("{} failed: code={} grasp_id='{}' peer={} message={}", rpc,
+                   CodeName(status.error_code()), request.grasp().id(), context->peer(),
+                   status.error_message());
+    }
+    return status;
+  };
+
+  // Authentication, then admission: never queue beyond the bound.
+  if (!token_.empty()) {
+    const auto& md = context->client_metadata();
+    auto it = md.find("authorization");
+    if (it == md.end() ||
+        std::string(it->second.data(), it->second.size()) != "Bearer " + token_) {
+      return finish(grpc::Status(grpc::UNAUTHENTICATED,
+                                 "missing or wrong 'authorization: Bearer <token>'"));
+    }
+  }
+  if (guard.count() > max_inflight_) {
+    outcome = "rejected";
+    return finish(grpc::Status(
+        grpc::RESOURCE_EXHAUSTED,
+        "server at capacity (" + std::to_string(max_inflight_) + " requests in flight)"));
+  }
+  if (request.grasp().contacts_size() > config_.max_contacts) {
+    return finish(grpc::Status(
+        grpc::INVALID_ARGUMENT,
+        "grasp has " + std::to_string(request.grasp().contacts_size()) +
+            " contacts; this server accepts at most " +
+            std::to_string(config_.max_contacts) + " (--max-contacts)"));
+  }
+  grasp::convert::CoreRequest core;
+  std::string error;
+  if (!grasp::convert::FromProto(request, &core, &error)) {
+    return finish(grpc::Status(grpc::INVALID_ARGUMENT, error));
+  }
+  method = MethodLabel(core.options.method);
+
+  // Warm start from the cache (keyed by id and geometry fingerprint).
+  const std::string& id = request.grasp().id();
+  const bool cacheable = !id.empty() && config_.cache_capacity > 0;
+  const uint64_t fingerprint = cacheable ? Fingerprint(core.grasp) : 0;
+  grasp::ForceMatrix warm;
+  bool have_warm = false;
+  if (cacheable && !request.options().cold_start() &&
+      core.options.method != grasp::Method::kInitialOnly) {
+    switch (cache_->Get(id, fingerprint, &warm)) {
+      case WarmStartCache::Lookup::kHit: have_warm = true; break;
+      case WarmStartCache::Lookup::kMiss:
+      case WarmStartCache::Lookup::kStale: metrics_->CountWarmStart("miss"); break;
+    }
+  }
+
+  grasp::SolveHooks hooks;
+  hooks.should_stop = [context] {
+    return context->IsCancelled() || DeadlinePassed(context);
+  };
+  int events = 0;
+  bool write_failed = false;
+  if (writer != nullptr) {
+    hooks.trace_every = std::max(1, request.options().trace_every());
+    hooks.on_iteration = [&](const grasp::IterationEvent& e) {
+      grasp::v1::SolveEvent event;
+      grasp::convert::ToProto(e, event.mutable_iteration());
+      // Write blocks while the client's flow-control window is full, so a
+      // slow reader slows the solve instead of growing a buffer.
+      if (!writer->Write(event)) {
+        write_failed = true;
+        return false;
+      }
+      ++events;
+      metrics_->CountStreamEvent();
+      return true;
+    };
+  }
+
+  grasp::SolveSummary summary =
+      grasp::Solve(core.grasp, core.wrench, core.options, have_warm ? &warm : nullptr, hooks);
+  if (have_warm) metrics_->CountWarmStart(summary.warm_started ? "hit" : "rejected");
+
+  grasp::convert::ToProto(summary, response);
+  response->set_grasp_id(id);
+  outcome = grasp::StatusName(summary.status);
+  for (char& ch : outcome) ch = static_cast<char>(std::tolower(ch));
+
+  switch (summary.status) {
+    case grasp::Status::kOptimal:
+    case grasp::Status::kIterationLimit:
+      break;
+    case grasp::Status::kInvalidInput:
+      return finish(grpc::Status(grpc::INVALID_ARGUMENT, summary.message));
+    case grasp::Status::kInfeasibleWrench:
+    case grasp::Status::kMarginUnreachable:
+      return finish(grpc::Status(grpc::FAILED_PRECONDITION,
+                                 std::string(grasp::StatusName(summary.status)) + ": " +
+                                     summary.message));
+    case grasp::Status::kCancelled:
+      if (DeadlinePassed(context)) {
+        return finish(grpc::Status(grpc::DEADLINE_EXCEEDED, "deadline passed during the solve"));
+      }
+      return finish(grpc::Status(grpc::CANCELLED,
+                                 write_failed ? "client stopped reading the stream"
+                                              : "cancelled by the client"));
+  }
+
+  if (cacheable) {
+    cache_->Put(id, fingerprint, summary.forces);
+    metrics_->SetCacheEntries(static_cast<double>(cache_->size()));
+  }
+  metrics_->ObserveIterations("initial", summary.initial.iterations);
+  metrics_->ObserveIterations("optimize", summary.iterations);
+  metrics_->ObserveMinMargin(summary.min_margin);
+
+  if (writer != nullptr) {
+    grasp::v1::SolveEvent last;
+    *last.mutable_result() = *response;
+    if (!writer->Write(last)) {
+      return finish(grpc::Status(grpc::CANCELLED, "client stopped reading the stream"));
+    }
+    metrics_->CountStreamEvent();
+  }
+  return finish(grpc::Status::OK);
+}
+
+}  // namespace graspd

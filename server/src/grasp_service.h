@@ -1,0 +1,51 @@
+// grasp.v1.GraspForceOptimizer: validation, admission, warm starts, the
+// solve, status codes and metrics. Synchronous gRPC handlers on a bounded
+// thread pool; a solve takes microseconds, so handlers run it inline.
+#pragma once
+
+#include <atomic>
+#include <string>
+
+#include <grpcpp/grpcpp.h>
+
+#include "config.h"
+#include "grasp/v1/grasp.grpc.pb.h"
+#include "metrics.h"
+#include "warm_start_cache.h"
+
+namespace graspd {
+
+class GraspService final : public grasp::v1::GraspForceOptimizer::Service {
+ public:
+  // token: the bearer token every call must carry; empty: no authentication.
+  GraspService(const Config& config, Metrics* metrics, WarmStartCache* cache,
+               std::string token);
+
+  grpc::Status Solve(grpc::ServerContext* context,
+                     const grasp::v1::SolveRequest* request,
+                     grasp::v1::SolveResponse* response) override;
+
+  grpc::Status StreamIterations(
+      grpc::ServerContext* context, const grasp::v1::SolveRequest* request,
+      grpc::ServerWriter<grasp::v1::SolveEvent>* writer) override;
+
+  int inflight() const { return inflight_.load(); }
+
+ private:
+  grpc::Status Serve(const char* rpc, grpc::ServerContext* context,
+                     const grasp::v1::SolveRequest& request,
+                     grasp::v1::SolveResponse* response,
+                     grpc::ServerWriter<grasp::v1::SolveEvent>* writer);
+
+  const Config config_;
+  Metrics* metrics_;
+  WarmStartCache* cache_;
+  const std::string token_;
+  const int max_inflight_;
+  std::atomic<int> inflight_{0};
+};
+
+// gRPC status code name (OK, INVALID_ARGUMENT, ...).
+const char* CodeName(grpc::StatusCode code);
+
+}  // namespace graspd

@@ -1,0 +1,176 @@
+// graspd: the grasp force optimizer as a gRPC service.
+#include <malloc.h>
+#include <pthread.h>
+#include <signal.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <sstream>
+#include <thread>
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <spdlog/spdlog.h>
+
+#include "config.h"
+#include "grasp_service.h"
+#include "logging.h"
+#include "metrics.h"
+#include "warm_start_cache.h"
+
+namespace {
+
+constexpr char kServiceName[] = "grasp.v1.GraspForceOptimizer";
+
+bool ReadFile(const std::string& path, std::string* out) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return false;
+  std::stringstream s;
+  s << in.rdbuf();
+  *out = s.str();
+  return true;
+}
+
+std::string Trim(std::string s) {
+  const auto not_space = [](unsigned char c) { return !std::isspace(c); };
+  s.erase(s.begin(), std::find_if(s.begin(), s.end(), not_space));
+  s.erase(std::find_if(s.rbegin(), s.rend(), not_space).base(), s.end());
+  return s;
+}
+
+// SIGTERM and SIGINT, blocked in every thread and taken by the drainer.
+sigset_t DrainSignals() {
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  return signals;
+}
+
+int Run(const graspd::Config& config) {
+  sigset_t signals = DrainSignals();
+  // A long-running server keeps its heap: no trimming and re-faulting of
+  // pages between requests.
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+
+  std::string token;
+  if (!config.auth_token_file.empty()) {
+    if (!ReadFile(config.auth_token_file, &token) || (token = Trim(token)).empty()) {
+      spdlog::error("cannot read a token from --auth-token-file '{}'", config.auth_token_file);
+      return 2;
+    }
+  }
+  std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
+  if (!config.tls_cert.empty()) {
+    grpc::SslServerCredentialsOptions ssl;
+    grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
+    if (!ReadFile(config.tls_key, &pair.private_key) ||
+        !ReadFile(config.tls_cert, &pair.cert_chain)) {
+      spdlog::error("cannot read --tls-cert '{}' or --tls-key '{}'", config.tls_cert,
+                    config.tls_key);
+      return 2;
+    }
+    ssl.pem_key_cert_pairs.push_back(pair);
+    credentials = grpc::SslServerCredentials(ssl);
+  }
+
+  graspd::Metrics metrics;
+  int metrics_port = 0;
+  if (config.metrics_listen != "off") {
+    try {
+      metrics_port = metrics.Serve(config.metrics_listen);
+    } catch (const std::exception& e) {
+      spdlog::error("cannot serve metrics on {}: {}", config.metrics_listen, e.what());
+      return 2;
+    }
+  }
+  graspd::WarmStartCache cache(config.cache_capacity, config.cache_ttl_seconds);
+  graspd::GraspService service(config, &metrics, &cache, token);
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  int grpc_port = 0;
+  builder.AddListeningPort(config.listen, credentials, &grpc_port);
+  builder.RegisterService(&service);
+  builder.SetMaxReceiveMessageSize(config.max_message_bytes);
+  builder.SetMaxSendMessageSize(config.max_message_bytes);
+  // Bounded worker model: at most `workers` handler threads; beyond that
+  // gRPC answers RESOURCE_EXHAUSTED instead of queueing without bound.
+  const int workers = config.ResolvedWorkers();
+  grpc::ResourceQuota quota("graspd");
+  quota.SetMaxThreads(workers + 1);
+  builder.SetResourceQuota(quota);
+  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::NUM_CQS, 1);
+  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MIN_POLLERS, 1);
+  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS, workers);
+
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (!server || grpc_port == 0) {
+    spdlog::error("cannot listen on {}", config.listen);
+    return 2;
+  }
+  grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
+  health->SetServingStatus(kServiceName, true);
+  health->SetServingStatus(true);
+  spdlog::info("serving {} on port {} (metrics port {}, {} workers, cache {} entries / {} s, TLS {}, auth {})",
+               kServiceName, grpc_port, metrics_port, workers, config.cache_capacity,
+               config.cache_ttl_seconds, config.tls_cert.empty() ? "off" : "on",
+               token.empty() ? "off" : "bearer token");
+  if (!config.ready_file.empty()) {
+    const std::string tmp = config.ready_file + ".tmp";
+    {
+      std::ofstream out(tmp);
+      out << "{\"grpc_port\": " << grpc_port << ", \"metrics_port\": " << metrics_port << "}\n";
+    }
+    std::rename(tmp.c_str(), config.ready_file.c_str());
+  }
+
+  std::thread drainer([&] {
+    int sig = 0;
+    sigwait(&signals, &sig);
+    spdlog::info("received {}: draining ({} in flight, up to {} s)",
+                 sig == SIGTERM ? "SIGTERM" : "SIGINT", service.inflight(),
+                 config.drain_timeout_seconds);
+    health->SetServingStatus(kServiceName, false);
+    health->SetServingStatus(false);
+    const auto deadline =
+        std::chrono::system_clock::now() +
+        std::chrono::duration_cast<std::chrono::system_clock::duration>(
+            std::chrono::duration<double>(config.drain_timeout_seconds));
+    server->Shutdown(deadline);
+  });
+  server->Wait();
+  drainer.join();
+  spdlog::info("drained; exiting");
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // Before any thread exists (metrics, gRPC), so that all inherit the mask
+  // and only the drainer ever sees these signals.
+  const sigset_t signals = DrainSignals();
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  graspd::Config config;
+  bool exit_now = false;
+  std::string error;
+  if (!graspd::ParseConfig(argc, argv, &config, &exit_now, &error)) {
+    std::cerr << "graspd: " << error << "\n";
+    return 2;
+  }
+  if (exit_now) return 0;
+  graspd::SetUpLogging(config.log_level, config.log_json);
+  try {
+    return Run(config);
+  } catch (const std::exception& e) {
+    spdlog::critical("fatal: {}", e.what());
+    return 1;
+  }
+}
