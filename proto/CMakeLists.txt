@@ -54,3 +54,24 @@ add_library(grasp_convert convert/conversion.cc)
 add_library(grasp::convert ALIAS grasp_convert)
 target_include_directories(grasp_convert PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(grasp_convert PUBLIC grasp::proto grasp::core)
+
+# Reflection client stubs (v1alpha, what libgrpc++ 1.51 serves), for tests
+# only: graspd's reflection library already holds these descriptors.
+set(REFLECTION_PROTO ${GRPC_PROTO_DIR}/grpc/reflection/v1alpha/reflection.proto)
+set(REFLECTION_SRCS
+  ${GEN_DIR}/grpc/reflection/v1alpha/reflection.pb.cc
+  ${GEN_DIR}/grpc/reflection/v1alpha/reflection.grpc.pb.cc)
+add_custom_command(
+  OUTPUT ${REFLECTION_SRCS}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${GEN_DIR}
+  COMMAND protobuf::protoc
+    --proto_path=${GRPC_PROTO_DIR}
+    --cpp_out=${GEN_DIR}
+    --grpc_out=${GEN_DIR}
+    --plugin=protoc-gen-grpc=${GRPC_CPP_PLUGIN}
+    ${REFLECTION_PROTO}
+  DEPENDS ${REFLECTION_PROTO}
+  COMMENT "Generating C++ code from grpc/reflection/v1alpha/reflection.proto")
+add_library(grasp_reflection_client_proto EXCLUDE_FROM_ALL ${REFLECTION_SRCS})
+target_include_directories(grasp_reflection_client_proto PUBLIC ${GEN_DIR})
+target_link_libraries(grasp_reflection_client_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)

@@ -25,3 +25,13 @@ if(GRASPD_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)
 endif()
+
+# graspd end to end: real servers on loopback ports.
+add_executable(graspd_tests server/graspd_test.cc server/graspd_process.cc)
+target_link_libraries(graspd_tests PRIVATE grasp::convert grasp_reflection_client_proto
+  GTest::gtest_main)
+target_compile_definitions(graspd_tests PRIVATE
+  GRASPD_BINARY="$<TARGET_FILE:graspd>"
+  TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+add_dependencies(graspd_tests graspd)
+gtest_discover_tests(graspd_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)

@@ -76,7 +76,8 @@ GraspService::GraspService(const Config& config, Metrics* metrics,
       metrics_(metrics),
       cache_(cache),
       token_(std::move(token)),
-      max_inflight_(config.ResolvedMaxInflight()) {}
+      max_inflight_(config.ResolvedMaxInflight()),
+      free_slots_(config.ResolvedWorkers()) {}
 
 grpc::Status GraspService::Solve(grpc::ServerContext* context,
                                  const grasp::v1::SolveRequest* request,
@@ -96,6 +97,7 @@ grpc::Status GraspService::Serve(const char* rpc, grpc::ServerContext* context,
                                  grasp::v1::SolveResponse* response,
                                  grpc::ServerWriter<grasp::v1::SolveEvent>* writer) {
   const Clock::time_point start = Clock::now();
+  calls_seen_.fetch_add(1);
   InflightGuard guard(&inflight_, metrics_);
   std::string method = "unknown";
   std::string outcome = "error";
@@ -112,6 +114,10 @@ grpc::Status GraspService::Serve(const char* rpc, grpc::ServerContext* context,
     return status;
   };
 
+  if (draining_) {
+    outcome = "rejected";
+    return finish(grpc::Status(grpc::UNAVAILABLE, "graspd is draining; retry elsewhere"));
+  }
   // Authentication, then admission: never queue beyond the bound.
   if (!token_.empty()) {
     const auto& md = context->client_metadata();
@@ -180,8 +186,27 @@ grpc::Status GraspService::Serve(const char* rpc, grpc::ServerContext* context,
     };
   }
 
+  // Wait for a solver slot (bounded: at most max_inflight callers wait).
+  {
+    std::unique_lock<std::mutex> lock(slots_mutex_);
+    while (free_slots_ == 0) {
+      if (slots_free_.wait_for(lock, std::chrono::milliseconds(20)) == std::cv_status::timeout &&
+          hooks.should_stop()) {
+        outcome = "cancelled";
+        return finish(DeadlinePassed(context)
+                          ? grpc::Status(grpc::DEADLINE_EXCEEDED, "deadline passed while queued")
+                          : grpc::Status(grpc::CANCELLED, "cancelled while queued"));
+      }
+    }
+    --free_slots_;
+  }
   grasp::SolveSummary summary =
       grasp::Solve(core.grasp, core.wrench, core.options, have_warm ? &warm : nullptr, hooks);
+  {
+    std::lock_guard<std::mutex> lock(slots_mutex_);
+    ++free_slots_;
+  }
+  slots_free_.notify_one();
   if (have_warm) metrics_->CountWarmStart(summary.warm_started ? "hit" : "rejected");
 
   grasp::convert::ToProto(summary, response);

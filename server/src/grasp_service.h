@@ -4,6 +4,8 @@
 #pragma once
 
 #include <atomic>
+#include <condition_variable>
+#include <mutex>
 #include <string>
 
 #include <grpcpp/grpcpp.h>
@@ -30,6 +32,11 @@ class GraspService final : public grasp::v1::GraspForceOptimizer::Service {
       grpc::ServerWriter<grasp::v1::SolveEvent>* writer) override;
 
   int inflight() const { return inflight_.load(); }
+  // From now on new calls get UNAVAILABLE ("draining"); calls already
+  // admitted finish normally.
+  void StartDraining() { draining_ = true; }
+  // Calls received so far (admitted or not).
+  long calls_seen() const { return calls_seen_.load(); }
 
  private:
   grpc::Status Serve(const char* rpc, grpc::ServerContext* context,
@@ -43,6 +50,12 @@ class GraspService final : public grasp::v1::GraspForceOptimizer::Service {
   const std::string token_;
   const int max_inflight_;
   std::atomic<int> inflight_{0};
+  std::atomic<bool> draining_{false};
+  std::atomic<long> calls_seen_{0};
+  // At most `workers` solves compute at once (one per core).
+  std::mutex slots_mutex_;
+  std::condition_variable slots_free_;
+  int free_slots_;
 };
 
 // gRPC status code name (OK, INVALID_ARGUMENT, ...).

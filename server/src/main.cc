@@ -100,15 +100,19 @@ int Run(const graspd::Config& config) {
   builder.RegisterService(&service);
   builder.SetMaxReceiveMessageSize(config.max_message_bytes);
   builder.SetMaxSendMessageSize(config.max_message_bytes);
-  // Bounded worker model: at most `workers` handler threads; beyond that
-  // gRPC answers RESOURCE_EXHAUSTED instead of queueing without bound.
+  // Bounded worker model: gRPC's pool holds at most max_inflight handler
+  // threads (reused, never one per request) and answers RESOURCE_EXHAUSTED
+  // beyond; of those, `workers` solve at once and the rest wait their turn.
   const int workers = config.ResolvedWorkers();
   grpc::ResourceQuota quota("graspd");
-  quota.SetMaxThreads(workers + 1);
+  quota.SetMaxThreads(config.ResolvedMaxInflight() + 1);
   builder.SetResourceQuota(quota);
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::NUM_CQS, 1);
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MIN_POLLERS, 1);
-  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS, workers);
+  // Pollers wake this often: bounds how long shutdown waits for them.
+  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::CQ_TIMEOUT_MSEC, 100);
+  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS,
+                              std::max(1, workers));
 
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || grpc_port == 0) {
@@ -139,10 +143,29 @@ int Run(const graspd::Config& config) {
                  config.drain_timeout_seconds);
     health->SetServingStatus(kServiceName, false);
     health->SetServingStatus(false);
+    // Refuse new calls with UNAVAILABLE (retryable elsewhere), let admitted
+    // ones finish, then close the transport; past the drain timeout gRPC
+    // cancels what is left.
+    service.StartDraining();
     const auto deadline =
         std::chrono::system_clock::now() +
         std::chrono::duration_cast<std::chrono::system_clock::duration>(
             std::chrono::duration<double>(config.drain_timeout_seconds));
+    // Wait until nothing is in flight and no call has arrived for 100 ms:
+    // a call still in the transport at Shutdown would be cancelled, while
+    // one that reaches the handler gets a clean UNAVAILABLE.
+    long seen = service.calls_seen();
+    auto quiet_since = std::chrono::system_clock::now();
+    while (std::chrono::system_clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      const auto now = std::chrono::system_clock::now();
+      if (service.calls_seen() != seen || service.inflight() > 0) {
+        seen = service.calls_seen();
+        quiet_since = now;
+      } else if (now - quiet_since > std::chrono::milliseconds(100)) {
+        break;
+      }
+    }
     server->Shutdown(deadline);
   });
   server->Wait();

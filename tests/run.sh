@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Builds everything and runs every test (unit, end to end, graspd
+# integration). Usage: bash tests/run.sh [build-dir]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+BUILD="${1:-build}"
+cmake -S . -B "$BUILD" -DCMAKE_BUILD_TYPE=Release
+cmake --build "$BUILD" -j2
+ctest --test-dir "$BUILD" --output-on-failure -j2
