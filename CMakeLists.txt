@@ -11,6 +11,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(GRASPD_BUILD_TESTS "Build the tests" ON)
 option(GRASPD_BUILD_BENCHMARKS "Build the benchmarks" ON)
+option(GRASPD_FUZZ "Build the libFuzzer target (clang)" OFF)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Protobuf REQUIRED)
@@ -20,6 +21,10 @@ add_subdirectory(core)
 add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(client)
+
+if(GRASPD_FUZZ)
+  add_subdirectory(tests/fuzz)
+endif()
 
 if(GRASPD_BUILD_TESTS)
   enable_testing()
