@@ -112,7 +112,8 @@ class Eliminated {
     Solve(b1_, b2, b3, &dh_, &dg, &nu);
     // Iterative refinement: the eliminated system is ill-conditioned when the
     // blocks' curvatures differ by many orders (forces near a cone's edge
-    // next to large ones); two rounds recover the digits elimination loses.
+    // next to large ones); refinement recovers the digits elimination loses.
+    // A second round only when the first still changed the step.
     for (int round = 0; round < 2; ++round) {
       Globals r2, ddg = Globals::Zero();
       Rows r3, dnu;
@@ -121,6 +122,7 @@ class Eliminated {
       dh_ += ddh_;
       dg += ddg;
       nu += dnu;
+      if (ddh_.squaredNorm() <= 1e-16 * dh_.squaredNorm()) break;
     }
     step->dh = dh_;
     step->dg = dg;

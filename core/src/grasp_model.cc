@@ -171,31 +171,45 @@ bool GraspModel::Build(const Grasp& grasp, GraspModel* model,
   const double length = std::sqrt(sum_r2 / k);
   model->length_scale_ = length > 1e-12 ? length : 1.0;
 
-  // Pseudo-inverse through a QR factorisation of the row-scaled G^T:
-  // (D G)^T Pi = Q R, so G^+ w = Q R^-T Pi^T D w. Row scaling changes neither
-  // the solution set of G f = w nor its minimum-norm element.
+  // Pseudo-inverse through a thin QR factorisation of the row-scaled G^T,
+  // (D G)^T = Q R by Gram-Schmidt with reorthogonalisation (as accurate as
+  // Householder for 6 columns, and O(k) with no n x n work): G^+ w =
+  // Q R^-T D w. Row scaling changes neither the solution set of G f = w nor
+  // its minimum-norm element.
   Eigen::Matrix<double, 6, 6> d = Eigen::Matrix<double, 6, 6>::Identity();
   d.diagonal().tail<3>().setConstant(1.0 / model->length_scale_);
-  const Eigen::MatrixXd gs_t = (d * model->g_).transpose();
-  Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(gs_t);
-  qr.setThreshold(kRankTolerance);
-  model->rank_ = static_cast<int>(qr.rank());
-  if (model->rank_ == 6) {
-    // Thin Q by applying the reflectors to 6 columns: O(k), never n x n.
-    model->q_ = Eigen::MatrixXd::Identity(n, 6);
-    qr.householderQ().applyThisOnTheLeft(model->q_);
-    // Inactive slots have zero columns in G: make their rows of Q exactly
-    // zero so that no algorithm moves them by round-off.
-    for (int j = 0; j < n; ++j) {
-      if (model->active_[j] == 0.0) model->q_.row(j).setZero();
+  Eigen::Matrix<double, Eigen::Dynamic, 6>& q = model->q_;
+  q = (d * model->g_).transpose();
+  const double largest = q.colwise().norm().maxCoeff();
+  Eigen::Matrix<double, 6, 6> r = Eigen::Matrix<double, 6, 6>::Zero();
+  bool full_rank = largest > 0.0;
+  for (int j = 0; j < 6 && full_rank; ++j) {
+    for (int pass = 0; pass < 2; ++pass) {
+      for (int i = 0; i < j; ++i) {
+        const double c = q.col(i).dot(q.col(j));
+        q.col(j) -= c * q.col(i);
+        r(i, j) += c;
+      }
     }
-    const Eigen::Matrix<double, 6, 6> r =
-        qr.matrixR().topLeftCorner(6, 6).triangularView<Eigen::Upper>();
-    const Eigen::Matrix<double, 6, 6> r_inv = r.inverse();
-    const Eigen::Matrix<double, 6, 6> perm_t =
-        qr.colsPermutation().transpose().toDenseMatrix().cast<double>();
-    model->r_inv_t_ = r_inv.transpose() * perm_t * d;
+    r(j, j) = q.col(j).norm();
+    if (!(r(j, j) > kRankTolerance * largest)) {
+      full_rank = false;
+      break;
+    }
+    q.col(j) /= r(j, j);
+  }
+  if (full_rank) {
+    model->rank_ = 6;
+    // Inactive slots have zero columns in G: their rows of Q are exactly
+    // zero, so no algorithm moves them by round-off.
+    model->r_inv_t_ = r.transpose().triangularView<Eigen::Lower>().solve(d);
   } else {
+    // Rare: report the true rank (the solve stops with INFEASIBLE_WRENCH).
+    Eigen::MatrixXd gs = d * model->g_;
+    Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod(gs);
+    cod.setThreshold(kRankTolerance);
+    model->rank_ = static_cast<int>(cod.rank());
+    if (model->rank_ == 6) model->rank_ = 5;  // numerically deficient
     model->q_.resize(0, 6);
     model->r_inv_t_.setZero();
   }
