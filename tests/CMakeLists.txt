@@ -15,8 +15,11 @@ add_executable(core_tests
   core/newton_test.cc
   core/random_grasp_test.cc
   core/warm_start_test.cc
-  core/bad_input_test.cc)
+  core/bad_input_test.cc
+  core/friction_cone_test.cc)
 target_link_libraries(core_tests PRIVATE grasp_test_support GTest::gtest_main)
+# White-box tests of the core's internals.
+target_include_directories(core_tests PRIVATE ${CMAKE_SOURCE_DIR}/core/src)
 gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60)
 
 add_subdirectory(client)

@@ -105,13 +105,47 @@ Matrix4 ConeSet::InverseP(int i, const double* f) const {
   return x;
 }
 
+namespace {
+
+// tr(W_i P^-1) of one arrow block P = [[a I, v], [v^T, a]] in closed form,
+// and its derivatives in a and v. With d = a^2 - |v|^2:
+//   P^-1 = [[I/a + v v^T/(a d), -v/d], [-v^T/d, a/d]], so
+//   phi = W/a + S/(a d) + w_L a/d,  W = sum w_t, S = sum w_t v_t^2.
+struct ArrowBarrier {
+  double phi, d_a;
+  Vector4 d_v;  // by P row (0..2 tangential rows)
+};
+
+ArrowBarrier Barrier(const ConeBlock& b, const double* f) {
+  const double a = f[kNormalSlot];
+  const Vector4 v(b.scale[0] * f[0], b.scale[1] * f[1], b.scale[3] * f[3], 0.0);
+  // d carries relative error ~eps / rho either way (a - |v| loses the same
+  // digits as a^2 - |v|^2), so no square root is spent on factoring it.
+  const double d = a * a - v.squaredNorm();
+  const Vector4& w = b.barrier_weight;
+  const double wl = w[kLastRow];
+  const double wt = w[0] + w[1] + w[2];
+  const double s = w[0] * v[0] * v[0] + w[1] * v[1] * v[1] + w[2] * v[2] * v[2];
+  const double inv_ad = 1.0 / (a * d);  // one division for both
+  const double inv_a = d * inv_ad, inv_d = a * inv_ad;
+  ArrowBarrier r;
+  r.phi = wt * inv_a + s * inv_a * inv_d + wl * a * inv_d;
+  r.d_a = -wt * inv_a * inv_a - s * (d + 2.0 * a * a) * inv_a * inv_a * inv_d * inv_d +
+          wl * (d - 2.0 * a * a) * inv_d * inv_d;
+  const double common = 2.0 * (s * inv_a + wl * a) * inv_d * inv_d;
+  for (int t = 0; t < 3; ++t) r.d_v[t] = 2.0 * w[t] * v[t] * inv_a * inv_d + common * v[t];
+  r.d_v[3] = 0.0;
+  return r;
+}
+
+}  // namespace
+
 double ConeSet::Cost(const Eigen::VectorXd& x) const {
   double psi = 0.0;
   for (int i = 0; i < contact_count(); ++i) {
     const ConeBlock& b = blocks_[i];
     const double* f = x.data() + 4 * i;
-    const Matrix4 inv = InverseP(i, f);
-    psi += b.linear * f[kNormalSlot] + b.barrier_weight.dot(inv.diagonal());
+    psi += b.linear * f[kNormalSlot] + Barrier(b, f).phi;
     if (b.max_normal > 0.0) {
       psi += b.barrier_weight[kLastRow] / (b.max_normal - f[kNormalSlot]);
     }
@@ -125,31 +159,101 @@ void ConeSet::Gradient(const Eigen::VectorXd& x,
   for (int i = 0; i < contact_count(); ++i) {
     const ConeBlock& b = blocks_[i];
     const double* f = x.data() + 4 * i;
-    const Matrix4 inv = InverseP(i, f);
-    // Y = P^-1 W_i P^-1; d tr(W_i P^-1) / d f_j = -tr(Y E_j). Only Y's
-    // diagonal and last column are needed.
-    const Vector4 y_last = inv * b.barrier_weight.cwiseProduct(inv.col(kLastRow));
+    const ArrowBarrier r = Barrier(b, f);
     double* g = gradient->data() + 4 * i;
-    double trace = 0.0;
-    for (int r = 0; r < 4; ++r) {
-      if (b.real_row[r]) {
-        trace += inv.row(r).cwiseAbs2().dot(b.barrier_weight);  // Y(r, r)
-      }
-    }
-    g[kNormalSlot] = b.linear - trace;
+    g[kNormalSlot] = b.linear + r.d_a;
     if (b.max_normal > 0.0) {
       const double q = b.max_normal - f[kNormalSlot];
       g[kNormalSlot] += b.barrier_weight[kLastRow] / (q * q);
     }
     for (int s : {0, 1, 3}) {
-      if (b.active[s]) g[s] = -2.0 * b.scale[s] * y_last[kRowOfSlot[s]];
+      if (b.active[s]) g[s] = b.scale[s] * r.d_v[kRowOfSlot[s]];
     }
   }
 }
 
-double ConeSet::Derivatives(const Eigen::VectorXd& x,
-                            Eigen::VectorXd* gradient,
+double ConeSet::Derivatives(const Eigen::VectorXd& x, Eigen::VectorXd* gradient,
                             std::vector<Matrix4>* hessian) const {
+  const int k = contact_count();
+  gradient->setZero(x.size());
+  hessian->resize(k);
+  double psi = 0.0;
+  for (int i = 0; i < k; ++i) {
+    const ConeBlock& b = blocks_[i];
+    const double* f = x.data() + 4 * i;
+    // phi(a, v) = W/a + S u + w_L h with u = 1/(a d), h = a/d,
+    // d = a^2 - N, N = |v|^2, S = sum w_t v_t^2 (see Barrier above).
+    const double a = f[kNormalSlot];
+    const double v[3] = {b.scale[0] * f[0], b.scale[1] * f[1], b.scale[3] * f[3]};
+    const Vector4& w = b.barrier_weight;
+    const double wl = w[kLastRow];
+    const double wt = w[0] + w[1] + w[2];
+    const double n = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+    const double s = w[0] * v[0] * v[0] + w[1] * v[1] * v[1] + w[2] * v[2] * v[2];
+    const double d = a * a - n;
+    const double u = 1.0 / (a * d);
+    const double inv_a = d * u, inv_d = a * u;
+    const double u2 = u * u, u3 = u2 * u;
+    const double id2 = inv_d * inv_d, id3 = id2 * inv_d;
+    const double u_a = -(3.0 * a * a - n) * u2;
+    const double h_a = -(a * a + n) * id2;
+
+    psi += b.linear * a + wt * inv_a + s * u + wl * a * inv_d;
+    // By P row t (0..2) and a (index 3).
+    Vector4 grad;
+    Matrix4 hess = Matrix4::Zero();
+    grad[3] = -wt * inv_a * inv_a + s * u_a + wl * h_a;
+    hess(3, 3) = 2.0 * wt * inv_a * inv_a * inv_a +
+                 s * (-6.0 * a * u2 + 2.0 * (3.0 * a * a - n) * (3.0 * a * a - n) * u3) +
+                 wl * (-2.0 * a * id2 + 4.0 * a * (a * a + n) * id3);
+    double u_t[3];
+    for (int t = 0; t < 3; ++t) {
+      u_t[t] = 2.0 * a * v[t] * u2;
+      const double s_t = 2.0 * w[t] * v[t];
+      const double h_t = 2.0 * a * v[t] * id2;
+      grad[t] = s_t * u + s * u_t[t] + wl * h_t;
+      const double u_at = 2.0 * v[t] * u2 + 4.0 * a * v[t] * u * u_a;
+      const double h_at = 2.0 * v[t] * id2 - 8.0 * a * a * v[t] * id3;
+      hess(t, 3) = hess(3, t) = s_t * u_a + s * u_at + wl * h_at;
+    }
+    for (int t = 0; t < 3; ++t) {
+      for (int r = 0; r <= t; ++r) {
+        const double delta = t == r ? 1.0 : 0.0;
+        const double u_tr = 2.0 * a * delta * u2 + 4.0 * a * v[t] * u * u_t[r];
+        const double h_tr = 2.0 * a * delta * id2 + 8.0 * a * v[t] * v[r] * id3;
+        hess(t, r) = hess(r, t) = 2.0 * w[t] * delta * u + 2.0 * w[t] * v[t] * u_t[r] +
+                                  2.0 * w[r] * v[r] * u_t[t] + s * u_tr + wl * h_tr;
+      }
+    }
+    // To force slots: a is the normal slot, v_t = scale * f_slot.
+    double* g = gradient->data() + 4 * i;
+    Matrix4& h = (*hessian)[i];
+    h.setIdentity();
+    g[kNormalSlot] = b.linear + grad[3];
+    h(kNormalSlot, kNormalSlot) = hess(3, 3);
+    for (int sl : {0, 1, 3}) {
+      if (!b.active[sl]) continue;
+      const int t = kRowOfSlot[sl];
+      g[sl] = b.scale[sl] * grad[t];
+      h(sl, kNormalSlot) = h(kNormalSlot, sl) = b.scale[sl] * hess(t, 3);
+      for (int sm : {0, 1, 3}) {
+        if (!b.active[sm]) continue;
+        h(sl, sm) = b.scale[sl] * b.scale[sm] * hess(t, kRowOfSlot[sm]);
+      }
+    }
+    if (b.max_normal > 0.0) {
+      const double q = b.max_normal - a;
+      psi += wl / q;
+      g[kNormalSlot] += wl / (q * q);
+      h(kNormalSlot, kNormalSlot) += 2.0 * wl / (q * q * q);
+    }
+  }
+  return psi;
+}
+
+double ConeSet::DerivativesByTraces(const Eigen::VectorXd& x,
+                                    Eigen::VectorXd* gradient,
+                                    std::vector<Matrix4>* hessian) const {
   const int k = contact_count();
   gradient->setZero(x.size());
   hessian->resize(k);

@@ -66,6 +66,10 @@ class ConeSet {
   // slots, so the blocks are invertible).
   double Derivatives(const Eigen::VectorXd& x, Eigen::VectorXd* gradient,
                      std::vector<Matrix4>* hessian) const;
+  // The same from the general formulas (-tr(Y E_j), 2 tr(Y E_s X E_t) with
+  // Y = P^-1 W_i P^-1): slower, kept as the tests' reference.
+  double DerivativesByTraces(const Eigen::VectorXd& x, Eigen::VectorXd* gradient,
+                             std::vector<Matrix4>* hessian) const;
 
   // ||E_j||_F^2 for each slot: the metric of vec(P) space in force space.
   Eigen::VectorXd FrobeniusWeights() const;

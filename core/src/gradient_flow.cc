@@ -16,6 +16,8 @@
 
 namespace grasp::internal {
 
+constexpr int kReprojectEvery = 8;
+
 OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
   OptimizeResult r;
   const GraspModel& model = *c.model;
@@ -72,18 +74,20 @@ OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
       step *= 0.5;
       next = x + step * d;
     }
-    ProjectOntoEquilibrium(c, &next);
+    // The direction lies in null(G) up to round-off; removing the drift
+    // every few steps keeps |G f + f_e| at round-off level throughout.
+    if (it % kReprojectEvery == 0 || it == max_iterations) ProjectOntoEquilibrium(c, &next);
     x.swap(next);
     r.iterations = it;
 
-    // The paper's detector: rho_i > 0 and f3 > 0.
+    // The paper's detector: rho_i > 0 and f3 > 0, i.e. f3 > 0 and
+    // f3^2 > (f1^2 + f2^2)/mu + f4^2/mu_t.
     for (int i = 0; i < k; ++i) {
       const ContactFrame& f = model.frame(i);
-      const Eigen::Vector4d fi = x.segment<4>(4 * i);
-      if (fi[2] > 0.0 &&
-          SafetyMargin(f.model, f.friction, f.torsional_friction, fi) > 0.0) {
-        continue;
-      }
+      const double* fi = x.data() + 4 * i;
+      const double a2 = f.alpha * f.alpha, b2 = f.beta * f.beta;
+      const double q = a2 * (fi[0] * fi[0] + fi[1] * fi[1]) + b2 * fi[3] * fi[3];
+      if (fi[2] > 0.0 && fi[2] * fi[2] > q) continue;
       if (v[i].count == 0) v[i].first_iteration = it;
       v[i].last_iteration = it;
       ++v[i].count;
