@@ -33,11 +33,18 @@ class Eliminated {
     y_.resize(k_);
     Reduced s = Reduced::Zero();  // [C, A_h^T]^T H^-1 [C, A_h^T]
     for (int i = 0; i < k_; ++i) {
-      // Cholesky checks definiteness; the explicit 4x4 inverse is then
-      // cheaper to apply than triangular solves.
-      const Eigen::LLT<Eigen::Matrix4d> llt((*p.blocks)[i]);
-      if (llt.info() != Eigen::Success) return false;
-      inverse_[i] = llt.solve(Eigen::Matrix4d::Identity());
+      // The blocks are Hessians of strictly convex barriers at interior
+      // points, positive definite by construction: the closed-form 4x4
+      // inverse is the cheapest way to apply them (refinement below absorbs
+      // its rounding). Badly conditioned blocks, where cofactors lose the
+      // sign, go through Cholesky.
+      const Eigen::Matrix4d& h = (*p.blocks)[i];
+      inverse_[i] = h.inverse();
+      if (!inverse_[i].allFinite() || !(inverse_[i].diagonal().array() > 0.0).all()) {
+        const Eigen::LLT<Eigen::Matrix4d> llt(h);
+        if (llt.info() != Eigen::Success) return false;
+        inverse_[i] = llt.solve(Eigen::Matrix4d::Identity());
+      }
       const Columns b = BlockColumns(i);
       z_[i].noalias() = inverse_[i] * b;
       s.noalias() += b.transpose() * z_[i];

@@ -94,7 +94,7 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
   // After the certificate, up to kPolish more steps: in the quadratic region
   // each squares the error, taking the projected gradient from the tolerance
   // down to round-off.
-  constexpr int kPolish = 6;
+  constexpr int kPolish = 4;
   int polished = 0;
   for (;;) {
     if (!NewtonStep(c, &w, x, &cost, &g, &step)) {
@@ -114,7 +114,7 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
         if (r.decrement * r.decrement <= 1e-24 * std::max(1.0, std::abs(cost))) break;
         bool improved = false;
         double alpha = 1.0;
-        for (int ls = 0; ls < 6 && !improved; ++ls, alpha *= 0.25) {
+        for (int ls = 0; ls < 3 && !improved; ++ls, alpha *= 0.25) {
           trial = x + alpha * step.dh;
           ProjectOntoEquilibrium(c, &trial);
           if (!c.cones->StrictlyInside(trial)) continue;
@@ -141,15 +141,17 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
     if (r.iterations >= max_iterations) break;
 
     // Largest step (halving from 1) that stays strictly inside, then Armijo.
-    // Trial points are put back onto G f = -f_e before they are compared:
-    // psi's gradient is large across the equilibrium set (the multipliers),
-    // so round-off off the set would swamp the decrease near the optimum.
+    // Near the optimum trial points are put back onto G f = -f_e before they
+    // are compared: psi's gradient is large across the equilibrium set (the
+    // multipliers), so round-off off the set would swamp the decrease.
     const double slack = 1e-14 * std::max(1.0, std::abs(cost));
     double alpha = 1.0;
     bool accepted = false;
+    const bool near_optimum =
+        step.decrement_squared <= 1e-6 * std::max(1.0, std::abs(cost));
     for (int ls = 0; ls < 80; ++ls, alpha *= 0.5) {
       trial = x + alpha * step.dh;
-      ProjectOntoEquilibrium(c, &trial);
+      if (near_optimum) ProjectOntoEquilibrium(c, &trial);
       if (!c.cones->StrictlyInside(trial)) continue;
       const double trial_cost = c.cones->Cost(trial);
       if (trial_cost <= cost - 0.25 * alpha * step.decrement_squared + slack) {
@@ -165,6 +167,12 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
         if (!r.converged) r.message = "line search stalled";
       }
       break;
+    }
+    if (!near_optimum && r.iterations % 4 == 3) {
+      Eigen::VectorXd& corrected = g;  // reuse a buffer: g is recomputed next
+      corrected = trial;
+      ProjectOntoEquilibrium(c, &corrected);
+      if (c.cones->StrictlyInside(corrected)) trial.swap(corrected);
     }
     x.swap(trial);
     ++r.iterations;

@@ -29,7 +29,7 @@ TEST(WarmStart, TrajectoryNeedsFewerNewtonIterations) {
       continue;
     }
     const SolveSummary warm = Solve(g, w, o, &previous);
-    ASSERT_EQ(warm.status, Status::kOptimal) << warm.message;
+    ASSERT_EQ(warm.status, Status::kOptimal) << warm.message << " step " << step;
     EXPECT_TRUE(warm.warm_started) << warm.warm_start_note;
     EXPECT_EQ(warm.initial.initializer, Initializer::kWarmStart);
     EXPECT_LT((warm.forces - cold.forces).norm(), 1e-5 * cold.forces.norm());
