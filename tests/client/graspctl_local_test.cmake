@@ -49,3 +49,20 @@ execute_process(COMMAND ${GRASPCTL} solve --local --request /nonexistent.json
 if(rc EQUAL 0 OR NOT err MATCHES "cannot read")
   message(FATAL_ERROR "missing file: ${rc} ${err}")
 endif()
+
+# An unreachable server: a clear one-line error and the transport exit code.
+execute_process(COMMAND ${GRASPCTL} solve --server 127.0.0.1:1 --timeout 2
+  --request ${DATA}/paper_gravity_margin0.json
+  RESULT_VARIABLE rc ERROR_VARIABLE err)
+if(NOT rc EQUAL 4 OR NOT err MATCHES "cannot reach graspd at 127.0.0.1:1")
+  message(FATAL_ERROR "unreachable server: ${rc} ${err}")
+endif()
+
+# stream --local: the paper's 65 initial iterations, one line each.
+execute_process(COMMAND ${GRASPCTL} stream --local --request ${DATA}/paper_gravity_margin0.json
+  RESULT_VARIABLE rc OUTPUT_VARIABLE out)
+string(REGEX MATCHALL "initial +[0-9]+ " lines "${out}")
+list(LENGTH lines n)
+if(NOT rc EQUAL 0 OR NOT n EQUAL 65)
+  message(FATAL_ERROR "stream --local: ${rc}, ${n} initial lines")
+endif()

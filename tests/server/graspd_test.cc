@@ -372,6 +372,88 @@ TEST(GraspdAuth, TokenIsRequired) {
   EXPECT_EQ(server.Terminate(10.0), 0);
 }
 
+// Over capacity: more concurrent calls than --max-inflight get
+// RESOURCE_EXHAUSTED at once, and the server keeps serving.
+TEST(GraspdCapacity, OverCapacityIsResourceExhausted) {
+  GraspdProcess server({"--workers=1", "--max-inflight=1"});
+  std::string error;
+  ASSERT_TRUE(server.Start(&error)) << error;
+  SolveRequest slow = LoadRequest("paper_gravity_margin20.json");
+  slow.mutable_options()->set_method(grasp::v1::GRADIENT_FLOW);
+  slow.mutable_options()->set_max_iterations(300000);
+  std::atomic<int> ok{0}, exhausted{0}, other{0};
+  std::vector<std::thread> clients;
+  for (int t = 0; t < 4; ++t) {
+    clients.emplace_back([&] {
+      auto stub = grasp::v1::GraspForceOptimizer::NewStub(
+          grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+      grpc::ClientContext context;
+      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+      SolveResponse response;
+      const grpc::Status s = stub->Solve(&context, slow, &response);
+      if (s.ok()) {
+        ++ok;
+      } else if (s.error_code() == grpc::RESOURCE_EXHAUSTED) {
+        ++exhausted;
+      } else {
+        ++other;
+        ADD_FAILURE() << s.error_code() << ": " << s.error_message();
+      }
+    });
+  }
+  for (std::thread& t : clients) t.join();
+  EXPECT_GE(ok.load(), 1);
+  EXPECT_GE(exhausted.load(), 1);
+  EXPECT_EQ(other.load(), 0);
+  auto stub = grasp::v1::GraspForceOptimizer::NewStub(
+      grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext context;
+  SolveResponse response;
+  EXPECT_TRUE(stub->Solve(&context, LoadRequest("paper_gravity_margin0.json"), &response).ok());
+  EXPECT_EQ(server.Terminate(10.0), 0);
+}
+
+// TLS: a client trusting the server's certificate solves; a plaintext
+// client does not get through.
+TEST(GraspdTls, ServesOverTls) {
+  const std::string dir = ::testing::TempDir();
+  const std::string key = dir + "/graspd_tls.key", cert = dir + "/graspd_tls.crt";
+  const std::string cmd =
+      "openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=localhost "
+      "-addext subjectAltName=DNS:localhost -keyout " + key + " -out " + cert +
+      " > /dev/null 2>&1";
+  if (std::system(cmd.c_str()) != 0) GTEST_SKIP() << "openssl is not available";
+  GraspdProcess server({"--tls-cert=" + cert, "--tls-key=" + key});
+  std::string error;
+  ASSERT_TRUE(server.Start(&error)) << error;
+  std::ifstream in(cert);
+  std::stringstream pem;
+  pem << in.rdbuf();
+  grpc::SslCredentialsOptions ssl;
+  ssl.pem_root_certs = pem.str();
+  grpc::ChannelArguments args;
+  args.SetSslTargetNameOverride("localhost");
+  auto secure = grasp::v1::GraspForceOptimizer::NewStub(
+      grpc::CreateCustomChannel(server.address(), grpc::SslCredentials(ssl), args));
+  SolveResponse response;
+  {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    const grpc::Status s =
+        secure->Solve(&context, LoadRequest("paper_gravity_margin0.json"), &response);
+    EXPECT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(response.initial().iterations(), 65);
+  }
+  {
+    auto plain = grasp::v1::GraspForceOptimizer::NewStub(
+        grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(3));
+    EXPECT_FALSE(plain->Solve(&context, LoadRequest("paper_gravity_margin0.json"), &response).ok());
+  }
+  EXPECT_EQ(server.Terminate(10.0), 0);
+}
+
 // SIGTERM under load: every call either completes or is refused cleanly,
 // health says NOT_SERVING while draining, and graspd exits 0.
 TEST(GraspdDrain, SigtermUnderLoadDrains) {
