@@ -116,7 +116,7 @@ struct ArrowBarrier {
   Vector4 d_v;  // by P row (0..2 tangential rows)
 };
 
-ArrowBarrier Barrier(const ConeBlock& b, const double* f) {
+[[gnu::always_inline]] inline ArrowBarrier Barrier(const ConeBlock& b, const double* f) {
   const double a = f[kNormalSlot];
   const Vector4 v(b.scale[0] * f[0], b.scale[1] * f[1], b.scale[3] * f[3], 0.0);
   // d carries relative error ~eps / rho either way (a - |v| loses the same

@@ -31,7 +31,7 @@ OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
   const Eigen::MatrixXd gt_t =
       ((rows * model.matrix()) * w_inv_sqrt.asDiagonal()).transpose();
   const Eigen::HouseholderQR<Eigen::MatrixXd> qr(gt_t);
-  Eigen::MatrixXd q = Eigen::MatrixXd::Identity(n, 6);
+  Eigen::Matrix<double, Eigen::Dynamic, 6> q = Eigen::MatrixXd::Identity(n, 6);
   qr.householderQ().applyThisOnTheLeft(q);
 
   bool has_limits = false;
@@ -50,13 +50,21 @@ OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
   const int max_iterations = c.options->ResolvedMaxIterations();
   const double theta = c.options->step;
   Eigen::VectorXd g(n), z(n), d(n), next(n);
-  Eigen::Matrix<double, 6, 1> qz;
   for (int it = 1; it <= max_iterations; ++it) {
+    // d = -W^-1/2 (I - Q Q^T) W^-1/2 grad psi, contact by contact with
+    // fixed-size blocks (two passes: Q^T z needs all of z).
     c.cones->Gradient(x, &g);
-    z = -(w_inv_sqrt.cwiseProduct(g));
-    qz.noalias() = q.transpose() * z;
-    z.noalias() -= q * qz;
-    d = w_inv_sqrt.cwiseProduct(z);
+    Eigen::Matrix<double, 6, 1> qz = Eigen::Matrix<double, 6, 1>::Zero();
+    for (int i = 0; i < k; ++i) {
+      const Eigen::Vector4d zi =
+          -w_inv_sqrt.segment<4>(4 * i).cwiseProduct(g.segment<4>(4 * i));
+      z.segment<4>(4 * i) = zi;
+      qz.noalias() += q.middleRows<4>(4 * i).transpose() * zi;
+    }
+    for (int i = 0; i < k; ++i) {
+      const Eigen::Vector4d zi = z.segment<4>(4 * i) - q.middleRows<4>(4 * i) * qz;
+      d.segment<4>(4 * i) = w_inv_sqrt.segment<4>(4 * i).cwiseProduct(zi);
+    }
     const double scale = c.cones->MaxAbsEntry(d);
     if (!(scale > 0.0) || !std::isfinite(scale)) {
       r.message = scale > 0.0 ? "flow direction is not finite"
