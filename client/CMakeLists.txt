@@ -1,1 +1,2 @@
 add_subdirectory(graspctl)
+add_subdirectory(python)

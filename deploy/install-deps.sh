@@ -12,7 +12,8 @@ PACKAGES=(
   libgtest-dev libbenchmark-dev
   clang libclang-rt-14-dev
   prometheus
-  curl
+  curl openssl
+  python3 python3-grpcio python3-protobuf python3-numpy python3-pytest
 )
 
 SUDO=""

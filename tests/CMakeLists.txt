@@ -38,3 +38,13 @@ target_compile_definitions(graspd_tests PRIVATE
   TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
 add_dependencies(graspd_tests graspd)
 gtest_discover_tests(graspd_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+
+# The Python client against a real graspd (pytest from Debian's python3-pytest;
+# /usr/bin/python3 is the interpreter that has Debian's python3-grpcio).
+if(TARGET graspclient)
+  add_test(NAME python_client
+    COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_SOURCE_DIR}/client/python/tests)
+  set_tests_properties(python_client PROPERTIES
+    ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;GRASPD_BINARY=$<TARGET_FILE:graspd>;GRASPCTL_BINARY=$<TARGET_FILE:graspctl>"
+    TIMEOUT 300)
+endif()
