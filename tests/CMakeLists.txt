@@ -48,3 +48,12 @@ if(TARGET graspclient)
     ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;GRASPD_BINARY=$<TARGET_FILE:graspd>;GRASPCTL_BINARY=$<TARGET_FILE:graspctl>"
     TIMEOUT 300)
 endif()
+
+# The Grafana dashboard's queries against a real Prometheus scraping graspd.
+if(TARGET graspclient)
+  add_test(NAME grafana_dashboard_queries
+    COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_SOURCE_DIR}/tests/deploy)
+  set_tests_properties(grafana_dashboard_queries PROPERTIES
+    ENVIRONMENT "GRASPD_BINARY=$<TARGET_FILE:graspd>;GRASPCTL_BINARY=$<TARGET_FILE:graspctl>"
+    TIMEOUT 300)
+endif()
