@@ -57,3 +57,12 @@ if(TARGET graspclient)
     ENVIRONMENT "GRASPD_BINARY=$<TARGET_FILE:graspd>;GRASPCTL_BINARY=$<TARGET_FILE:graspctl>"
     TIMEOUT 300)
 endif()
+
+# The Node.js example client (node --test); tests/run.sh installs its
+# locked npm dependencies first.
+find_program(NODE node)
+if(NODE AND EXISTS ${CMAKE_SOURCE_DIR}/client/node/node_modules/@grpc/grpc-js)
+  add_test(NAME node_client COMMAND ${NODE} --test ${CMAKE_SOURCE_DIR}/client/node/test/)
+  set_tests_properties(node_client PROPERTIES
+    ENVIRONMENT "GRASPD_BINARY=$<TARGET_FILE:graspd>" TIMEOUT 120)
+endif()
