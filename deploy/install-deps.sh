@@ -13,6 +13,7 @@ PACKAGES=(
   clang libclang-rt-14-dev
   prometheus
   curl openssl
+  gnuplot-nox chromium
   python3 python3-grpcio python3-protobuf python3-numpy python3-pytest
 )
 

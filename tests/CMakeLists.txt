@@ -66,3 +66,13 @@ if(NODE AND EXISTS ${CMAKE_SOURCE_DIR}/client/node/node_modules/@grpc/grpc-js)
   set_tests_properties(node_client PROPERTIES
     ENVIRONMENT "GRASPD_BINARY=$<TARGET_FILE:graspd>" TIMEOUT 120)
 endif()
+
+# Pictures: graspctl's HTML report (and graspd's live view) in headless
+# Chromium, the SVG report from gnuplot.
+if(TARGET graspclient)
+  add_test(NAME pictures_in_chromium
+    COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_SOURCE_DIR}/tests/pictures)
+  set_tests_properties(pictures_in_chromium PROPERTIES
+    ENVIRONMENT "GRASPD_BINARY=$<TARGET_FILE:graspd>;GRASPCTL_BINARY=$<TARGET_FILE:graspctl>"
+    TIMEOUT 600 RUN_SERIAL TRUE)
+endif()

@@ -10,6 +10,7 @@
 #include "grasp/core/solver.h"
 #include "output.h"
 #include "remote.h"
+#include "report.h"
 #include "request_file.h"
 
 namespace {
@@ -28,8 +29,11 @@ const char kUsage[] =
     "          solve one SolveRequest (proto3 JSON; '-' reads stdin) and print\n"
     "          a table, or the SolveResponse as JSON with --json\n"
     "  stream  --request FILE.json (--local | --server ADDR) [--jsonl]\n"
+    "          [--html FILE.html] [--svg FILE.svg]\n"
     "          a line per iteration (phase, index, normal forces, margins, cost),\n"
-    "          then the answer; --jsonl prints every SolveEvent as one JSON line\n"
+    "          then the answer; --jsonl prints every SolveEvent as one JSON line;\n"
+    "          --html writes a self-contained page with the paper's Fig. 2 plots\n"
+    "          and the final forces, --svg the same plots drawn by gnuplot\n"
     "  health  --server ADDR [--service NAME]\n"
     "          grpc.health.v1 Check; exit 0 when SERVING\n"
     "\n"
@@ -51,6 +55,8 @@ struct Args {
   bool local = false;
   bool json = false;
   bool jsonl = false;
+  std::string html;
+  std::string svg;
   graspctl::RemoteOptions remote;
   std::string token_file;
 };
@@ -94,6 +100,10 @@ bool Parse(int argc, char** argv, Args* a, std::string* error) {
       if (!take(&a->request)) return false;
     } else if (arg == "--server") {
       if (!take(&a->remote.server)) return false;
+    } else if (arg == "--html") {
+      if (!take(&a->html)) return false;
+    } else if (arg == "--svg") {
+      if (!take(&a->svg)) return false;
     } else if (arg == "--service") {
       if (!take(&a->service)) return false;
     } else if (arg == "--tls-ca") {
@@ -193,7 +203,11 @@ int SolveCommand(const Args& args, const grasp::v1::SolveRequest& request) {
 int StreamCommand(const Args& args, const grasp::v1::SolveRequest& request) {
   grasp::v1::SolveResponse result;
   bool have_result = false;
+  graspctl::Trace trace;
+  trace.request = request;
+  const bool keep = !args.html.empty() || !args.svg.empty();
   const auto on_event = [&](const grasp::v1::SolveEvent& e) {
+    if (keep && e.has_iteration()) trace.iterations.push_back(e.iteration());
     if (args.jsonl) {
       std::cout << grasp::convert::ToJson(e, false) << "\n";
     } else if (e.has_iteration()) {
@@ -222,6 +236,16 @@ int StreamCommand(const Args& args, const grasp::v1::SolveRequest& request) {
   if (!have_result) {
     std::cerr << "graspctl: the stream ended without a result\n";
     return kExitTransport;
+  }
+  trace.result = result;
+  std::string error;
+  if (!args.html.empty() && !graspctl::WriteHtmlReport(trace, args.html, &error)) {
+    std::cerr << "graspctl: " << error << "\n";
+    return kExitUsage;
+  }
+  if (!args.svg.empty() && !graspctl::WriteSvgReport(trace, args.svg, &error)) {
+    std::cerr << "graspctl: " << error << "\n";
+    return kExitUsage;
   }
   if (args.jsonl) return Succeeded(result) ? kExitOk : Report(result, false);
   return Report(result, false);
