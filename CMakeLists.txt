@@ -19,8 +19,8 @@ find_package(gRPC CONFIG REQUIRED)
 
 add_subdirectory(core)
 add_subdirectory(proto)
-add_subdirectory(server)
 add_subdirectory(client)
+add_subdirectory(server)
 
 if(GRASPD_FUZZ)
   add_subdirectory(tests/fuzz)

@@ -1,2 +1,3 @@
+add_subdirectory(web)
 add_subdirectory(graspctl)
 add_subdirectory(python)

@@ -1,16 +1,18 @@
 # graspd — the gRPC service.
 find_package(spdlog REQUIRED)
 find_package(prometheus-cpp CONFIG REQUIRED)
+find_package(civetweb CONFIG REQUIRED)
 
 add_library(graspd_lib
   src/config.cc
   src/grasp_service.cc
+  src/http_server.cc
   src/logging.cc
   src/metrics.cc
   src/warm_start_cache.cc)
 target_include_directories(graspd_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(graspd_lib PUBLIC grasp::convert spdlog::spdlog
-  prometheus-cpp::core prometheus-cpp::pull)
+target_link_libraries(graspd_lib PUBLIC grasp::convert grasp::web_assets spdlog::spdlog
+  prometheus-cpp::core civetweb::civetweb-cpp)
 target_compile_options(graspd_lib PRIVATE -Wall -Wextra)
 
 add_executable(graspd src/main.cc)

@@ -9,7 +9,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "embedded_assets.h"
+#include "grasp_web_assets.h"
 
 namespace graspctl {
 namespace {
@@ -210,9 +210,9 @@ bool WriteHtmlReport(const Trace& t, const std::string& path, std::string* error
   Replace(&page, "@FINAL@", ForcesTable(t.result.forces()));
   Replace(&page, "@INITIAL@", ForcesTable(t.result.initial().forces()));
   Replace(&page, "@DATA@", data.str());
-  Replace(&page, "@CSS@", assets::kUplotCss);
+  Replace(&page, "@CSS@", grasp::web::kUplotCss);
   const size_t js = page.find("@JS@");
-  page.replace(js, 4, assets::kUplotJs);
+  page.replace(js, 4, grasp::web::kUplotJs);
   return WriteFile(path, page, error);
 }
 

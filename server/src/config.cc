@@ -94,6 +94,10 @@ const std::map<std::string, Flag>& Flags() {
                      }}},
       {"log-json", {"GRASPD_LOG_JSON", "log JSON lines (true/false)",
                     [](const std::string& v, Config* c) { return ToBool(v, &c->log_json); }}},
+      {"live-view",
+       {"GRASPD_LIVE_VIEW",
+        "serve a read-only live view at /live on the metrics port (true/false)",
+        [](const std::string& v, Config* c) { return ToBool(v, &c->live_view); }}},
       {"ready-file",
        {"GRASPD_READY_FILE", "write {\"grpc_port\":N,\"metrics_port\":M} here once serving",
         [](const std::string& v, Config* c) { c->ready_file = v; return true; }}},
@@ -154,7 +158,7 @@ bool ParseConfig(int argc, char** argv, Config* config, bool* exit_now,
     if (eq != std::string::npos) {
       value = arg.substr(eq + 1);
       arg = arg.substr(0, eq);
-    } else if (arg == "log-json") {
+    } else if (arg == "log-json" || arg == "live-view") {
       value = "true";
     } else if (i + 1 < argc) {
       value = argv[++i];

@@ -21,6 +21,7 @@ struct Config {
   std::string log_level = "info";  // GRASPD_LOG_LEVEL
   bool log_json = false;      // GRASPD_LOG_JSON
   std::string ready_file;     // GRASPD_READY_FILE: JSON with the bound ports
+  bool live_view = false;     // GRASPD_LIVE_VIEW: serve /live on the metrics port
 
   // Resolved values.
   int ResolvedWorkers() const;

@@ -79,23 +79,42 @@ GraspService::GraspService(const Config& config, Metrics* metrics,
       max_inflight_(config.ResolvedMaxInflight()),
       free_slots_(config.ResolvedWorkers()) {}
 
+namespace {
+
+CallInfo FromContext(const char* rpc, grpc::ServerContext* context) {
+  CallInfo call;
+  call.rpc = rpc;
+  call.peer = context->peer();
+  const auto& md = context->client_metadata();
+  if (auto it = md.find("authorization"); it != md.end()) {
+    call.authorization.assign(it->second.data(), it->second.size());
+  }
+  call.cancelled = [context] { return context->IsCancelled(); };
+  call.deadline_passed = [context] { return DeadlinePassed(context); };
+  return call;
+}
+
+}  // namespace
+
 grpc::Status GraspService::Solve(grpc::ServerContext* context,
                                  const grasp::v1::SolveRequest* request,
                                  grasp::v1::SolveResponse* response) {
-  return Serve("Solve", context, *request, response, nullptr);
+  return Serve(FromContext("Solve", context), *request, response, nullptr);
 }
 
 grpc::Status GraspService::StreamIterations(
     grpc::ServerContext* context, const grasp::v1::SolveRequest* request,
     grpc::ServerWriter<grasp::v1::SolveEvent>* writer) {
   grasp::v1::SolveResponse response;
-  return Serve("StreamIterations", context, *request, &response, writer);
+  // Write blocks while the client's flow-control window is full, so a slow
+  // reader slows the solve instead of growing a buffer.
+  const EventSink sink = [writer](const grasp::v1::SolveEvent& e) { return writer->Write(e); };
+  return Serve(FromContext("StreamIterations", context), *request, &response, &sink);
 }
 
-grpc::Status GraspService::Serve(const char* rpc, grpc::ServerContext* context,
-                                 const grasp::v1::SolveRequest& request,
-                                 grasp::v1::SolveResponse* response,
-                                 grpc::ServerWriter<grasp::v1::SolveEvent>* writer) {
+grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveRequest& request,
+                                 grasp::v1::SolveResponse* response, const EventSink* sink) {
+  const char* rpc = call.rpc;
   const Clock::time_point start = Clock::now();
   calls_seen_.fetch_add(1);
   InflightGuard guard(&inflight_, metrics_);
@@ -108,11 +127,16 @@ grpc::Status GraspService::Serve(const char* rpc, grpc::ServerContext* context,
                            std::chrono::duration<double>(Clock::now() - start).count());
     if (!status.ok()) {
       spdlog::warn("{} failed: code={} grasp_id='{}' peer={} message={}", rpc,
-                   CodeName(status.error_code()), request.grasp().id(), context->peer(),
+                   CodeName(status.error_code()), request.grasp().id(), call.peer,
                    status.error_message());
     }
     return status;
   };
+  const auto should_stop = [&call] {
+    return (call.cancelled && call.cancelled()) ||
+           (call.deadline_passed && call.deadline_passed());
+  };
+  const auto deadline_passed = [&call] { return call.deadline_passed && call.deadline_passed(); };
 
   if (draining_) {
     outcome = "rejected";
@@ -120,10 +144,7 @@ grpc::Status GraspService::Serve(const char* rpc, grpc::ServerContext* context,
   }
   // Authentication, then admission: never queue beyond the bound.
   if (!token_.empty()) {
-    const auto& md = context->client_metadata();
-    auto it = md.find("authorization");
-    if (it == md.end() ||
-        std::string(it->second.data(), it->second.size()) != "Bearer " + token_) {
+    if (call.authorization != "Bearer " + token_) {
       return finish(grpc::Status(grpc::UNAUTHENTICATED,
                                  "missing or wrong 'authorization: Bearer <token>'"));
     }
@@ -150,7 +171,7 @@ grpc::Status GraspService::Serve(const char* rpc, grpc::ServerContext* context,
 
   // Warm start from the cache (keyed by id and geometry fingerprint).
   const std::string& id = request.grasp().id();
-  const bool cacheable = !id.empty() && config_.cache_capacity > 0;
+  const bool cacheable = !id.empty() && config_.cache_capacity > 0 && !call.read_only;
   const uint64_t fingerprint = cacheable ? Fingerprint(core.grasp) : 0;
   grasp::ForceMatrix warm;
   bool have_warm = false;
@@ -164,23 +185,17 @@ grpc::Status GraspService::Serve(const char* rpc, grpc::ServerContext* context,
   }
 
   grasp::SolveHooks hooks;
-  hooks.should_stop = [context] {
-    return context->IsCancelled() || DeadlinePassed(context);
-  };
-  int events = 0;
+  hooks.should_stop = should_stop;
   bool write_failed = false;
-  if (writer != nullptr) {
+  if (sink != nullptr) {
     hooks.trace_every = std::max(1, request.options().trace_every());
     hooks.on_iteration = [&](const grasp::IterationEvent& e) {
       grasp::v1::SolveEvent event;
       grasp::convert::ToProto(e, event.mutable_iteration());
-      // Write blocks while the client's flow-control window is full, so a
-      // slow reader slows the solve instead of growing a buffer.
-      if (!writer->Write(event)) {
+      if (!(*sink)(event)) {
         write_failed = true;
         return false;
       }
-      ++events;
       metrics_->CountStreamEvent();
       return true;
     };
@@ -193,7 +208,7 @@ grpc::Status GraspService::Serve(const char* rpc, grpc::ServerContext* context,
       if (slots_free_.wait_for(lock, std::chrono::milliseconds(20)) == std::cv_status::timeout &&
           hooks.should_stop()) {
         outcome = "cancelled";
-        return finish(DeadlinePassed(context)
+        return finish(deadline_passed()
                           ? grpc::Status(grpc::DEADLINE_EXCEEDED, "deadline passed while queued")
                           : grpc::Status(grpc::CANCELLED, "cancelled while queued"));
       }
@@ -226,7 +241,7 @@ grpc::Status GraspService::Serve(const char* rpc, grpc::ServerContext* context,
                                  std::string(grasp::StatusName(summary.status)) + ": " +
                                      summary.message));
     case grasp::Status::kCancelled:
-      if (DeadlinePassed(context)) {
+      if (deadline_passed()) {
         return finish(grpc::Status(grpc::DEADLINE_EXCEEDED, "deadline passed during the solve"));
       }
       return finish(grpc::Status(grpc::CANCELLED,
@@ -242,10 +257,10 @@ grpc::Status GraspService::Serve(const char* rpc, grpc::ServerContext* context,
   metrics_->ObserveIterations("optimize", summary.iterations);
   metrics_->ObserveMinMargin(summary.min_margin);
 
-  if (writer != nullptr) {
+  if (sink != nullptr) {
     grasp::v1::SolveEvent last;
     *last.mutable_result() = *response;
-    if (!writer->Write(last)) {
+    if (!(*sink)(last)) {
       return finish(grpc::Status(grpc::CANCELLED, "client stopped reading the stream"));
     }
     metrics_->CountStreamEvent();

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <atomic>
+#include <functional>
 #include <condition_variable>
 #include <mutex>
 #include <string>
@@ -16,6 +17,20 @@
 #include "warm_start_cache.h"
 
 namespace graspd {
+
+// What a transport (gRPC, or the live view's HTTP) tells the service about a
+// call.
+struct CallInfo {
+  const char* rpc = "Solve";
+  std::string peer;
+  std::string authorization;           // the header's value, or empty
+  std::function<bool()> cancelled;     // the client went away
+  std::function<bool()> deadline_passed;
+  bool read_only = false;              // neither read nor write the cache
+};
+
+// Receives the stream's events; returns false when the reader is gone.
+using EventSink = std::function<bool(const grasp::v1::SolveEvent&)>;
 
 class GraspService final : public grasp::v1::GraspForceOptimizer::Service {
  public:
@@ -31,6 +46,11 @@ class GraspService final : public grasp::v1::GraspForceOptimizer::Service {
       grpc::ServerContext* context, const grasp::v1::SolveRequest* request,
       grpc::ServerWriter<grasp::v1::SolveEvent>* writer) override;
 
+  // The transport-neutral path of both RPCs (and of the live view): with a
+  // sink, every traced iterate and then the result are sent to it.
+  grpc::Status Serve(const CallInfo& call, const grasp::v1::SolveRequest& request,
+                     grasp::v1::SolveResponse* response, const EventSink* sink);
+
   int inflight() const { return inflight_.load(); }
   // From now on new calls get UNAVAILABLE ("draining"); calls already
   // admitted finish normally.
@@ -39,11 +59,6 @@ class GraspService final : public grasp::v1::GraspForceOptimizer::Service {
   long calls_seen() const { return calls_seen_.load(); }
 
  private:
-  grpc::Status Serve(const char* rpc, grpc::ServerContext* context,
-                     const grasp::v1::SolveRequest& request,
-                     grasp::v1::SolveResponse* response,
-                     grpc::ServerWriter<grasp::v1::SolveEvent>* writer);
-
   const Config config_;
   Metrics* metrics_;
   WarmStartCache* cache_;

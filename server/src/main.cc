@@ -18,6 +18,7 @@
 
 #include "config.h"
 #include "grasp_service.h"
+#include "http_server.h"
 #include "logging.h"
 #include "metrics.h"
 #include "warm_start_cache.h"
@@ -80,17 +81,21 @@ int Run(const graspd::Config& config) {
   }
 
   graspd::Metrics metrics;
-  int metrics_port = 0;
-  if (config.metrics_listen != "off") {
-    try {
-      metrics_port = metrics.Serve(config.metrics_listen);
-    } catch (const std::exception& e) {
-      spdlog::error("cannot serve metrics on {}: {}", config.metrics_listen, e.what());
-      return 2;
-    }
-  }
   graspd::WarmStartCache cache(config.cache_capacity, config.cache_ttl_seconds);
   graspd::GraspService service(config, &metrics, &cache, token);
+  graspd::HttpServer http(config, &metrics, &service);
+  int metrics_port = 0;
+  if (config.metrics_listen != "off") {
+    std::string error;
+    metrics_port = http.Start(config.metrics_listen, &error);
+    if (metrics_port == 0) {
+      spdlog::error("cannot serve HTTP on {}: {}", config.metrics_listen, error);
+      return 2;
+    }
+    if (config.live_view) {
+      spdlog::info("live view at http://{}/live", config.metrics_listen);
+    }
+  }
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();

@@ -62,13 +62,6 @@ Metrics::Metrics()
   for (const char* r : {"hit", "miss", "rejected"}) warm_starts_.Add({{"result", r}});
 }
 
-int Metrics::Serve(const std::string& address) {
-  exposer_ = std::make_unique<prometheus::Exposer>(address, 1);
-  exposer_->RegisterCollectable(registry_);
-  const auto ports = exposer_->GetListeningPorts();
-  return ports.empty() ? 0 : ports.front();
-}
-
 void Metrics::ObserveSolve(const std::string& rpc, const std::string& method,
                            const std::string& outcome, double seconds) {
   solve_seconds_

@@ -7,7 +7,6 @@
 #include <string>
 
 #include <prometheus/counter.h>
-#include <prometheus/exposer.h>
 #include <prometheus/family.h>
 #include <prometheus/gauge.h>
 #include <prometheus/histogram.h>
@@ -18,9 +17,6 @@ namespace graspd {
 class Metrics {
  public:
   Metrics();
-
-  // Starts the HTTP endpoint (/metrics) on address; returns its bound port.
-  int Serve(const std::string& address);
 
   void ObserveSolve(const std::string& rpc, const std::string& method,
                     const std::string& outcome, double seconds);
@@ -36,7 +32,6 @@ class Metrics {
 
  private:
   std::shared_ptr<prometheus::Registry> registry_;
-  std::unique_ptr<prometheus::Exposer> exposer_;
   prometheus::Family<prometheus::Histogram>& solve_seconds_;
   prometheus::Family<prometheus::Histogram>& iterations_;
   prometheus::Family<prometheus::Histogram>& min_margin_;

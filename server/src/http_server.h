@@ -1,0 +1,40 @@
+// graspd's HTTP port: Prometheus /metrics and, when enabled (--live-view),
+// a read-only live view where a person pastes a request and watches the
+// iterations arrive (server-sent events fed by the StreamIterations path).
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "config.h"
+#include "grasp_service.h"
+#include "metrics.h"
+
+class CivetServer;
+
+namespace graspd {
+
+class HttpServer {
+ public:
+  HttpServer(const Config& config, Metrics* metrics, GraspService* service);
+  ~HttpServer();
+
+  // Listens on address (host:port; port 0 picks one); returns the bound
+  // port, or 0 with *error set.
+  int Start(const std::string& address, std::string* error);
+
+ private:
+  class MetricsHandler;
+  class LivePageHandler;
+  class LiveSolveHandler;
+
+  const Config config_;
+  Metrics* metrics_;
+  GraspService* service_;
+  std::unique_ptr<MetricsHandler> metrics_handler_;
+  std::unique_ptr<LivePageHandler> page_handler_;
+  std::unique_ptr<LiveSolveHandler> solve_handler_;
+  std::unique_ptr<CivetServer> server_;
+};
+
+}  // namespace graspd
