@@ -39,24 +39,25 @@ target_compile_definitions(graspd_tests PRIVATE
 add_dependencies(graspd_tests graspd)
 gtest_discover_tests(graspd_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 
-# The Python client against a real graspd (pytest from Debian's python3-pytest;
-# /usr/bin/python3 is the interpreter that has Debian's python3-grpcio).
-if(TARGET graspclient)
-  add_test(NAME python_client
-    COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_SOURCE_DIR}/client/python/tests)
-  set_tests_properties(python_client PROPERTIES
-    ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;GRASPD_BINARY=$<TARGET_FILE:graspd>;GRASPCTL_BINARY=$<TARGET_FILE:graspctl>"
-    TIMEOUT 300)
-endif()
+# pytest suites (Debian's python3-pytest; /usr/bin/python3 is the interpreter
+# that has Debian's python3-grpcio), each against real graspd processes.
+function(graspd_pytest name folder timeout)
+  if(NOT TARGET graspclient)
+    return()
+  endif()
+  add_test(NAME ${name}
+    COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_SOURCE_DIR}/${folder})
+  set_tests_properties(${name} PROPERTIES TIMEOUT ${timeout} ${ARGN}
+    ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;GRASPD_BINARY=$<TARGET_FILE:graspd>;GRASPCTL_BINARY=$<TARGET_FILE:graspctl>")
+endfunction()
 
+# The Python client.
+graspd_pytest(python_client client/python/tests 300)
 # The Grafana dashboard's queries against a real Prometheus scraping graspd.
-if(TARGET graspclient)
-  add_test(NAME grafana_dashboard_queries
-    COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_SOURCE_DIR}/tests/deploy)
-  set_tests_properties(grafana_dashboard_queries PROPERTIES
-    ENVIRONMENT "GRASPD_BINARY=$<TARGET_FILE:graspd>;GRASPCTL_BINARY=$<TARGET_FILE:graspctl>"
-    TIMEOUT 300)
-endif()
+graspd_pytest(grafana_dashboard_queries tests/deploy 300)
+# Pictures: graspctl's HTML report and graspd's live view in headless
+# Chromium, the SVG report from gnuplot.
+graspd_pytest(pictures_in_chromium tests/pictures 600 RUN_SERIAL TRUE)
 
 # The Node.js example client (node --test); tests/run.sh installs its
 # locked npm dependencies first.
@@ -67,12 +68,3 @@ if(NODE AND EXISTS ${CMAKE_SOURCE_DIR}/client/node/node_modules/@grpc/grpc-js)
     ENVIRONMENT "GRASPD_BINARY=$<TARGET_FILE:graspd>" TIMEOUT 120)
 endif()
 
-# Pictures: graspctl's HTML report (and graspd's live view) in headless
-# Chromium, the SVG report from gnuplot.
-if(TARGET graspclient)
-  add_test(NAME pictures_in_chromium
-    COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_SOURCE_DIR}/tests/pictures)
-  set_tests_properties(pictures_in_chromium PROPERTIES
-    ENVIRONMENT "GRASPD_BINARY=$<TARGET_FILE:graspd>;GRASPCTL_BINARY=$<TARGET_FILE:graspctl>"
-    TIMEOUT 600 RUN_SERIAL TRUE)
-endif()
