@@ -1,4 +1,5 @@
 add_executable(graspctl
+  bench.cc
   main.cc
   output.cc
   remote.cc

@@ -8,6 +8,7 @@
 
 #include "convert/conversion.h"
 #include "grasp/core/solver.h"
+#include "bench.h"
 #include "output.h"
 #include "remote.h"
 #include "report.h"
@@ -36,6 +37,11 @@ const char kUsage[] =
     "          and the final forces, --svg the same plots drawn by gnuplot\n"
     "  health  --server ADDR [--service NAME]\n"
     "          grpc.health.v1 Check; exit 0 when SERVING\n"
+    "  bench   --server ADDR --request FILE.json [--rpc solve|stream|check]\n"
+    "          [--concurrency N] [--duration SECONDS] [--rate REQ_PER_S] [--ids N] [--json]\n"
+    "          load: closed loop over N connections, or open loop at a fixed rate;\n"
+    "          --ids cycles N distinct grasp ids (0: the file's own); a progress\n"
+    "          line per second, then req/s, latency p50/p90/p99/p99.9, errors\n"
     "\n"
     "remote flags:\n"
     "  --server ADDR       graspd address, e.g. 127.0.0.1:50051\n"
@@ -53,6 +59,7 @@ struct Args {
   std::string request;
   std::string service;
   bool local = false;
+  graspctl::BenchOptions bench;
   bool json = false;
   bool jsonl = false;
   std::string html;
@@ -100,6 +107,26 @@ bool Parse(int argc, char** argv, Args* a, std::string* error) {
       if (!take(&a->request)) return false;
     } else if (arg == "--server") {
       if (!take(&a->remote.server)) return false;
+    } else if (arg == "--rpc") {
+      if (!take(&a->bench.rpc)) return false;
+      if (a->bench.rpc != "solve" && a->bench.rpc != "stream" && a->bench.rpc != "check") {
+        *error = "--rpc is solve, stream or check";
+        return false;
+      }
+    } else if (arg == "--concurrency" || arg == "--duration" || arg == "--rate" ||
+               arg == "--ids") {
+      std::string v;
+      if (!take(&v)) return false;
+      char* end = nullptr;
+      const double x = std::strtod(v.c_str(), &end);
+      if (end == v.c_str() || *end != '\0' || !(x >= 0)) {
+        *error = arg + " needs a number >= 0";
+        return false;
+      }
+      if (arg == "--concurrency") a->bench.concurrency = static_cast<int>(x);
+      if (arg == "--duration") a->bench.duration_seconds = x;
+      if (arg == "--rate") a->bench.rate = x;
+      if (arg == "--ids") a->bench.ids = static_cast<int>(x);
     } else if (arg == "--html") {
       if (!take(&a->html)) return false;
     } else if (arg == "--svg") {
@@ -280,6 +307,21 @@ int main(int argc, char** argv) {
       return kExitUsage;
     }
     return HealthCommand(args);
+  }
+  if (args.command == "bench") {
+    if (args.remote.server.empty() || args.request.empty()) {
+      std::cerr << "graspctl: bench needs --server ADDR and --request FILE.json\n";
+      return kExitUsage;
+    }
+    grasp::v1::SolveRequest request;
+    if (!graspctl::ReadRequest(args.request, &request, &error)) {
+      std::cerr << "graspctl: " << error << "\n";
+      return kExitUsage;
+    }
+    graspctl::BenchOptions b = args.bench;
+    b.remote = args.remote;
+    b.json = args.json;
+    return graspctl::RunBench(b, request);
   }
   if (args.command != "solve" && args.command != "stream") {
     std::cerr << "graspctl: unknown command '" << args.command << "'\n\n" << kUsage;
