@@ -1,0 +1,236 @@
+#!/usr/bin/env python3
+"""Load test of graspd on this machine; writes docs/load-test.md.
+
+Starts graspd, finds the saturation throughput of Solve and, as the baseline
+on the same server, of grpc.health.v1.Health/Check (the cheapest RPC), with
+`graspctl bench`; cross-checks Solve with an outside load generator (h2load
+posting a pre-framed gRPC request); measures latency in open loop at 50 % and
+90 % of Solve's saturation, the CPU split between server and load generator,
+and RSS over a soak with many distinct grasp ids.
+
+    /usr/bin/python3 tests/load/load_test.py --build build [--soak-seconds 600]
+"""
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import re
+import resource
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+REQUEST = os.path.join(ROOT, "tests", "data", "paper_wrench_margin20.json")
+
+
+def rss_kib(pid):
+    with open(f"/proc/{pid}/status") as f:
+        return int(re.search(r"VmRSS:\s+(\d+)", f.read()).group(1))
+
+
+def cpu_seconds(pid):
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def children_cpu():
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+class Graspd:
+    def __init__(self, binary, *args):
+        self.dir = tempfile.mkdtemp(prefix="graspd-load-")
+        ready = os.path.join(self.dir, "ready.json")
+        self.proc = subprocess.Popen(
+            [binary, "--listen=127.0.0.1:0", "--metrics-listen=127.0.0.1:0",
+             f"--ready-file={ready}", "--log-level=warn", *args],
+            stdout=subprocess.DEVNULL, stderr=open(os.path.join(self.dir, "log"), "w"))
+        deadline = time.time() + 20
+        while not os.path.exists(ready):
+            if self.proc.poll() is not None or time.time() > deadline:
+                raise RuntimeError("graspd did not start")
+            time.sleep(0.02)
+        with open(ready) as f:
+            ports = json.load(f)
+        self.address = f"127.0.0.1:{ports['grpc_port']}"
+        self.grpc_port = ports["grpc_port"]
+
+    def stop(self):
+        self.proc.send_signal(signal.SIGTERM)
+        code = self.proc.wait(timeout=30)
+        shutil.rmtree(self.dir, ignore_errors=True)
+        return code
+
+
+def bench(graspctl, server, seconds, rpc="solve", concurrency=8, rate=0, ids=1):
+    cmd = [graspctl, "bench", "--server", server, "--request", REQUEST, "--rpc", rpc,
+           "--concurrency", str(concurrency), "--duration", str(seconds), "--ids", str(ids),
+           "--json"]
+    if rate:
+        cmd += ["--rate", str(rate)]
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def h2load_solve(build, server_port, requests=20000):
+    if shutil.which("h2load") is None:
+        return None
+    sys.path.insert(0, os.path.join(build, "python"))
+    from graspclient._proto import pb
+    from google.protobuf import json_format
+    with open(REQUEST) as f:
+        message = json_format.Parse(f.read(), pb.SolveRequest())
+    payload = message.SerializeToString()
+    framed = b"\x00" + struct.pack(">I", len(payload)) + payload  # gRPC length prefix
+    with tempfile.NamedTemporaryFile(suffix=".bin", delete=False) as f:
+        f.write(framed)
+        body = f.name
+    out = subprocess.run(
+        ["h2load", "-n", str(requests), "-c", "4", "-m", "8",
+         "-H", "content-type: application/grpc", "-H", "te: trailers",
+         "-d", body, f"http://127.0.0.1:{server_port}/grasp.v1.GraspForceOptimizer/Solve"],
+        capture_output=True, text=True)
+    os.unlink(body)
+    rps = re.search(r"finished in [\d.]+\w+, ([\d.]+) req/s", out.stdout)
+    ok = re.search(r"status codes: (\d+) 2xx", out.stdout)
+    return {"rps": float(rps.group(1)) if rps else None,
+            "2xx": int(ok.group(1)) if ok else None, "requests": requests}
+
+
+def us(x):
+    return f"{x * 1e6:.0f} µs"
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--build", default=os.path.join(ROOT, "build"))
+    parser.add_argument("--seconds", type=float, default=10)
+    parser.add_argument("--soak-seconds", type=float, default=600)
+    parser.add_argument("--soak-ids", type=int, default=100000)
+    parser.add_argument("--report", default=os.path.join(ROOT, "docs", "load-test.md"))
+    args = parser.parse_args()
+    graspd_bin = os.path.join(args.build, "server", "graspd")
+    graspctl = os.path.join(args.build, "client", "graspctl", "graspctl")
+
+    server = Graspd(graspd_bin)
+    rss_start = rss_kib(server.proc.pid)
+    results = {}
+    for rpc in ["check", "solve"]:
+        cpu0, client0 = cpu_seconds(server.proc.pid), children_cpu()
+        r = bench(graspctl, server.address, args.seconds, rpc=rpc)
+        r["server_cpu"] = cpu_seconds(server.proc.pid) - cpu0
+        r["client_cpu"] = children_cpu() - client0
+        results[rpc] = r
+        print(f"{rpc}: {r['rps']:.0f} req/s", file=sys.stderr)
+    saturation = results["solve"]["rps"]
+    open_loop = {}
+    for share in [0.5, 0.9]:
+        open_loop[share] = bench(graspctl, server.address, args.seconds, rate=int(share * saturation))
+        print(f"open loop {share}: p99 {open_loop[share]['latency_seconds']['p99']}", file=sys.stderr)
+    h2 = h2load_solve(args.build, server.grpc_port)
+    rss_before_soak = rss_kib(server.proc.pid)
+
+    # Soak: many distinct ids at half of saturation; RSS sampled as it runs.
+    soak = subprocess.Popen(
+        [graspctl, "bench", "--server", server.address, "--request", REQUEST,
+         "--concurrency", "8", "--duration", str(args.soak_seconds), "--ids", str(args.soak_ids),
+         "--rate", str(int(0.5 * saturation)), "--json"],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    samples = []
+    t0 = time.time()
+    while soak.poll() is None:
+        samples.append((time.time() - t0, rss_kib(server.proc.pid)))
+        time.sleep(min(30, max(1, args.soak_seconds / 20)))
+    soak_result = json.loads(soak.stdout.read().strip().splitlines()[-1])
+    samples.append((time.time() - t0, rss_kib(server.proc.pid)))
+    rss_end = rss_kib(server.proc.pid)
+    exit_code = server.stop()
+
+    ratio = results["solve"]["rps"] / results["check"]["rps"]
+    half = [s for s in samples if s[0] >= args.soak_seconds / 2]
+    growth = (half[-1][1] - half[0][1]) if len(half) >= 2 else 0
+    lines = []
+    w = lines.append
+    w("# Load test: graspd on 2 cores")
+    w("")
+    w(f"Run on {datetime.date.today()} on this machine ({os.cpu_count()} cores, "
+      f"{platform.platform()}), graspd with its defaults (workers = cores), the load "
+      "generator on the same machine:")
+    w("")
+    w("```sh")
+    w(f"/usr/bin/python3 tests/load/load_test.py --build build --seconds {args.seconds:g} "
+      f"--soak-seconds {args.soak_seconds:g} --soak-ids {args.soak_ids}")
+    w("```")
+    w("")
+    w("Request: `tests/data/paper_wrench_margin20.json` (the paper's §5.2 case, Newton, one grasp "
+      "id: warm-started after the first call). Timings on this shared machine are noisy; the ratio "
+      "in one run is the robust figure.")
+    w("")
+    w("## Saturation (closed loop, 8 connections)")
+    w("")
+    w("| RPC | req/s | p50 | p99 | server CPU | load generator CPU |")
+    w("| --- | --- | --- | --- | --- | --- |")
+    for rpc, name in [("check", "grpc.health.v1.Health/Check (baseline)"), ("solve", "Solve")]:
+        r = results[rpc]
+        w(f"| {name} | {r['rps']:.0f} | {us(r['latency_seconds']['p50'])} | "
+          f"{us(r['latency_seconds']['p99'])} | {r['server_cpu']:.1f} s | {r['client_cpu']:.1f} s |")
+    w("")
+    w(f"**Solve / Check = {ratio:.2f}** (target ≥ 0.8: the optimizer is not the bottleneck; "
+      "the two RPCs cost the same gRPC work, and a warm-started solve adds microseconds).")
+    cpu_total = results["solve"]["server_cpu"] + results["solve"]["client_cpu"]
+    if cpu_total > 0:
+        w(f"CPU during the Solve run: server {100 * results['solve']['server_cpu'] / cpu_total:.0f} %, "
+          f"load generator {100 * results['solve']['client_cpu'] / cpu_total:.0f} % of the "
+          f"{cpu_total:.1f} CPU-seconds spent: on 2 cores the client takes a large share, so "
+          "these throughputs are lower bounds for a server with its own cores.")
+    w("")
+    if h2 and h2["rps"]:
+        w(f"Outside load generator: `h2load -n {h2['requests']} -c 4 -m 8` posting a pre-framed "
+          f"Solve (5-byte gRPC header + message): **{h2['rps']:.0f} req/s**, "
+          f"{h2['2xx']} of {h2['requests']} with HTTP 200.")
+        w("")
+    w("## Latency in open loop (8 connections, fixed rate, latency from the scheduled time)")
+    w("")
+    w("| load | rate | achieved | p50 | p90 | p99 | p99.9 | errors |")
+    w("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for share, r in open_loop.items():
+        q = r["latency_seconds"]
+        w(f"| {int(share * 100)} % of saturation | {r['rate']:.0f} | {r['rps']:.0f} | {us(q['p50'])} | "
+          f"{us(q['p90'])} | {us(q['p99'])} | {us(q['p99_9'])} | {sum(r['errors'].values())} |")
+    w("")
+    p99_half = open_loop[0.5]["latency_seconds"]["p99"]
+    w(f"p99 at half of saturation: {us(p99_half)} (target ≤ 2 ms: "
+      f"{'met' if p99_half <= 0.002 else 'missed'}).")
+    w("")
+    w(f"## Soak: {args.soak_seconds:g} s, {args.soak_ids} distinct grasp ids, "
+      f"{int(0.5 * saturation)} req/s")
+    w("")
+    w(f"{soak_result['ok']} requests, {sum(soak_result['errors'].values())} errors, "
+      f"p99 {us(soak_result['latency_seconds']['p99'])}. The warm-start cache holds at most "
+      "10 000 entries (least recently used evicted), so with 100 000 ids RSS must level off.")
+    w("")
+    w("| time | RSS |")
+    w("| --- | --- |")
+    for t, kib in samples:
+        w(f"| {t:.0f} s | {kib / 1024:.1f} MiB |")
+    w("")
+    w(f"RSS at start {rss_start / 1024:.1f} MiB, before the soak {rss_before_soak / 1024:.1f} MiB, "
+      f"after {rss_end / 1024:.1f} MiB; change over the second half of the soak: "
+      f"{growth / 1024:+.1f} MiB ({'flat' if abs(growth) < 8 * 1024 else 'growing'}). "
+      f"graspd exited with {exit_code} after SIGTERM.")
+    with open(args.report, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
