@@ -84,7 +84,9 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
         // omission).
         scheduled = start + std::chrono::duration_cast<Clock::duration>(
                                 std::chrono::duration<double>(k / o.rate));
-        if (scheduled >= end) break;
+        // Past the end, requests still due are not sent: a server that
+        // falls behind shows as a throughput below the rate.
+        if (scheduled >= end || Clock::now() >= end) break;
         std::this_thread::sleep_until(scheduled);
       } else if (scheduled >= end) {
         break;
