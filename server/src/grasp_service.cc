@@ -1,6 +1,7 @@
 #include "grasp_service.h"
 
 #include <chrono>
+#include <memory>
 
 #include <spdlog/spdlog.h>
 
@@ -89,8 +90,20 @@ CallInfo FromContext(const char* rpc, grpc::ServerContext* context) {
   if (auto it = md.find("authorization"); it != md.end()) {
     call.authorization.assign(it->second.data(), it->second.size());
   }
-  call.cancelled = [context] { return context->IsCancelled(); };
-  call.deadline_passed = [context] { return DeadlinePassed(context); };
+  // Polled once per iteration, so kept cheap: the deadline is read once, and
+  // IsCancelled (microseconds in the sync API) is asked at most every 200 us.
+  const auto deadline = context->deadline();
+  call.deadline_passed = [deadline] { return std::chrono::system_clock::now() > deadline; };
+  auto last_check = std::make_shared<Clock::time_point>(Clock::now());
+  auto cancelled = std::make_shared<bool>(false);
+  call.cancelled = [context, last_check, cancelled] {
+    const Clock::time_point now = Clock::now();
+    if (!*cancelled && now - *last_check > std::chrono::microseconds(200)) {
+      *last_check = now;
+      *cancelled = context->IsCancelled();
+    }
+    return *cancelled;
+  };
   return call;
 }
 

@@ -380,7 +380,7 @@ TEST(GraspdCapacity, OverCapacityIsResourceExhausted) {
   ASSERT_TRUE(server.Start(&error)) << error;
   SolveRequest slow = LoadRequest("paper_gravity_margin20.json");
   slow.mutable_options()->set_method(grasp::v1::GRADIENT_FLOW);
-  slow.mutable_options()->set_max_iterations(1500000);  // ~0.3 s: the calls overlap
+  slow.mutable_options()->set_max_iterations(1000000);  // ~0.2 s: the calls overlap
   std::atomic<int> ok{0}, exhausted{0}, other{0};
   std::vector<std::thread> clients;
   for (int t = 0; t < 4; ++t) {
