@@ -138,6 +138,24 @@ struct ArrowBarrier {
   return r;
 }
 
+// The normal-force limit's 1x1 block: w / (f_max - f3) and its first two
+// derivatives in f3 (all zero without a limit).
+struct LimitBarrier {
+  double value = 0.0, d1 = 0.0, d2 = 0.0;
+};
+
+LimitBarrier Limit(const ConeBlock& b, double f3) {
+  LimitBarrier r;
+  if (b.max_normal > 0.0) {
+    const double w = b.barrier_weight[kLastRow];
+    const double q = b.max_normal - f3;
+    r.value = w / q;
+    r.d1 = w / (q * q);
+    r.d2 = 2.0 * w / (q * q * q);
+  }
+  return r;
+}
+
 }  // namespace
 
 double ConeSet::Cost(const Eigen::VectorXd& x) const {
@@ -146,9 +164,7 @@ double ConeSet::Cost(const Eigen::VectorXd& x) const {
     const ConeBlock& b = blocks_[i];
     const double* f = x.data() + 4 * i;
     psi += b.linear * f[kNormalSlot] + Barrier(b, f).phi;
-    if (b.max_normal > 0.0) {
-      psi += b.barrier_weight[kLastRow] / (b.max_normal - f[kNormalSlot]);
-    }
+    psi += Limit(b, f[kNormalSlot]).value;
   }
   return psi;
 }
@@ -162,10 +178,7 @@ void ConeSet::Gradient(const Eigen::VectorXd& x,
     const ArrowBarrier r = Barrier(b, f);
     double* g = gradient->data() + 4 * i;
     g[kNormalSlot] = b.linear + r.d_a;
-    if (b.max_normal > 0.0) {
-      const double q = b.max_normal - f[kNormalSlot];
-      g[kNormalSlot] += b.barrier_weight[kLastRow] / (q * q);
-    }
+    g[kNormalSlot] += Limit(b, f[kNormalSlot]).d1;
     for (int s : {0, 1, 3}) {
       if (b.active[s]) g[s] = b.scale[s] * r.d_v[kRowOfSlot[s]];
     }
@@ -241,12 +254,10 @@ double ConeSet::Derivatives(const Eigen::VectorXd& x, Eigen::VectorXd* gradient,
         h(sl, sm) = b.scale[sl] * b.scale[sm] * hess(t, kRowOfSlot[sm]);
       }
     }
-    if (b.max_normal > 0.0) {
-      const double q = b.max_normal - a;
-      psi += wl / q;
-      g[kNormalSlot] += wl / (q * q);
-      h(kNormalSlot, kNormalSlot) += 2.0 * wl / (q * q * q);
-    }
+    const LimitBarrier limit = Limit(b, a);
+    psi += limit.value;
+    g[kNormalSlot] += limit.d1;
+    h(kNormalSlot, kNormalSlot) += limit.d2;
   }
   return psi;
 }
@@ -291,13 +302,10 @@ double ConeSet::DerivativesByTraces(const Eigen::VectorXd& x,
         h(s, t) = h(t, s) = v;
       }
     }
-    if (b.max_normal > 0.0) {
-      const double w = b.barrier_weight[kLastRow];
-      const double q = b.max_normal - f[kNormalSlot];
-      psi += w / q;
-      g[kNormalSlot] += w / (q * q);
-      h(kNormalSlot, kNormalSlot) += 2.0 * w / (q * q * q);
-    }
+    const LimitBarrier limit = Limit(b, f[kNormalSlot]);
+    psi += limit.value;
+    g[kNormalSlot] += limit.d1;
+    h(kNormalSlot, kNormalSlot) += limit.d2;
   }
   return psi;
 }

@@ -26,10 +26,8 @@ OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
 
   const Eigen::VectorXd w_inv_sqrt =
       c.cones->FrobeniusWeights().cwiseSqrt().cwiseInverse();
-  Eigen::Matrix<double, 6, 6> rows = Eigen::Matrix<double, 6, 6>::Identity();
-  rows.diagonal().tail<3>().setConstant(1.0 / model.length_scale());
   const Eigen::MatrixXd gt_t =
-      ((rows * model.matrix()) * w_inv_sqrt.asDiagonal()).transpose();
+      (model.scaled_matrix() * w_inv_sqrt.asDiagonal()).transpose();
   const Eigen::HouseholderQR<Eigen::MatrixXd> qr(gt_t);
   Eigen::Matrix<double, Eigen::Dynamic, 6> q = Eigen::MatrixXd::Identity(n, 6);
   qr.householderQ().applyThisOnTheLeft(q);

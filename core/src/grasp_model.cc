@@ -176,10 +176,11 @@ bool GraspModel::Build(const Grasp& grasp, GraspModel* model,
   // Householder for 6 columns, and O(k) with no n x n work): G^+ w =
   // Q R^-T D w. Row scaling changes neither the solution set of G f = w nor
   // its minimum-norm element.
-  Eigen::Matrix<double, 6, 6> d = Eigen::Matrix<double, 6, 6>::Identity();
-  d.diagonal().tail<3>().setConstant(1.0 / model->length_scale_);
+  model->row_scale_ = Vector6d::Ones();
+  model->row_scale_.tail<3>().setConstant(1.0 / model->length_scale_);
+  model->scaled_g_ = model->row_scale_.asDiagonal() * model->g_;
   Eigen::Matrix<double, Eigen::Dynamic, 6>& q = model->q_;
-  q = (d * model->g_).transpose();
+  q = model->scaled_g_.transpose();
   const double largest = q.colwise().norm().maxCoeff();
   Eigen::Matrix<double, 6, 6> r = Eigen::Matrix<double, 6, 6>::Zero();
   bool full_rank = largest > 0.0;
@@ -202,11 +203,11 @@ bool GraspModel::Build(const Grasp& grasp, GraspModel* model,
     model->rank_ = 6;
     // Inactive slots have zero columns in G: their rows of Q are exactly
     // zero, so no algorithm moves them by round-off.
+    const Eigen::Matrix<double, 6, 6> d = model->row_scale_.asDiagonal();
     model->r_inv_t_ = r.transpose().triangularView<Eigen::Lower>().solve(d);
   } else {
     // Rare: report the true rank (the solve stops with INFEASIBLE_WRENCH).
-    Eigen::MatrixXd gs = d * model->g_;
-    Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod(gs);
+    Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod(model->scaled_g_);
     cod.setThreshold(kRankTolerance);
     model->rank_ = static_cast<int>(cod.rank());
     if (model->rank_ == 6) model->rank_ = 5;  // numerically deficient
@@ -244,10 +245,8 @@ Eigen::VectorXd GraspModel::ProjectToNullSpace(const Eigen::VectorXd& x) const {
 
 double GraspModel::RangeResidual(const Vector6d& w) const {
   if (rank_ == 6) return 0.0;
-  Eigen::Matrix<double, 6, 6> d = Eigen::Matrix<double, 6, 6>::Identity();
-  d.diagonal().tail<3>().setConstant(1.0 / length_scale_);
-  const Eigen::MatrixXd gs = d * g_;
-  const Vector6d ws = d * w;
+  const auto& gs = scaled_g_;
+  const Vector6d ws = ScaleRows(w);
   const Eigen::VectorXd x = gs.completeOrthogonalDecomposition().solve(ws);
   const double scale = std::max(ws.norm(), 1e-300);
   return (gs * x - ws).norm() / scale;

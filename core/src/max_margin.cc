@@ -29,13 +29,11 @@ class PhaseOne {
  public:
   PhaseOne(const GraspModel& model, const Vector6d& rhs)
       : model_(model), k_(model.contact_count()) {
-    Eigen::Matrix<double, 6, 6> d = Eigen::Matrix<double, 6, 6>::Identity();
-    d.diagonal().tail<3>().setConstant(1.0 / model.length_scale());
     rows_.setZero(7, 4 * k_);
-    rows_.topRows(6) = d * model.matrix();
+    rows_.topRows(6) = model.scaled_matrix();
     for (int i = 0; i < k_; ++i) rows_(6, 4 * i + kNormalSlot) = 1.0;
     global_rows_.setZero(7, 2);
-    global_rows_.block<6, 1>(0, kS) = -(d * rhs);
+    global_rows_.block<6, 1>(0, kS) = -model.ScaleRows(rhs);
     global_rows_(6, kS) = 1.0;
     degree_ = 1.0;  // log s
     for (int i = 0; i < k_; ++i) {

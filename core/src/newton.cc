@@ -11,12 +11,6 @@
 namespace grasp::internal {
 namespace {
 
-Eigen::MatrixXd ScaledRows(const GraspModel& model) {
-  Eigen::Matrix<double, 6, 6> d = Eigen::Matrix<double, 6, 6>::Identity();
-  d.diagonal().tail<3>().setConstant(1.0 / model.length_scale());
-  return d * model.matrix();
-}
-
 // One Newton system: psi's derivatives at x and the step on G f = -f_e. The
 // workspace is reused across iterations.
 struct NewtonWorkspace {
@@ -73,7 +67,7 @@ bool MeetsCertificate(const OptimizeContext& c, double decrement, double cost) {
 double NewtonDecrement(const OptimizeContext& c, const Eigen::VectorXd& x) {
   if (!c.cones->StrictlyInside(x)) return std::numeric_limits<double>::quiet_NaN();
   NewtonWorkspace w;
-  w.rows = ScaledRows(*c.model);
+  w.rows = c.model->scaled_matrix();
   double cost;
   Eigen::VectorXd g;
   BlockKktStep step;
@@ -86,7 +80,7 @@ double NewtonDecrement(const OptimizeContext& c, const Eigen::VectorXd& x) {
 OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
   OptimizeResult r;
   NewtonWorkspace w;
-  w.rows = ScaledRows(*c.model);
+  w.rows = c.model->scaled_matrix();
   const int max_iterations = c.options->ResolvedMaxIterations();
   Eigen::VectorXd g, trial;
   BlockKktStep step;

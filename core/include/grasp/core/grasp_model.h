@@ -56,10 +56,16 @@ class GraspModel {
   // Characteristic length used to balance the torque rows against the force
   // rows; it changes neither the solution set nor G^+ w.
   double length_scale() const { return length_scale_; }
+  // D G and D w with D = diag(1, 1, 1, 1/L, 1/L, 1/L): the balanced rows
+  // every algorithm uses for G's equality constraints.
+  const Eigen::Matrix<double, 6, Eigen::Dynamic>& scaled_matrix() const { return scaled_g_; }
+  Vector6d ScaleRows(const Vector6d& w) const { return row_scale_.cwiseProduct(w); }
 
  private:
   std::vector<ContactFrame> frames_;
   Eigen::Matrix<double, 6, Eigen::Dynamic> g_;
+  Eigen::Matrix<double, 6, Eigen::Dynamic> scaled_g_;  // D G
+  Vector6d row_scale_ = Vector6d::Ones();             // diagonal of D
   Eigen::Matrix<double, Eigen::Dynamic, 6> q_;  // orthonormal basis of range(G^T)
   Eigen::Matrix<double, 6, 6> r_inv_t_;        // maps scaled w to Q coordinates
   Eigen::VectorXd active_;  // 1 on active slots, 0 on inactive ones
