@@ -13,6 +13,7 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include "convert/grpc_status.h"
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 
@@ -25,20 +26,6 @@ struct WorkerResult {
   std::vector<double> latencies;  // seconds
   std::map<std::string, long> errors;
 };
-
-const char* CodeName(grpc::StatusCode code) {
-  switch (code) {
-    case grpc::CANCELLED: return "CANCELLED";
-    case grpc::INVALID_ARGUMENT: return "INVALID_ARGUMENT";
-    case grpc::DEADLINE_EXCEEDED: return "DEADLINE_EXCEEDED";
-    case grpc::UNAUTHENTICATED: return "UNAUTHENTICATED";
-    case grpc::RESOURCE_EXHAUSTED: return "RESOURCE_EXHAUSTED";
-    case grpc::FAILED_PRECONDITION: return "FAILED_PRECONDITION";
-    case grpc::UNAVAILABLE: return "UNAVAILABLE";
-    case grpc::INTERNAL: return "INTERNAL";
-    default: return "OTHER";
-  }
-}
 
 double Quantile(const std::vector<double>& sorted, double q) {
   if (sorted.empty()) return 0.0;
@@ -117,7 +104,7 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
         out.latencies.push_back(latency);
         completed.fetch_add(1);
       } else {
-        ++out.errors[CodeName(status.error_code())];
+        ++out.errors[grasp::convert::GrpcCodeName(status.error_code())];
         failed.fetch_add(1);
       }
     }

@@ -4,31 +4,11 @@
 #include <fstream>
 #include <sstream>
 
+#include "convert/grpc_status.h"
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 
 namespace graspctl {
-namespace {
-
-const char* CodeName(grpc::StatusCode code) {
-  switch (code) {
-    case grpc::OK: return "OK";
-    case grpc::CANCELLED: return "CANCELLED";
-    case grpc::INVALID_ARGUMENT: return "INVALID_ARGUMENT";
-    case grpc::DEADLINE_EXCEEDED: return "DEADLINE_EXCEEDED";
-    case grpc::UNAUTHENTICATED: return "UNAUTHENTICATED";
-    case grpc::PERMISSION_DENIED: return "PERMISSION_DENIED";
-    case grpc::RESOURCE_EXHAUSTED: return "RESOURCE_EXHAUSTED";
-    case grpc::FAILED_PRECONDITION: return "FAILED_PRECONDITION";
-    case grpc::UNIMPLEMENTED: return "UNIMPLEMENTED";
-    case grpc::UNAVAILABLE: return "UNAVAILABLE";
-    case grpc::INTERNAL: return "INTERNAL";
-    default: return "UNKNOWN";
-  }
-}
-
-}  // namespace
-
 Remote::Remote(const RemoteOptions& options) : options_(options) {
   std::shared_ptr<grpc::ChannelCredentials> credentials;
   if (options.tls || !options.tls_ca.empty()) {
@@ -94,7 +74,7 @@ grpc::Status Remote::Health(const std::string& service, std::string* serving_sta
 }
 
 std::string DescribeError(const std::string& server, const grpc::Status& status) {
-  std::string line = std::string(CodeName(status.error_code())) + ": " + status.error_message();
+  std::string line = std::string(grasp::convert::GrpcCodeName(status.error_code())) + ": " + status.error_message();
   switch (status.error_code()) {
     case grpc::UNAVAILABLE: return "cannot reach graspd at " + server + " (" + line + ")";
     case grpc::DEADLINE_EXCEEDED: return "no answer from " + server + " before the deadline (" + line + ")";

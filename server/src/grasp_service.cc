@@ -6,6 +6,7 @@
 #include <spdlog/spdlog.h>
 
 #include "convert/conversion.h"
+#include "convert/grpc_status.h"
 #include "grasp/core/solver.h"
 
 namespace graspd {
@@ -42,34 +43,7 @@ const char* MethodLabel(grasp::Method m) {
   return "unknown";
 }
 
-bool DeadlinePassed(const grpc::ServerContext* context) {
-  return std::chrono::system_clock::now() > context->deadline();
-}
-
 }  // namespace
-
-const char* CodeName(grpc::StatusCode code) {
-  switch (code) {
-    case grpc::OK: return "OK";
-    case grpc::CANCELLED: return "CANCELLED";
-    case grpc::UNKNOWN: return "UNKNOWN";
-    case grpc::INVALID_ARGUMENT: return "INVALID_ARGUMENT";
-    case grpc::DEADLINE_EXCEEDED: return "DEADLINE_EXCEEDED";
-    case grpc::NOT_FOUND: return "NOT_FOUND";
-    case grpc::ALREADY_EXISTS: return "ALREADY_EXISTS";
-    case grpc::PERMISSION_DENIED: return "PERMISSION_DENIED";
-    case grpc::UNAUTHENTICATED: return "UNAUTHENTICATED";
-    case grpc::RESOURCE_EXHAUSTED: return "RESOURCE_EXHAUSTED";
-    case grpc::FAILED_PRECONDITION: return "FAILED_PRECONDITION";
-    case grpc::ABORTED: return "ABORTED";
-    case grpc::OUT_OF_RANGE: return "OUT_OF_RANGE";
-    case grpc::UNIMPLEMENTED: return "UNIMPLEMENTED";
-    case grpc::INTERNAL: return "INTERNAL";
-    case grpc::UNAVAILABLE: return "UNAVAILABLE";
-    case grpc::DATA_LOSS: return "DATA_LOSS";
-    default: return "UNKNOWN";
-  }
-}
 
 GraspService::GraspService(const Config& config, Metrics* metrics,
                            WarmStartCache* cache, std::string token)
@@ -135,12 +109,12 @@ grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveReq
   std::string outcome = "error";
 
   const auto finish = [&](grpc::Status status) {
-    metrics_->CountRequest(rpc, CodeName(status.error_code()));
+    metrics_->CountRequest(rpc, grasp::convert::GrpcCodeName(status.error_code()));
     metrics_->ObserveSolve(rpc, method, outcome,
                            std::chrono::duration<double>(Clock::now() - start).count());
     if (!status.ok()) {
       spdlog::warn("{} failed: code={} grasp_id='{}' peer={} message={}", rpc,
-                   CodeName(status.error_code()), request.grasp().id(), call.peer,
+                   grasp::convert::GrpcCodeName(status.error_code()), request.grasp().id(), call.peer,
                    status.error_message());
     }
     return status;

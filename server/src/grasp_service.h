@@ -73,7 +73,4 @@ class GraspService final : public grasp::v1::GraspForceOptimizer::Service {
   int free_slots_;
 };
 
-// gRPC status code name (OK, INVALID_ARGUMENT, ...).
-const char* CodeName(grpc::StatusCode code);
-
 }  // namespace graspd

@@ -4,10 +4,12 @@
 #include <cstring>
 
 #include <CivetServer.h>
+#include <google/protobuf/struct.pb.h>
 #include <prometheus/text_serializer.h>
 #include <spdlog/spdlog.h>
 
 #include "convert/conversion.h"
+#include "convert/grpc_status.h"
 #include "grasp_web_assets.h"
 
 namespace graspd {
@@ -104,18 +106,11 @@ class HttpServer::LiveSolveHandler : public CivetHandler {
     grasp::v1::SolveResponse response;
     const grpc::Status status = service_->Serve(call, request, &response, &sink);
     if (!status.ok()) {
-      std::string message = status.error_message();
-      for (char& c : message) {
-        if (c == '\n') c = ' ';
-      }
-      grasp::v1::SolveResponse wrapper;  // reuse the JSON writer for escaping
-      wrapper.set_message(message);
-      std::string json = grasp::convert::ToJson(wrapper, false);
-      const size_t at = json.find("\"message\":");
-      const size_t end = json.find("\",\"", at);
-      const std::string escaped = json.substr(at + 10, end + 1 - (at + 10));
-      WriteAll(conn, std::string("event: error\ndata: {\"code\":\"") +
-                         CodeName(status.error_code()) + "\",\"message\":" + escaped + "}\n\n");
+      google::protobuf::Struct error_event;  // {"code": ..., "message": ...}
+      (*error_event.mutable_fields())["code"].set_string_value(
+          grasp::convert::GrpcCodeName(status.error_code()));
+      (*error_event.mutable_fields())["message"].set_string_value(status.error_message());
+      WriteAll(conn, "event: error\ndata: " + grasp::convert::ToJson(error_event, false) + "\n\n");
     }
     return true;
   }

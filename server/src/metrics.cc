@@ -5,19 +5,29 @@
 namespace graspd {
 namespace {
 
+using Buckets = prometheus::Histogram::BucketBoundaries;
+
+// Built once: Family::Add takes them on every observation (they only matter
+// the first time a label set is seen), and observations are per request.
+
 // 10 us to ~164 ms, doubling: resolves both microsecond solves and slow ones.
-prometheus::Histogram::BucketBoundaries LatencyBuckets() {
-  prometheus::Histogram::BucketBoundaries b;
-  for (double v = 10e-6; v < 0.2; v *= 2.0) b.push_back(v);
+const Buckets& LatencyBuckets() {
+  static const Buckets b = [] {
+    Buckets v;
+    for (double x = 10e-6; x < 0.2; x *= 2.0) v.push_back(x);
+    return v;
+  }();
   return b;
 }
 
-prometheus::Histogram::BucketBoundaries IterationBuckets() {
-  return {0, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 5000};
+const Buckets& IterationBuckets() {
+  static const Buckets b = {0, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 5000};
+  return b;
 }
 
-prometheus::Histogram::BucketBoundaries MarginBuckets() {
-  return {0, 0.001, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.75, 1.0};
+const Buckets& MarginBuckets() {
+  static const Buckets b = {0, 0.001, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.75, 1.0};
+  return b;
 }
 
 }  // namespace
