@@ -17,6 +17,18 @@ PACKAGES=(
   python3 python3-grpcio python3-protobuf python3-numpy python3-pytest
 )
 
+# Container image build and smoke test (deploy/build-image.sh,
+# tests/container/smoke_test.sh): buildah/podman with runc (crun fails on
+# these VMs' hybrid cgroups), debootstrap for the base image, podman-compose.
+CONTAINER_PACKAGES=(
+  buildah podman runc debootstrap podman-compose netavark aardvark-dns
+  containernetworking-plugins slirp4netns fuse-overlayfs uidmap
+)
+# deploy/k8s is rendered with `kubectl kustomize` (tests/manifests); Debian's
+# kubernetes-client only where no other kubectl is installed (it conflicts).
+if ! command -v kubectl > /dev/null; then PACKAGES+=(kubernetes-client); fi
+PACKAGES+=(python3-yaml "${CONTAINER_PACKAGES[@]}")
+
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
 export DEBIAN_FRONTEND=noninteractive

@@ -68,3 +68,23 @@ if(NODE AND EXISTS ${CMAKE_SOURCE_DIR}/client/node/node_modules/@grpc/grpc-js)
     ENVIRONMENT "GRASPD_BINARY=$<TARGET_FILE:graspd>" TIMEOUT 120)
 endif()
 
+
+# deploy/k8s: rendered with kubectl kustomize (offline) and cross-checked.
+graspd_pytest(k8s_manifests tests/manifests 120)
+
+# The container image (built from a debootstrapped base, no registry), run
+# with --cpus 2 --memory 256m, drained by SIGTERM; then deploy/compose.yaml
+# with Prometheus. Needs root and podman; minutes on a fresh machine.
+find_program(PODMAN podman)
+find_program(BUILDAH buildah)
+find_program(DEBOOTSTRAP debootstrap)
+find_program(PODMAN_COMPOSE podman-compose)
+execute_process(COMMAND id -u OUTPUT_VARIABLE USER_ID OUTPUT_STRIP_TRAILING_WHITESPACE)
+if(PODMAN AND BUILDAH AND DEBOOTSTRAP AND PODMAN_COMPOSE AND USER_ID STREQUAL "0")
+  add_test(NAME container_smoke
+    COMMAND bash ${CMAKE_SOURCE_DIR}/tests/container/smoke_test.sh ${CMAKE_BINARY_DIR})
+  set_tests_properties(container_smoke PROPERTIES TIMEOUT 2400 RUN_SERIAL TRUE)
+else()
+  message(STATUS "podman, buildah, debootstrap or podman-compose missing (or not root): "
+                 "no container_smoke test")
+endif()
