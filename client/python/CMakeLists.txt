@@ -11,6 +11,7 @@ set(PY_OUT ${CMAKE_BINARY_DIR}/python)
 set(PY_GEN ${PY_OUT}/graspclient/_generated)
 set(PY_SOURCES
   ${CMAKE_CURRENT_SOURCE_DIR}/graspclient/__init__.py
+  ${CMAKE_CURRENT_SOURCE_DIR}/graspclient/affinity.py
   ${CMAKE_CURRENT_SOURCE_DIR}/graspclient/_proto.py
   ${CMAKE_CURRENT_SOURCE_DIR}/graspclient/client.py)
 # The health proto is generated under grpc_health/ so that its Python

@@ -93,6 +93,7 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
   for (;;) {
     if (!NewtonStep(c, &w, x, &cost, &g, &step)) {
       r.message = "Newton system is singular";
+      r.stalled = !r.converged;
       break;
     }
     r.decrement = std::sqrt(std::max(0.0, step.decrement_squared));
@@ -158,7 +159,10 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
         // No decrease is measurable in floating point: optimal up to
         // round-off when the decrement is that small.
         r.converged = step.decrement_squared <= 1e-12 * std::max(1.0, std::abs(cost));
-        if (!r.converged) r.message = "line search stalled";
+        if (!r.converged) {
+          r.message = "line search stalled";
+          r.stalled = true;
+        }
       }
       break;
     }

@@ -29,6 +29,9 @@ struct OptimizeResult {
   int iterations = 0;
   bool converged = false;
   bool cancelled = false;
+  // Stopped short of the certificate for numerical reasons (no step
+  // decreased the cost, or a singular Newton system), not by the limit.
+  bool stalled = false;
   double decrement = 0.0;  // Newton decrement at x (NaN outside the cones)
   std::vector<ContactViolation> violations;
   std::string message;

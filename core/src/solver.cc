@@ -164,8 +164,16 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
   Eigen::VectorXd x;
   const bool optimizing = options.method != Method::kInitialOnly;
 
-  // 1. Warm start, corrected onto the new equilibrium.
-  Eigen::VectorXd rejected_warm;  // corrected but outside a cone
+  // 1. Warm start, corrected onto the new equilibrium. A start far closer
+  // to a cone's edge than the previous answer was makes Newton's first
+  // steps ill-conditioned, so the corrected start must keep at least half
+  // of the previous answer's clearance above the floor.
+  Eigen::VectorXd rejected_warm;  // corrected but outside, or too near, a cone
+  double wanted_clearance = 0.0;
+  const auto clear_enough = [&](const Eigen::VectorXd& f) {
+    return cones.StrictlyInside(f) &&
+           internal::Margins(model, f).minCoeff() - floor >= wanted_clearance;
+  };
   if (warm_start != nullptr && optimizing) {
     if (warm_start->rows() != k) {
       s.warm_start_note = "warm start has a different number of contacts";
@@ -178,16 +186,20 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
           if (!model.frame(i).active[j]) w[4 * i + j] = 0.0;
         }
       }
-      internal::ProjectOntoEquilibrium(context, &w);
       if (cones.StrictlyInside(w)) {
+        wanted_clearance = 0.5 * (internal::Margins(model, w).minCoeff() - floor);
+      }
+      internal::ProjectOntoEquilibrium(context, &w);
+      if (clear_enough(w)) {
         x = w;
         s.warm_started = true;
         s.warm_start_note = "warm start accepted";
         s.initial.initializer = Initializer::kWarmStart;
       } else {
         rejected_warm = w;
-        s.warm_start_note =
-            "warm start rejected: corrected forces leave a friction cone";
+        s.warm_start_note = cones.StrictlyInside(w)
+                                ? "warm start rejected: corrected forces too near a cone's edge"
+                                : "warm start rejected: corrected forces leave a friction cone";
       }
     }
   }
@@ -251,11 +263,11 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
     // corrected previous answer is often just outside. The segment from it
     // to the safe initial values lies in the equilibrium set, and near its
     // safe end inside every cone: take the point closest to the previous
-    // answer that is strictly inside.
+    // answer that is inside with the clearance wanted.
     if (rejected_warm.size() > 0 && cones.StrictlyInside(x)) {
       for (double tau = 1.0 / 1024; tau <= 0.5; tau *= 2.0) {
         const Eigen::VectorXd blend = (1.0 - tau) * rejected_warm + tau * x;
-        if (cones.StrictlyInside(blend)) {
+        if (clear_enough(blend)) {
           x = blend;
           s.warm_started = true;
           s.initial.initializer = Initializer::kWarmStart;
@@ -279,6 +291,17 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
     internal::OptimizeResult r = options.method == Method::kNewton
                                      ? internal::RunNewton(context, x)
                                      : internal::RunGradientFlow(context, x);
+    if (r.stalled && s.warm_started) {
+      // Never worse than cold: solve again from the safe initial values
+      // (a stream then shows the initial phase again).
+      SolveSummary cold = SolveImpl(grasp, wrench, options, nullptr, hooks);
+      std::ostringstream note;
+      note << "warm start abandoned (" << r.message << " after " << r.iterations
+           << " Newton steps from it); solved from the safe initial values";
+      cold.warm_start_note = note.str();
+      cold.total_seconds = Seconds(t0, Clock::now());
+      return cold;
+    }
     x = r.x;
     s.iterations = r.iterations;
     s.violations = r.violations;

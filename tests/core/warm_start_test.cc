@@ -41,6 +41,80 @@ TEST(WarmStart, TrajectoryNeedsFewerNewtonIterations) {
   EXPECT_LT(warm_total * 10, cold_total * 7) << warm_total << " vs " << cold_total;
 }
 
+// Many trajectories (a side force turning under gravity, as graspd's
+// affinity test drives them): every warm-started solve reaches the same
+// optimum as a cold one. Some corrected warm starts land a hair inside a
+// cone, where Newton's first step used to stall.
+TEST(WarmStart, EveryWarmStartAlongManyTrajectoriesIsOptimal) {
+  const Grasp g = testing::PaperGrasp();
+  SolverOptions o;
+  o.initial_margin = 0.2;
+  int warm_started = 0, abandoned = 0;
+  for (int id = 0; id < 45; ++id) {
+    ForceMatrix previous;
+    for (int step = 0; step < 6; ++step) {
+      const double angle = 0.15 * step + 0.4 * id;
+      Wrench w;
+      w.force = {0.8 * std::cos(angle), 0.8 * std::sin(angle), -10.0};
+      w.torque.setZero();
+      const SolveSummary cold = Solve(g, w, o);
+      ASSERT_EQ(cold.status, Status::kOptimal) << cold.message;
+      if (step > 0) {
+        const SolveSummary warm = Solve(g, w, o, &previous);
+        ASSERT_EQ(warm.status, Status::kOptimal)
+            << warm.message << " (id " << id << ", step " << step << "; "
+            << warm.warm_start_note << ")";
+        EXPECT_LT((warm.forces - cold.forces).norm(), 1e-6 * cold.forces.norm());
+        warm_started += warm.warm_started;
+        abandoned += warm.warm_start_note.find("abandoned") != std::string::npos;
+      }
+      previous = cold.forces;
+    }
+  }
+  EXPECT_GT(warm_started, 45 * 5 * 9 / 10);
+  // The clearance rule keeps Newton off the cones' edges: no fallback here.
+  EXPECT_EQ(abandoned, 0);
+}
+
+// A warm start a hair inside a cone (here 1e-10 of margin, on the line
+// through the optimum and the safe initial values, so already balancing the
+// wrench): Newton cannot make progress from there in floating point, and the
+// solve falls back to the safe initial values instead of failing.
+TEST(WarmStart, AStalledWarmStartFallsBackToTheColdStart) {
+  const Grasp g = testing::PaperGrasp();
+  SolverOptions o;
+  o.initial_margin = 0.2;
+  const Wrench w = testing::PaperGravity();
+  const SolveSummary cold = Solve(g, w, o);
+  ASSERT_EQ(cold.status, Status::kOptimal);
+  const auto min_margin = [&](const ForceMatrix& f) {
+    double m = 1.0;
+    for (int i = 0; i < f.rows(); ++i) {
+      const Contact& c = g.contacts[i];
+      m = std::min(m, SafetyMargin(c.model, c.friction, c.torsional_friction,
+                                   f.row(i).transpose()));
+    }
+    return m;
+  };
+  const ForceMatrix out = cold.forces - cold.initial.forces;  // away from safety
+  double inside = 0.0, outside = 1.0;
+  while (min_margin(cold.forces + outside * out) > 0) outside *= 2.0;
+  for (int i = 0; i < 200 && min_margin(cold.forces + outside * out) < 0; ++i) {
+    const double mid = 0.5 * (inside + outside);
+    (min_margin(cold.forces + mid * out) > 1e-10 ? inside : outside) = mid;
+    if (min_margin(cold.forces + inside * out) < 2e-10) break;
+  }
+  const ForceMatrix edge = cold.forces + inside * out;
+  ASSERT_GT(min_margin(edge), 0.0);
+  ASSERT_LT(min_margin(edge), 1e-8);
+  const SolveSummary s = Solve(g, w, o, &edge);
+  ASSERT_EQ(s.status, Status::kOptimal) << s.message;
+  EXPECT_NE(s.warm_start_note.find("abandoned"), std::string::npos) << s.warm_start_note;
+  EXPECT_FALSE(s.warm_started);
+  EXPECT_EQ(s.initial.initializer, cold.initial.initializer);
+  EXPECT_LT((s.forces - cold.forces).norm(), 1e-6 * cold.forces.norm());
+}
+
 TEST(WarmStart, CorrectsOntoTheNewEquilibrium) {
   const Grasp g = testing::PaperGrasp();
   const SolveSummary first = Solve(g, testing::PaperGravity(), SolverOptions());

@@ -182,9 +182,10 @@ def _options(options: Union[None, dict, "pb.SolveOptions"]) -> "pb.SolveOptions"
     method = opts.pop("method", None)
     message = json_format.ParseDict(opts, pb.SolveOptions())
     if method is not None:
-        if method not in _METHODS:
+        # "newton" or the proto's own name ("NEWTON"), as in request JSON files.
+        if not isinstance(method, str) or method.lower() not in _METHODS:
             raise ValueError(f"method must be one of {sorted(_METHODS)}")
-        message.method = _METHODS[method]
+        message.method = _METHODS[method.lower()]
     return message
 
 

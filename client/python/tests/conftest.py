@@ -1,5 +1,6 @@
-"""Starts a real graspd on ephemeral loopback ports for the tests."""
+"""Starts real graspd processes on ephemeral loopback ports for the tests."""
 
+import contextlib
 import json
 import os
 import signal
@@ -17,20 +18,24 @@ def _binary(name: str) -> str:
     return path
 
 
-@pytest.fixture(scope="session")
-def graspctl() -> str:
-    return _binary("GRASPCTL_BINARY")
+class Graspd:
+    """One graspd process: .address ("127.0.0.1:port"), .metrics_port, .proc."""
+
+    def __init__(self, proc, address, metrics_port):
+        self.proc, self.address, self.metrics_port = proc, address, metrics_port
 
 
-@pytest.fixture(scope="session")
-def graspd():
+@contextlib.contextmanager
+def running_graspd(*flags):
+    """A graspd with these extra flags; SIGTERM (exit 0 expected) at the end,
+    unless the test already stopped it."""
     binary = _binary("GRASPD_BINARY")
     with tempfile.TemporaryDirectory() as tmp:
         ready = os.path.join(tmp, "ready.json")
         log = open(os.path.join(tmp, "graspd.log"), "w")
         proc = subprocess.Popen(
             [binary, "--listen=127.0.0.1:0", "--metrics-listen=127.0.0.1:0",
-             f"--ready-file={ready}"], stdout=subprocess.DEVNULL, stderr=log)
+             f"--ready-file={ready}", *flags], stdout=subprocess.DEVNULL, stderr=log)
         try:
             deadline = time.time() + 20
             while not os.path.exists(ready):
@@ -39,12 +44,24 @@ def graspd():
                 time.sleep(0.02)
             with open(ready) as f:
                 ports = json.load(f)
-            yield f"127.0.0.1:{ports['grpc_port']}"
+            yield Graspd(proc, f"127.0.0.1:{ports['grpc_port']}", ports["metrics_port"])
         finally:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                assert proc.wait(timeout=15) == 0
-            finally:
-                if proc.poll() is None:
-                    proc.kill()
-                log.close()
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+                try:
+                    assert proc.wait(timeout=15) == 0
+                finally:
+                    if proc.poll() is None:
+                        proc.kill()
+            log.close()
+
+
+@pytest.fixture(scope="session")
+def graspctl() -> str:
+    return _binary("GRASPCTL_BINARY")
+
+
+@pytest.fixture(scope="session")
+def graspd():
+    with running_graspd() as server:
+        yield server.address
