@@ -48,88 +48,100 @@ std::shared_ptr<grpc::Channel> Channel(const RemoteOptions& r, int index) {
 
 int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
   const int workers = std::max(1, o.concurrency);
-  const Clock::time_point start = Clock::now();
-  const Clock::time_point end =
-      start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(o.duration_seconds));
   std::atomic<long> issued{0}, completed{0}, failed{0};
   std::vector<WorkerResult> results(workers);
   const std::string base_id = request.grasp().id().empty() ? "bench" : request.grasp().id();
+  // Connections outlive the warm-up, so the measured phase starts warm.
+  std::vector<std::shared_ptr<grpc::Channel>> channels;
+  for (int w = 0; w < workers; ++w) channels.push_back(Channel(o.remote, w));
 
-  const auto worker = [&](int w) {
-    auto channel = Channel(o.remote, w);
-    auto stub = grasp::v1::GraspForceOptimizer::NewStub(channel);
-    auto health = grpc::health::v1::Health::NewStub(channel);
-    grasp::v1::SolveRequest r = request;
-    WorkerResult& out = results[w];
-    out.latencies.reserve(1 << 16);
-    for (;;) {
-      const long k = issued.fetch_add(1);
-      Clock::time_point scheduled = Clock::now();
-      if (o.rate > 0.0) {
-        // Open loop: request k is due at start + k / rate whatever the
-        // server's pace, and its latency counts from then (no coordinated
-        // omission).
-        scheduled = start + std::chrono::duration_cast<Clock::duration>(
-                                std::chrono::duration<double>(k / o.rate));
-        // Past the end, requests still due are not sent: a server that
-        // falls behind shows as a throughput below the rate.
-        if (scheduled >= end || Clock::now() >= end) break;
-        std::this_thread::sleep_until(scheduled);
-      } else if (scheduled >= end) {
-        break;
-      }
-      if (o.ids > 0) r.mutable_grasp()->set_id(base_id + "-" + std::to_string(k % o.ids));
-      grpc::ClientContext context;
-      context.set_deadline(std::chrono::system_clock::now() +
-                           std::chrono::duration_cast<std::chrono::system_clock::duration>(
-                               std::chrono::duration<double>(o.remote.timeout_seconds)));
-      if (!o.remote.token.empty()) context.AddMetadata("authorization", "Bearer " + o.remote.token);
-      grpc::Status status;
-      if (o.rpc == "check") {
-        grpc::health::v1::HealthCheckRequest hr;
-        grpc::health::v1::HealthCheckResponse hs;
-        status = health->Check(&context, hr, &hs);
-      } else if (o.rpc == "stream") {
-        auto reader = stub->StreamIterations(&context, r);
-        grasp::v1::SolveEvent event;
-        while (reader->Read(&event)) {
+  // One phase: every worker issues requests until `end`; `record` keeps
+  // their latencies and errors (the warm-up's are dropped).
+  const auto phase = [&](double seconds, bool record) {
+    issued = 0;
+    completed = 0;
+    failed = 0;
+    const Clock::time_point start = Clock::now();
+    const Clock::time_point end =
+        start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+    const auto worker = [&](int w) {
+      auto stub = grasp::v1::GraspForceOptimizer::NewStub(channels[w]);
+      auto health = grpc::health::v1::Health::NewStub(channels[w]);
+      grasp::v1::SolveRequest r = request;
+      WorkerResult scratch;
+      WorkerResult& out = record ? results[w] : scratch;
+      out.latencies.reserve(1 << 16);
+      for (;;) {
+        const long k = issued.fetch_add(1);
+        Clock::time_point scheduled = Clock::now();
+        if (o.rate > 0.0) {
+          // Open loop: request k is due at start + k / rate whatever the
+          // server's pace, and its latency counts from then (no coordinated
+          // omission).
+          scheduled = start + std::chrono::duration_cast<Clock::duration>(
+                                  std::chrono::duration<double>(k / o.rate));
+          // Past the end, requests still due are not sent: a server that
+          // falls behind shows as a throughput below the rate.
+          if (scheduled >= end || Clock::now() >= end) break;
+          std::this_thread::sleep_until(scheduled);
+        } else if (scheduled >= end) {
+          break;
         }
-        status = reader->Finish();
-      } else {
-        grasp::v1::SolveResponse response;
-        status = stub->Solve(&context, r, &response);
+        if (o.ids > 0) r.mutable_grasp()->set_id(base_id + "-" + std::to_string(k % o.ids));
+        grpc::ClientContext context;
+        context.set_deadline(std::chrono::system_clock::now() +
+                             std::chrono::duration_cast<std::chrono::system_clock::duration>(
+                                 std::chrono::duration<double>(o.remote.timeout_seconds)));
+        if (!o.remote.token.empty()) context.AddMetadata("authorization", "Bearer " + o.remote.token);
+        grpc::Status status;
+        if (o.rpc == "check") {
+          grpc::health::v1::HealthCheckRequest hr;
+          grpc::health::v1::HealthCheckResponse hs;
+          status = health->Check(&context, hr, &hs);
+        } else if (o.rpc == "stream") {
+          auto reader = stub->StreamIterations(&context, r);
+          grasp::v1::SolveEvent event;
+          while (reader->Read(&event)) {
+          }
+          status = reader->Finish();
+        } else {
+          grasp::v1::SolveResponse response;
+          status = stub->Solve(&context, r, &response);
+        }
+        const double latency = std::chrono::duration<double>(Clock::now() - scheduled).count();
+        if (status.ok()) {
+          out.latencies.push_back(latency);
+          completed.fetch_add(1);
+        } else {
+          ++out.errors[grasp::convert::GrpcCodeName(status.error_code())];
+          failed.fetch_add(1);
+        }
       }
-      const double latency = std::chrono::duration<double>(Clock::now() - scheduled).count();
-      if (status.ok()) {
-        out.latencies.push_back(latency);
-        completed.fetch_add(1);
-      } else {
-        ++out.errors[grasp::convert::GrpcCodeName(status.error_code())];
-        failed.fetch_add(1);
+    };
+    std::vector<std::thread> threads;
+    for (int w = 0; w < workers; ++w) threads.emplace_back(worker, w);
+    std::atomic<bool> done{false};
+    std::thread progress([&] {
+      long last = 0;
+      while (!done) {
+        std::this_thread::sleep_for(std::chrono::seconds(1));
+        if (done || !o.progress) continue;
+        const long now = completed.load();
+        const double t = std::chrono::duration<double>(Clock::now() - start).count();
+        std::fprintf(stderr, "\r%s%6.1f s  %9ld ok  %6ld errors  %9.0f req/s",
+                     record ? "" : "warm-up ", t, now, failed.load(),
+                     static_cast<double>(now - last));
+        last = now;
       }
-    }
+    });
+    for (std::thread& t : threads) t.join();
+    done = true;
+    progress.join();
+    if (o.progress) std::fprintf(stderr, "\n");
+    return std::chrono::duration<double>(Clock::now() - start).count();
   };
-
-  std::vector<std::thread> threads;
-  for (int w = 0; w < workers; ++w) threads.emplace_back(worker, w);
-  std::atomic<bool> done{false};
-  std::thread progress([&] {
-    long last = 0;
-    while (!done) {
-      std::this_thread::sleep_for(std::chrono::seconds(1));
-      if (done || !o.progress) continue;
-      const long now = completed.load();
-      const double t = std::chrono::duration<double>(Clock::now() - start).count();
-      std::fprintf(stderr, "\r%6.1f s  %9ld ok  %6ld errors  %9.0f req/s", t, now,
-                   failed.load(), static_cast<double>(now - last));
-      last = now;
-    }
-  });
-  for (std::thread& t : threads) t.join();
-  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
-  done = true;
-  progress.join();
-  if (o.progress) std::fprintf(stderr, "\n");
+  if (o.warmup_seconds > 0.0) phase(o.warmup_seconds, /*record=*/false);
+  const double seconds = phase(o.duration_seconds, /*record=*/true);
 
   std::vector<double> all;
   std::map<std::string, long> errors;
@@ -143,9 +155,9 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
                p999 = Quantile(all, 0.999);
   if (o.json) {
     std::printf("{\"rpc\": \"%s\", \"concurrency\": %d, \"rate\": %.3f, \"ids\": %d, "
-                "\"seconds\": %.3f, \"ok\": %zu, \"rps\": %.1f, \"latency_seconds\": "
+                "\"warmup_seconds\": %.3f, \"seconds\": %.3f, \"ok\": %zu, \"rps\": %.1f, \"latency_seconds\": "
                 "{\"p50\": %.9f, \"p90\": %.9f, \"p99\": %.9f, \"p99_9\": %.9f}, \"errors\": {",
-                o.rpc.c_str(), workers, o.rate, o.ids, seconds, all.size(), rps, p50, p90, p99,
+                o.rpc.c_str(), workers, o.rate, o.ids, o.warmup_seconds, seconds, all.size(), rps, p50, p90, p99,
                 p999);
     bool first = true;
     for (const auto& [code, n] : errors) {

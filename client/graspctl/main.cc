@@ -38,7 +38,8 @@ const char kUsage[] =
     "  health  --server ADDR [--service NAME]\n"
     "          grpc.health.v1 Check; exit 0 when SERVING\n"
     "  bench   --server ADDR --request FILE.json [--rpc solve|stream|check]\n"
-    "          [--concurrency N] [--duration SECONDS] [--rate REQ_PER_S] [--ids N] [--json]\n"
+    "          [--concurrency N] [--duration SECONDS] [--warmup SECONDS] [--rate REQ_PER_S]\n"
+    "          [--ids N] [--json]\n"
     "          load: closed loop over N connections, or open loop at a fixed rate;\n"
     "          --ids cycles N distinct grasp ids (0: the file's own); a progress\n"
     "          line per second, then req/s, latency p50/p90/p99/p99.9, errors\n"
@@ -113,7 +114,7 @@ bool Parse(int argc, char** argv, Args* a, std::string* error) {
         *error = "--rpc is solve, stream or check";
         return false;
       }
-    } else if (arg == "--concurrency" || arg == "--duration" || arg == "--rate" ||
+    } else if (arg == "--concurrency" || arg == "--duration" || arg == "--warmup" || arg == "--rate" ||
                arg == "--ids") {
       std::string v;
       if (!take(&v)) return false;
@@ -125,6 +126,7 @@ bool Parse(int argc, char** argv, Args* a, std::string* error) {
       }
       if (arg == "--concurrency") a->bench.concurrency = static_cast<int>(x);
       if (arg == "--duration") a->bench.duration_seconds = x;
+      if (arg == "--warmup") a->bench.warmup_seconds = x;
       if (arg == "--rate") a->bench.rate = x;
       if (arg == "--ids") a->bench.ids = static_cast<int>(x);
     } else if (arg == "--html") {
