@@ -53,6 +53,8 @@ endfunction()
 
 # The Python client.
 graspd_pytest(python_client client/python/tests 300)
+# graspctl bench against real graspd processes.
+graspd_pytest(graspctl_bench tests/client 300)
 # The Grafana dashboard's queries against a real Prometheus scraping graspd.
 graspd_pytest(grafana_dashboard_queries tests/deploy 300)
 # Pictures: graspctl's HTML report and graspd's live view in headless

@@ -123,9 +123,12 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
     std::atomic<bool> done{false};
     std::thread progress([&] {
       long last = 0;
+      Clock::time_point next = start;
       while (!done) {
-        std::this_thread::sleep_for(std::chrono::seconds(1));
-        if (done || !o.progress) continue;
+        // Short naps, so that the phase ends when its workers do.
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        if (done || !o.progress || Clock::now() < next + std::chrono::seconds(1)) continue;
+        next += std::chrono::seconds(1);
         const long now = completed.load();
         const double t = std::chrono::duration<double>(Clock::now() - start).count();
         std::fprintf(stderr, "\r%s%6.1f s  %9ld ok  %6ld errors  %9.0f req/s",
@@ -135,10 +138,11 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
       }
     });
     for (std::thread& t : threads) t.join();
+    const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
     done = true;
     progress.join();
     if (o.progress) std::fprintf(stderr, "\n");
-    return std::chrono::duration<double>(Clock::now() - start).count();
+    return elapsed;
   };
   if (o.warmup_seconds > 0.0) phase(o.warmup_seconds, /*record=*/false);
   const double seconds = phase(o.duration_seconds, /*record=*/true);

@@ -1,0 +1,94 @@
+"""graspctl bench against a real graspd: what it reports is what the server saw."""
+
+import json
+import os
+import re
+import subprocess
+import sys
+import urllib.request
+
+import pytest
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, "..", "support"))
+from graspd_process import binary, running_graspd  # noqa: E402
+
+REQUEST = os.path.join(HERE, "..", "data", "paper_wrench_margin20.json")
+
+
+@pytest.fixture(scope="module")
+def graspctl():
+    return binary("GRASPCTL_BINARY")
+
+
+def bench(graspctl, server, *flags, check=True):
+    out = subprocess.run([graspctl, "bench", "--server", server, "--request", REQUEST, "--json",
+                          *flags], capture_output=True, text=True, timeout=60)
+    if check:
+        assert out.returncode == 0, out.stderr
+    return out, (json.loads(out.stdout) if out.stdout.strip() else None)
+
+
+def metric(server, name, **labels):
+    text = urllib.request.urlopen(f"http://127.0.0.1:{server.metrics_port}/metrics").read().decode()
+    total = 0.0
+    for line in text.splitlines():
+        m = re.match(rf"^{name}(\{{[^}}]*\}})? (\S+)$", line)
+        if m and all(f'{k}="{v}"' in (m.group(1) or "") for k, v in labels.items()):
+            total += float(m.group(2))
+    return total
+
+
+def test_closed_loop_counts_match_the_server_and_warmup_is_not_counted(graspctl):
+    with running_graspd() as server:
+        _, r = bench(graspctl, server.address, "--concurrency", "2", "--duration", "1",
+                     "--warmup", "0.5")
+        served = metric(server, "graspd_requests_total", rpc="Solve", code="OK")
+    assert r["rpc"] == "solve" and r["concurrency"] == 2 and r["warmup_seconds"] == 0.5
+    assert r["errors"] == {}
+    assert r["ok"] > 0 and 0.9 < r["seconds"] < 1.5  # the measured phase only
+    assert r["rps"] == pytest.approx(r["ok"] / r["seconds"], rel=0.01)
+    assert served > r["ok"]  # the warm-up's calls reached the server too
+    lat = r["latency_seconds"]
+    assert 0 < lat["p50"] <= lat["p90"] <= lat["p99"] <= lat["p99_9"]
+
+
+def test_open_loop_holds_its_rate_and_ids_fill_the_cache(graspctl):
+    with running_graspd() as server:
+        _, r = bench(graspctl, server.address, "--rate", "200", "--duration", "2", "--ids", "50")
+        entries = metric(server, "graspd_cache_entries")
+    assert r["rate"] == 200 and r["ids"] == 50
+    assert 360 <= r["ok"] <= 401  # 400 due, minus any still due at the end
+    assert entries == 50
+
+
+@pytest.mark.parametrize("rpc,counted", [("check", None), ("stream", "StreamIterations")])
+def test_check_and_stream(graspctl, rpc, counted):
+    with running_graspd() as server:
+        _, r = bench(graspctl, server.address, "--rpc", rpc, "--duration", "0.5")
+        assert r["rpc"] == rpc and r["ok"] > 0 and r["errors"] == {}
+        if counted:
+            assert metric(server, "graspd_requests_total", rpc=counted, code="OK") >= r["ok"]
+        else:
+            assert metric(server, "graspd_requests_total", rpc="Solve") == 0
+
+
+def test_errors_are_counted_by_code_and_exit_4(graspctl, tmp_path):
+    token = tmp_path / "token"
+    token.write_text("s3cret\n")
+    with running_graspd(f"--auth-token-file={token}") as server:
+        out, r = bench(graspctl, server.address, "--duration", "0.5", check=False)
+    assert out.returncode == 4
+    assert r["ok"] == 0 and r["errors"]["UNAUTHENTICATED"] > 0
+
+
+@pytest.mark.parametrize("flags,message", [
+    (["--rpc", "fly"], "--rpc is solve, stream or check"),
+    (["--warmup", "-1"], "--warmup needs a number >= 0"),
+    (["--rate", "fast"], "--rate needs a number >= 0"),
+])
+def test_bad_flags_exit_2_with_a_message(graspctl, flags, message):
+    out = subprocess.run([graspctl, "bench", "--server", "127.0.0.1:1", "--request", REQUEST,
+                          *flags], capture_output=True, text=True, timeout=30)
+    assert out.returncode == 2
+    assert message in out.stderr
