@@ -113,11 +113,16 @@ int Run(const graspd::Config& config) {
   quota.SetMaxThreads(config.ResolvedMaxInflight() + 1);
   builder.SetResourceQuota(quota);
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::NUM_CQS, 1);
-  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MIN_POLLERS, 1);
+  // Threads never retire for being surplus pollers: with MAX_POLLERS below
+  // the pool size, gRPC ended and created a thread every few requests (439
+  // threads in 2 s at 4 000 req/s under `perf sched`); a fixed pool raised
+  // the saturation throughput by ~50 % here (docs/load-test.md).
+  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MIN_POLLERS,
+                              std::max(1, workers));
+  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS,
+                              config.ResolvedMaxInflight() + 1);
   // Pollers wake this often: bounds how long shutdown waits for them.
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::CQ_TIMEOUT_MSEC, 100);
-  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS,
-                              std::max(1, workers));
 
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || grpc_port == 0) {

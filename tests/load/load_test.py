@@ -71,10 +71,14 @@ class Graspd:
         return code
 
 
+WARMUP = 2  # seconds of the same load before each measurement, not counted
+REPEATS = 3  # open-loop runs at half of saturation; the report quotes medians
+
+
 def bench(graspctl, server, seconds, rpc="solve", concurrency=8, rate=0, ids=1):
     cmd = [graspctl, "bench", "--server", server, "--request", REQUEST, "--rpc", rpc,
            "--concurrency", str(concurrency), "--duration", str(seconds), "--ids", str(ids),
-           "--json"]
+           "--warmup", str(WARMUP), "--json"]
     if rate:
         cmd += ["--rate", str(rate)]
     out = subprocess.run(cmd, capture_output=True, text=True)
@@ -136,6 +140,14 @@ def main():
     for share in [0.5, 0.9]:
         open_loop[share] = bench(graspctl, server.address, args.seconds, rate=int(share * saturation))
         print(f"open loop {share}: p99 {open_loop[share]['latency_seconds']['p99']}", file=sys.stderr)
+    # Half of saturation again, Solve and Check alternating at the same rate:
+    # Check's tail is what this machine and gRPC give without any solving.
+    half_rate = int(0.5 * saturation)
+    repeats = {"solve": [open_loop[0.5]], "check": []}
+    for i in range(2 * REPEATS - 1):
+        rpc = "check" if i % 2 == 0 else "solve"
+        repeats[rpc].append(bench(graspctl, server.address, args.seconds, rpc=rpc, rate=half_rate))
+    floor = bench(graspctl, server.address, args.seconds, rpc="check", rate=1000)
     h2 = h2load_solve(args.build, server.grpc_port)
     rss_before_soak = rss_kib(server.proc.pid)
 
@@ -175,7 +187,7 @@ def main():
       "id: warm-started after the first call). Timings on this shared machine are noisy; the ratio "
       "in one run is the robust figure.")
     w("")
-    w("## Saturation (closed loop, 8 connections)")
+    w(f"## Saturation (closed loop, 8 connections, after {WARMUP} s of warm-up)")
     w("")
     w("| RPC | req/s | p50 | p99 | server CPU | load generator CPU |")
     w("| --- | --- | --- | --- | --- | --- |")
@@ -198,7 +210,8 @@ def main():
           f"Solve (5-byte gRPC header + message): **{h2['rps']:.0f} req/s**, "
           f"{h2['2xx']} of {h2['requests']} with HTTP 200.")
         w("")
-    w("## Latency in open loop (8 connections, fixed rate, latency from the scheduled time)")
+    w(f"## Latency in open loop (8 connections, fixed rate, latency from the scheduled time, "
+      f"after {WARMUP} s of warm-up)")
     w("")
     w("| load | rate | achieved | p50 | p90 | p99 | p99.9 | errors |")
     w("| --- | --- | --- | --- | --- | --- | --- | --- |")
@@ -207,9 +220,26 @@ def main():
         w(f"| {int(share * 100)} % of saturation | {r['rate']:.0f} | {r['rps']:.0f} | {us(q['p50'])} | "
           f"{us(q['p90'])} | {us(q['p99'])} | {us(q['p99_9'])} | {sum(r['errors'].values())} |")
     w("")
-    p99_half = open_loop[0.5]["latency_seconds"]["p99"]
-    w(f"p99 at half of saturation: {us(p99_half)} (target ≤ 2 ms: "
-      f"{'met' if p99_half <= 0.002 else 'missed'}).")
+    w(f"Half of saturation ({half_rate} req/s), {REPEATS} runs each, Solve and Check alternating "
+      "on the same server:")
+    w("")
+    w("| RPC | p50 of each run | p99 of each run | median p99 |")
+    w("| --- | --- | --- | --- |")
+    median = {}
+    for rpc in ["solve", "check"]:
+        runs = repeats[rpc]
+        p99s = sorted(r["latency_seconds"]["p99"] for r in runs)
+        median[rpc] = p99s[len(p99s) // 2]
+        w(f"| {rpc} | {', '.join(us(r['latency_seconds']['p50']) for r in runs)} | "
+          f"{', '.join(us(r['latency_seconds']['p99']) for r in runs)} | {us(median[rpc])} |")
+    w("")
+    fq = floor["latency_seconds"]
+    w(f"Check alone at 1000 req/s (a tenth of saturation or less): p50 {us(fq['p50'])}, "
+      f"p99 {us(fq['p99'])}, p99.9 {us(fq['p99_9'])}.")
+    w("")
+    w(f"Median p99 of Solve at half of saturation: {us(median['solve'])} (target ≤ 2 ms: "
+      f"{'met' if median['solve'] <= 0.002 else 'missed'}); Check at the same rate: "
+      f"{us(median['check'])}.")
     w("")
     w(f"## Soak: {args.soak_seconds:g} s, {args.soak_ids} distinct grasp ids, "
       f"{int(0.5 * saturation)} req/s")
