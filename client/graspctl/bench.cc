@@ -25,7 +25,25 @@ using Clock = std::chrono::steady_clock;
 struct WorkerResult {
   std::vector<double> latencies;  // seconds
   std::map<std::string, long> errors;
+  std::map<std::string, std::string> first_message;  // per code: what to look into
 };
+
+std::string JsonString(const std::string& s) {
+  std::string out = "\"";
+  for (const char c : s) {
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += c;
+    } else if (static_cast<unsigned char>(c) < 0x20) {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\u%04x", c);
+      out += buf;
+    } else {
+      out += c;
+    }
+  }
+  return out + "\"";
+}
 
 double Quantile(const std::vector<double>& sorted, double q) {
   if (sorted.empty()) return 0.0;
@@ -115,7 +133,8 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
           out.latencies.push_back(latency);
           completed.fetch_add(1);
         } else {
-          ++out.errors[grasp::convert::GrpcCodeName(status.error_code())];
+          const std::string code = grasp::convert::GrpcCodeName(status.error_code());
+          if (++out.errors[code] == 1) out.first_message[code] = status.error_message();
           failed.fetch_add(1);
         }
       }
@@ -151,9 +170,11 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
 
   std::vector<double> all;
   std::map<std::string, long> errors;
+  std::map<std::string, std::string> messages;
   for (const WorkerResult& r : results) {
     all.insert(all.end(), r.latencies.begin(), r.latencies.end());
     for (const auto& [code, n] : r.errors) errors[code] += n;
+    for (const auto& [code, m] : r.first_message) messages.emplace(code, m);
   }
   std::sort(all.begin(), all.end());
   const double rps = all.size() / seconds;
@@ -170,6 +191,12 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
       std::printf("%s\"%s\": %ld", first ? "" : ", ", code.c_str(), n);
       first = false;
     }
+    std::printf("}, \"error_messages\": {");
+    first = true;
+    for (const auto& [code, m] : messages) {
+      std::printf("%s\"%s\": %s", first ? "" : ", ", code.c_str(), JsonString(m).c_str());
+      first = false;
+    }
     std::printf("}}\n");
   } else {
     std::printf("rpc %s, %s, %d connections, %d grasp ids, %.1f s\n", o.rpc.c_str(),
@@ -179,7 +206,9 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
     std::printf("  %zu ok, %.0f req/s\n", all.size(), rps);
     std::printf("  latency p50 %.1f us  p90 %.1f us  p99 %.1f us  p99.9 %.1f us\n", p50 * 1e6,
                 p90 * 1e6, p99 * 1e6, p999 * 1e6);
-    for (const auto& [code, n] : errors) std::printf("  %ld x %s\n", n, code.c_str());
+    for (const auto& [code, n] : errors) {
+      std::printf("  %ld x %s (first: %s)\n", n, code.c_str(), messages[code].c_str());
+    }
   }
   return errors.empty() ? 0 : 4;
 }

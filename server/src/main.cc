@@ -103,6 +103,10 @@ int Run(const graspd::Config& config) {
   int grpc_port = 0;
   builder.AddListeningPort(config.listen, credentials, &grpc_port);
   builder.RegisterService(&service);
+  // Clients' flow-control (BDP) pings are not abuse: without this, a client
+  // reading many short streams can collect "ping strikes" and get a GOAWAY
+  // (ENHANCE_YOUR_CALM, too_many_pings), failing its next calls UNAVAILABLE.
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
   builder.SetMaxReceiveMessageSize(config.max_message_bytes);
   builder.SetMaxSendMessageSize(config.max_message_bytes);
   // Bounded worker model: gRPC's pool holds at most max_inflight handler

@@ -22,10 +22,10 @@ def graspctl():
 
 
 def bench(graspctl, server, *flags, check=True):
-    out = subprocess.run([graspctl, "bench", "--server", server, "--request", REQUEST, "--json",
-                          *flags], capture_output=True, text=True, timeout=60)
+    out = subprocess.run([graspctl, "bench", "--server", server.address, "--request", REQUEST,
+                          "--json", *flags], capture_output=True, text=True, timeout=60)
     if check:
-        assert out.returncode == 0, out.stderr
+        assert out.returncode == 0, f"{out.stdout}\n{out.stderr}\ngraspd's log:\n{server.log()}"
     return out, (json.loads(out.stdout) if out.stdout.strip() else None)
 
 
@@ -41,7 +41,7 @@ def metric(server, name, **labels):
 
 def test_closed_loop_counts_match_the_server_and_warmup_is_not_counted(graspctl):
     with running_graspd() as server:
-        _, r = bench(graspctl, server.address, "--concurrency", "2", "--duration", "1",
+        _, r = bench(graspctl, server, "--concurrency", "2", "--duration", "1",
                      "--warmup", "0.5")
         served = metric(server, "graspd_requests_total", rpc="Solve", code="OK")
     assert r["rpc"] == "solve" and r["concurrency"] == 2 and r["warmup_seconds"] == 0.5
@@ -55,7 +55,7 @@ def test_closed_loop_counts_match_the_server_and_warmup_is_not_counted(graspctl)
 
 def test_open_loop_holds_its_rate_and_ids_fill_the_cache(graspctl):
     with running_graspd() as server:
-        _, r = bench(graspctl, server.address, "--rate", "200", "--duration", "2", "--ids", "50")
+        _, r = bench(graspctl, server, "--rate", "200", "--duration", "2", "--ids", "50")
         entries = metric(server, "graspd_cache_entries")
     assert r["rate"] == 200 and r["ids"] == 50
     assert 360 <= r["ok"] <= 401  # 400 due, minus any still due at the end
@@ -65,7 +65,7 @@ def test_open_loop_holds_its_rate_and_ids_fill_the_cache(graspctl):
 @pytest.mark.parametrize("rpc,counted", [("check", None), ("stream", "StreamIterations")])
 def test_check_and_stream(graspctl, rpc, counted):
     with running_graspd() as server:
-        _, r = bench(graspctl, server.address, "--rpc", rpc, "--duration", "0.5")
+        _, r = bench(graspctl, server, "--rpc", rpc, "--duration", "0.5")
         assert r["rpc"] == rpc and r["ok"] > 0 and r["errors"] == {}
         if counted:
             assert metric(server, "graspd_requests_total", rpc=counted, code="OK") >= r["ok"]
@@ -77,7 +77,7 @@ def test_errors_are_counted_by_code_and_exit_4(graspctl, tmp_path):
     token = tmp_path / "token"
     token.write_text("s3cret\n")
     with running_graspd(f"--auth-token-file={token}") as server:
-        out, r = bench(graspctl, server.address, "--duration", "0.5", check=False)
+        out, r = bench(graspctl, server, "--duration", "0.5", check=False)
     assert out.returncode == 4
     assert r["ok"] == 0 and r["errors"]["UNAUTHENTICATED"] > 0
 

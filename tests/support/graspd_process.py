@@ -22,18 +22,27 @@ def binary(name: str) -> str:
 class Graspd:
     """One graspd process: .address ("127.0.0.1:port"), .metrics_port, .proc."""
 
-    def __init__(self, proc, address, metrics_port):
+    def __init__(self, proc, address, metrics_port, log_path):
         self.proc, self.address, self.metrics_port = proc, address, metrics_port
+        self.log_path = log_path
+        self.stopped_by_test = False  # set by a test that kills it on purpose
+
+    def log(self) -> str:
+        """What graspd has logged so far (for failure messages)."""
+        with open(self.log_path) as f:
+            return f.read()
 
 
 @contextlib.contextmanager
 def running_graspd(*flags):
-    """A graspd with these extra flags; SIGTERM (exit 0 expected) at the end,
-    unless the test already stopped it."""
+    """A graspd with these extra flags; SIGTERM (exit 0 expected) at the end.
+    A graspd that died during the test (a crash) fails it, unless the test
+    killed it on purpose and said so (server.stopped_by_test = True)."""
     path = binary("GRASPD_BINARY")
     with tempfile.TemporaryDirectory() as tmp:
         ready = os.path.join(tmp, "ready.json")
-        log = open(os.path.join(tmp, "graspd.log"), "w")
+        log_path = os.path.join(tmp, "graspd.log")
+        log = open(log_path, "w")
         proc = subprocess.Popen(
             [path, "--listen=127.0.0.1:0", "--metrics-listen=127.0.0.1:0",
              f"--ready-file={ready}", *flags], stdout=subprocess.DEVNULL, stderr=log)
@@ -41,17 +50,21 @@ def running_graspd(*flags):
             deadline = time.time() + 20
             while not os.path.exists(ready):
                 if proc.poll() is not None or time.time() > deadline:
-                    raise RuntimeError("graspd did not start")
+                    raise RuntimeError("graspd did not start: " + open(log_path).read())
                 time.sleep(0.02)
             with open(ready) as f:
                 ports = json.load(f)
-            yield Graspd(proc, f"127.0.0.1:{ports['grpc_port']}", ports["metrics_port"])
-        finally:
+            server = Graspd(proc, f"127.0.0.1:{ports['grpc_port']}", ports["metrics_port"],
+                            log_path)
+            yield server
+            if proc.poll() is not None and not server.stopped_by_test:
+                raise RuntimeError(f"graspd exited with {proc.returncode} during the test; "
+                                   "its log:\n" + open(log_path).read())
             if proc.poll() is None:
                 proc.send_signal(signal.SIGTERM)
-                try:
-                    assert proc.wait(timeout=15) == 0
-                finally:
-                    if proc.poll() is None:
-                        proc.kill()
+                assert proc.wait(timeout=15) == 0, open(log_path).read()
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
             log.close()

@@ -75,6 +75,7 @@ def test_each_id_stays_on_one_replica_and_a_loss_costs_only_warm_starts(replicas
         check_against_reference(reference, grasp, options, 1, second)
 
         lost = servers[1]
+        lost.stopped_by_test = True
         lost.proc.send_signal(signal.SIGKILL)
         lost.proc.wait(timeout=10)
         moved = set(held[lost.address])
