@@ -1,5 +1,6 @@
 add_executable(graspctl
   bench.cc
+  json_string.cc
   main.cc
   output.cc
   remote.cc

@@ -16,6 +16,7 @@
 #include "convert/grpc_status.h"
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "json_string.h"
 
 namespace graspctl {
 namespace {
@@ -27,23 +28,6 @@ struct WorkerResult {
   std::map<std::string, long> errors;
   std::map<std::string, std::string> first_message;  // per code: what to look into
 };
-
-std::string JsonString(const std::string& s) {
-  std::string out = "\"";
-  for (const char c : s) {
-    if (c == '"' || c == '\\') {
-      out += '\\';
-      out += c;
-    } else if (static_cast<unsigned char>(c) < 0x20) {
-      char buf[8];
-      std::snprintf(buf, sizeof buf, "\\u%04x", c);
-      out += buf;
-    } else {
-      out += c;
-    }
-  }
-  return out + "\"";
-}
 
 double Quantile(const std::vector<double>& sorted, double q) {
   if (sorted.empty()) return 0.0;
