@@ -47,11 +47,12 @@ def children_cpu():
 
 
 class Graspd:
-    def __init__(self, binary, *args):
+    def __init__(self, binary, *args, cpus=None):
         self.dir = tempfile.mkdtemp(prefix="graspd-load-")
         ready = os.path.join(self.dir, "ready.json")
+        pin = ["taskset", "-c", cpus] if cpus else []
         self.proc = subprocess.Popen(
-            [binary, "--listen=127.0.0.1:0", "--metrics-listen=127.0.0.1:0",
+            pin + [binary, "--listen=127.0.0.1:0", "--metrics-listen=127.0.0.1:0",
              f"--ready-file={ready}", "--log-level=warn", *args],
             stdout=subprocess.DEVNULL, stderr=open(os.path.join(self.dir, "log"), "w"))
         deadline = time.time() + 20
@@ -75,8 +76,8 @@ WARMUP = 2  # seconds of the same load before each measurement, not counted
 REPEATS = 3  # open-loop runs at half of saturation; the report quotes medians
 
 
-def bench(graspctl, server, seconds, rpc="solve", concurrency=8, rate=0, ids=1):
-    cmd = [graspctl, "bench", "--server", server, "--request", REQUEST, "--rpc", rpc,
+def bench(graspctl, server, seconds, rpc="solve", concurrency=8, rate=0, ids=1, cpus=None):
+    cmd = (["taskset", "-c", cpus] if cpus else []) + [graspctl, "bench", "--server", server, "--request", REQUEST, "--rpc", rpc,
            "--concurrency", str(concurrency), "--duration", str(seconds), "--ids", str(ids),
            "--warmup", str(WARMUP), "--json"]
     if rate:
@@ -167,6 +168,19 @@ def main():
     rss_end = rss_kib(server.proc.pid)
     exit_code = server.stop()
 
+    # The same measurements with the CPUs split: graspd (one worker) on CPU 0,
+    # the load generator on CPU 1, so that neither takes the other's core.
+    pinned = Graspd(graspd_bin, "--workers=1", cpus="0")
+    split = {rpc: bench(graspctl, pinned.address, args.seconds, rpc=rpc, cpus="1")
+             for rpc in ["check", "solve"]}
+    split_half = int(0.5 * split["solve"]["rps"])
+    split_runs = {"solve": [], "check": []}
+    for i in range(2 * REPEATS):
+        rpc = "solve" if i % 2 == 0 else "check"
+        split_runs[rpc].append(bench(graspctl, pinned.address, args.seconds, rpc=rpc,
+                                     rate=split_half, cpus="1"))
+    pinned.stop()
+
     ratio = results["solve"]["rps"] / results["check"]["rps"]
     half = [s for s in samples if s[0] >= args.soak_seconds / 2]
     growth = (half[-1][1] - half[0][1]) if len(half) >= 2 else 0
@@ -240,6 +254,30 @@ def main():
     w(f"Median p99 of Solve at half of saturation: {us(median['solve'])} (target ≤ 2 ms: "
       f"{'met' if median['solve'] <= 0.002 else 'missed'}); Check at the same rate: "
       f"{us(median['check'])}.")
+    w("")
+    w("## CPUs split: graspd on CPU 0 (`--workers=1`), the load generator on CPU 1")
+    w("")
+    w("`taskset -c 0 graspd --workers=1` and `taskset -c 1 graspctl bench ...`: the load "
+      "generator no longer competes with the server for a core.")
+    w("")
+    w(f"Saturation: Check {split['check']['rps']:.0f} req/s, Solve {split['solve']['rps']:.0f} "
+      f"req/s (Solve / Check = {split['solve']['rps'] / split['check']['rps']:.2f}), on one core.")
+    w("")
+    w(f"Half of saturation ({split_half} req/s), {REPEATS} runs each, alternating:")
+    w("")
+    w("| RPC | p50 of each run | p99 of each run | median p99 |")
+    w("| --- | --- | --- | --- |")
+    split_median = {}
+    for rpc in ["solve", "check"]:
+        runs = split_runs[rpc]
+        p99s = sorted(r["latency_seconds"]["p99"] for r in runs)
+        split_median[rpc] = p99s[len(p99s) // 2]
+        w(f"| {rpc} | {', '.join(us(r['latency_seconds']['p50']) for r in runs)} | "
+          f"{', '.join(us(r['latency_seconds']['p99']) for r in runs)} | {us(split_median[rpc])} |")
+    w("")
+    w(f"Median p99 of Solve at half of saturation with the CPUs split: "
+      f"{us(split_median['solve'])} (target ≤ 2 ms: "
+      f"{'met' if split_median['solve'] <= 0.002 else 'missed'}).")
     w("")
     w(f"## Soak: {args.soak_seconds:g} s, {args.soak_ids} distinct grasp ids, "
       f"{int(0.5 * saturation)} req/s")
