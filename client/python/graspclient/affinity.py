@@ -19,11 +19,11 @@ import hashlib
 import itertools
 import threading
 import time
-from typing import Dict, Iterable, List, Optional
+from typing import Dict, Iterable, Iterator, List, Optional, Union
 
 import grpc
 
-from graspclient.client import GraspClient, GraspError, Grasp, Solution
+from graspclient.client import GraspClient, GraspError, Grasp, Iteration, Solution
 
 
 def _weight(address: str, grasp_id: str) -> int:
@@ -81,6 +81,18 @@ class AffinityClient:
         # All marked down: try them anyway, best first (one may be back).
         return up or ranked
 
+    def _mark(self, address: str, up: bool) -> None:
+        with self._lock:
+            if up:
+                self._down_until.pop(address, None)
+            else:
+                self._down_until[address] = time.monotonic() + self._retry_after
+
+    @staticmethod
+    def _unreachable(failures: List[str]) -> GraspError:
+        return GraspError(grpc.StatusCode.UNAVAILABLE,
+                          "no graspd replica reachable (" + "; ".join(failures) + ")")
+
     def solve(self, grasp: Grasp, force=(0, 0, 0), torque=(0, 0, 0), *,
               options=None, timeout: Optional[float] = None) -> Solution:
         """GraspClient.solve on the id's replica; the next one if it is lost."""
@@ -92,12 +104,36 @@ class AffinityClient:
             except GraspError as e:
                 if e.code != grpc.StatusCode.UNAVAILABLE:
                     raise  # the request's own fault, or a deadline: not retried
-                with self._lock:
-                    self._down_until[address] = time.monotonic() + self._retry_after
+                self._mark(address, up=False)
                 failures.append(f"{address}: {e.message}")
                 continue
-            with self._lock:
-                self._down_until.pop(address, None)
+            self._mark(address, up=True)
             return solution
-        raise GraspError(grpc.StatusCode.UNAVAILABLE,
-                         "no graspd replica reachable (" + "; ".join(failures) + ")")
+        raise self._unreachable(failures)
+
+    def stream_iterations(self, grasp: Grasp, force=(0, 0, 0), torque=(0, 0, 0), *,
+                          options=None, timeout: Optional[float] = None
+                          ) -> Iterator[Union[Iteration, Solution]]:
+        """GraspClient.stream_iterations on the id's replica. A replica found
+        UNAVAILABLE before its first event is replaced by the next one; once
+        events have arrived, a failure is raised (a restarted stream would
+        repeat them)."""
+        failures = []
+        for address in self._candidates(grasp.id):
+            stream = self._clients[address].stream_iterations(
+                grasp, force, torque, options=options, timeout=timeout)
+            try:
+                first = next(stream)
+            except StopIteration:
+                return
+            except GraspError as e:
+                if e.code != grpc.StatusCode.UNAVAILABLE:
+                    raise
+                self._mark(address, up=False)
+                failures.append(f"{address}: {e.message}")
+                continue
+            self._mark(address, up=True)
+            yield first
+            yield from stream
+            return
+        raise self._unreachable(failures)

@@ -115,6 +115,23 @@ def test_all_replicas_lost_is_unavailable_with_every_address():
     assert address in error.value.message and "no graspd replica reachable" in error.value.message
 
 
+def test_streams_follow_the_id_and_fail_over_before_the_first_event(replicas):
+    servers, _ = replicas
+    grasp, force, torque, options = load_case("paper_gravity_margin20.json")
+    live = [s.address for s in servers if s.proc.poll() is None]
+    with running_graspd() as doomed:
+        addresses = live + [doomed.address]
+        # An id whose first choice is the replica about to stop.
+        with AffinityClient(addresses) as probe:
+            grasp.id = next(f"stream-{i}" for i in range(1000)
+                            if probe.ranking(f"stream-{i}")[0] == doomed.address)
+    with AffinityClient(addresses) as client:
+        events = list(client.stream_iterations(grasp, force, torque, options=options))
+        assert client.replica_for(grasp.id) == client.ranking(grasp.id)[1]
+    assert events and events[-1].status == "OPTIMAL"
+    assert all(e.phase in ("INITIAL", "OPTIMIZE") for e in events[:-1])
+
+
 def test_bad_requests_are_not_retried_elsewhere(replicas):
     servers, _ = replicas
     grasp, force, torque, _ = load_case("paper_gravity_margin20.json")
