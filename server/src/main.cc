@@ -11,6 +11,7 @@
 #include <sstream>
 #include <thread>
 
+#include <absl/synchronization/mutex.h>
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
@@ -58,6 +59,10 @@ int Run(const graspd::Config& config) {
   // pages between requests.
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
   mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  // Debian's abseil checks every mutex acquisition for lock-order cycles
+  // (a debugging aid): GraphCycles::GetId alone was 1.3 % of graspd's CPU
+  // under a Solve load (perf record, docs/load-test.md). Not in production.
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
 
   std::string token;
   if (!config.auth_token_file.empty()) {
