@@ -115,6 +115,20 @@ def us(x):
     return f"{x * 1e6:.0f} µs"
 
 
+def repeated_runs_table(w, runs_by_rpc):
+    """Writes p50 and p99 of each run per RPC; returns the median p99 per RPC."""
+    w("| RPC | p50 of each run | p99 of each run | median p99 |")
+    w("| --- | --- | --- | --- |")
+    median = {}
+    for rpc in ["solve", "check"]:
+        runs = runs_by_rpc[rpc]
+        p99s = sorted(r["latency_seconds"]["p99"] for r in runs)
+        median[rpc] = p99s[len(p99s) // 2]
+        w(f"| {rpc} | {', '.join(us(r['latency_seconds']['p50']) for r in runs)} | "
+          f"{', '.join(us(r['latency_seconds']['p99']) for r in runs)} | {us(median[rpc])} |")
+    return median
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--build", default=os.path.join(ROOT, "build"))
@@ -237,15 +251,7 @@ def main():
     w(f"Half of saturation ({half_rate} req/s), {REPEATS} runs each, Solve and Check alternating "
       "on the same server:")
     w("")
-    w("| RPC | p50 of each run | p99 of each run | median p99 |")
-    w("| --- | --- | --- | --- |")
-    median = {}
-    for rpc in ["solve", "check"]:
-        runs = repeats[rpc]
-        p99s = sorted(r["latency_seconds"]["p99"] for r in runs)
-        median[rpc] = p99s[len(p99s) // 2]
-        w(f"| {rpc} | {', '.join(us(r['latency_seconds']['p50']) for r in runs)} | "
-          f"{', '.join(us(r['latency_seconds']['p99']) for r in runs)} | {us(median[rpc])} |")
+    median = repeated_runs_table(w, repeats)
     w("")
     fq = floor["latency_seconds"]
     w(f"Check alone at 1000 req/s (a tenth of saturation or less): p50 {us(fq['p50'])}, "
@@ -265,15 +271,7 @@ def main():
     w("")
     w(f"Half of saturation ({split_half} req/s), {REPEATS} runs each, alternating:")
     w("")
-    w("| RPC | p50 of each run | p99 of each run | median p99 |")
-    w("| --- | --- | --- | --- |")
-    split_median = {}
-    for rpc in ["solve", "check"]:
-        runs = split_runs[rpc]
-        p99s = sorted(r["latency_seconds"]["p99"] for r in runs)
-        split_median[rpc] = p99s[len(p99s) // 2]
-        w(f"| {rpc} | {', '.join(us(r['latency_seconds']['p50']) for r in runs)} | "
-          f"{', '.join(us(r['latency_seconds']['p99']) for r in runs)} | {us(split_median[rpc])} |")
+    split_median = repeated_runs_table(w, split_runs)
     w("")
     w(f"Median p99 of Solve at half of saturation with the CPUs split: "
       f"{us(split_median['solve'])} (target ≤ 2 ms: "

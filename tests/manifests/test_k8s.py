@@ -21,9 +21,8 @@ def _render():
     if kubectl:
         out = subprocess.run([kubectl, "kustomize", K8S], check=True, capture_output=True,
                              text=True).stdout
-        docs = list(yaml.safe_load_all(out))
         # kustomize's configMapGenerator appends a content hash to the name.
-        return [d for d in docs if d], True
+        return [d for d in yaml.safe_load_all(out) if d]
     kustomization = yaml.safe_load(open(os.path.join(K8S, "kustomization.yaml")))
     docs = []
     for resource in kustomization["resources"]:
@@ -35,12 +34,12 @@ def _render():
             data[key] = open(os.path.join(K8S, path)).read()
         docs.append({"apiVersion": "v1", "kind": "ConfigMap",
                      "metadata": {"name": gen["name"]}, "data": data})
-    return docs, False
+    return docs
 
 
 @pytest.fixture(scope="module")
 def objects():
-    docs, _ = _render()
+    docs = _render()
     by_kind = {}
     for d in docs:
         assert {"apiVersion", "kind", "metadata"} <= d.keys(), d
