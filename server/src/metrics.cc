@@ -1,5 +1,7 @@
 #include "metrics.h"
 
+#include <prometheus/text_serializer.h>
+
 #include <cmath>
 
 namespace graspd {
@@ -64,6 +66,11 @@ Metrics::Metrics()
                         .Help("Entries in the warm-start cache")
                         .Register(*registry_)
                         .Add({});
+  cache_bytes_ = &prometheus::BuildGauge()
+                      .Name("graspd_cache_bytes")
+                      .Help("Bytes charged to the warm-start cache's entries")
+                      .Register(*registry_)
+                      .Add({});
   inflight_ = &prometheus::BuildGauge()
                    .Name("graspd_inflight_requests")
                    .Help("Requests being served")
@@ -97,6 +104,16 @@ void Metrics::CountWarmStart(const std::string& result) {
 
 void Metrics::CountStreamEvent() { stream_events_->Increment(); }
 
-void Metrics::SetCacheEntries(double entries) { cache_entries_->Set(entries); }
+void Metrics::SetCacheSize(size_t entries, size_t bytes) {
+  cache_entries_->Set(static_cast<double>(entries));
+  cache_bytes_->Set(static_cast<double>(bytes));
+}
+
+void Metrics::OnScrape(std::function<void()> hook) { on_scrape_ = std::move(hook); }
+
+std::string Metrics::Scrape() {
+  if (on_scrape_) on_scrape_();
+  return prometheus::TextSerializer().Serialize(registry_->Collect());
+}
 
 }  // namespace graspd

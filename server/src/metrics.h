@@ -3,6 +3,7 @@
 // labels only (never the grasp id).
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -25,7 +26,12 @@ class Metrics {
   void CountRequest(const std::string& rpc, const std::string& code);
   void CountWarmStart(const std::string& result);  // hit, miss, rejected
   void CountStreamEvent();
-  void SetCacheEntries(double entries);
+  void SetCacheSize(size_t entries, size_t bytes);
+  // Runs before every scrape (e.g. to purge expired cache entries, so that
+  // the cache gauges are true even without traffic).
+  void OnScrape(std::function<void()> hook);
+  // The text exposition of every metric.
+  std::string Scrape();
   prometheus::Gauge& inflight() { return *inflight_; }
 
   std::shared_ptr<prometheus::Registry> registry() { return registry_; }
@@ -39,6 +45,8 @@ class Metrics {
   prometheus::Family<prometheus::Counter>& warm_starts_;
   prometheus::Counter* stream_events_;
   prometheus::Gauge* cache_entries_;
+  prometheus::Gauge* cache_bytes_;
+  std::function<void()> on_scrape_;
   prometheus::Gauge* inflight_;
 };
 

@@ -1,6 +1,7 @@
 #include "warm_start_cache.h"
 
 #include <cstring>
+#include <iterator>
 
 namespace graspd {
 namespace {
@@ -43,10 +44,42 @@ uint64_t Fingerprint(const grasp::Grasp& grasp) {
   return h.h;
 }
 
-WarmStartCache::WarmStartCache(int capacity, double ttl_seconds)
+WarmStartCache::WarmStartCache(int capacity, size_t max_bytes, double ttl_seconds)
     : capacity_(capacity > 0 ? static_cast<size_t>(capacity) : 0),
+      max_bytes_(max_bytes),
       ttl_(std::chrono::duration_cast<Clock::duration>(
           std::chrono::duration<double>(ttl_seconds))) {}
+
+size_t WarmStartCache::EntryBytes(const std::string& id, const grasp::ForceMatrix& forces) {
+  // The id is held twice (entry and index); a list node, a hash node and an
+  // age node each carry a few pointers.
+  return 2 * id.size() + static_cast<size_t>(forces.size()) * sizeof(double) +
+         sizeof(Entry) + 128;
+}
+
+void WarmStartCache::SetObserver(Observer observer) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  observer_ = std::move(observer);
+  NotifyLocked();
+}
+
+void WarmStartCache::NotifyLocked() {
+  if (observer_) observer_(lru_.size(), bytes_);
+}
+
+void WarmStartCache::EraseLocked(LruList::iterator it) {
+  bytes_ -= it->bytes;
+  by_age_.erase(it->age);
+  index_.erase(it->id);
+  lru_.erase(it);
+}
+
+void WarmStartCache::PurgeExpiredLocked(Clock::time_point now) {
+  // Oldest first: stop at the first entry still fresh.
+  while (!by_age_.empty() && now - by_age_.front()->stored > ttl_) {
+    EraseLocked(by_age_.front());
+  }
+}
 
 WarmStartCache::Lookup WarmStartCache::Get(const std::string& id, uint64_t fingerprint,
                                            grasp::ForceMatrix* forces) {
@@ -55,8 +88,8 @@ WarmStartCache::Lookup WarmStartCache::Get(const std::string& id, uint64_t finge
   if (it == index_.end()) return Lookup::kMiss;
   const Entry& e = *it->second;
   if (e.fingerprint != fingerprint || now_() - e.stored > ttl_) {
-    lru_.erase(it->second);
-    index_.erase(it);
+    EraseLocked(it->second);
+    NotifyLocked();
     return Lookup::kStale;
   }
   *forces = e.forces;
@@ -67,27 +100,36 @@ WarmStartCache::Lookup WarmStartCache::Get(const std::string& id, uint64_t finge
 void WarmStartCache::Put(const std::string& id, uint64_t fingerprint,
                          const grasp::ForceMatrix& forces) {
   if (capacity_ == 0 || id.empty()) return;
+  const size_t bytes = EntryBytes(id, forces);
   std::lock_guard<std::mutex> lock(mutex_);
-  auto it = index_.find(id);
-  if (it != index_.end()) {
-    Entry& e = *it->second;
-    e.fingerprint = fingerprint;
-    e.forces = forces;
-    e.stored = now_();
-    lru_.splice(lru_.begin(), lru_, it->second);
-    return;
+  const Clock::time_point now = now_();
+  if (auto it = index_.find(id); it != index_.end()) EraseLocked(it->second);
+  PurgeExpiredLocked(now);
+  if (bytes <= max_bytes_) {
+    lru_.push_front(Entry{id, fingerprint, forces, now, bytes, {}});
+    lru_.front().age = by_age_.insert(by_age_.end(), lru_.begin());
+    index_[id] = lru_.begin();
+    bytes_ += bytes;
+    while (lru_.size() > capacity_ || bytes_ > max_bytes_) EraseLocked(std::prev(lru_.end()));
   }
-  lru_.push_front(Entry{id, fingerprint, forces, now_()});
-  index_[id] = lru_.begin();
-  while (lru_.size() > capacity_) {
-    index_.erase(lru_.back().id);
-    lru_.pop_back();
-  }
+  NotifyLocked();
+}
+
+void WarmStartCache::PurgeExpired() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const size_t before = lru_.size();
+  PurgeExpiredLocked(now_());
+  if (lru_.size() != before) NotifyLocked();
 }
 
 size_t WarmStartCache::size() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return lru_.size();
+}
+
+size_t WarmStartCache::bytes() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return bytes_;
 }
 
 }  // namespace graspd
