@@ -90,3 +90,15 @@ else()
   message(STATUS "podman, buildah, debootstrap or podman-compose missing (or not root): "
                  "no container_smoke test")
 endif()
+
+# graspd's parts on their own (cache, admission, logging, policies).
+add_executable(server_unit_tests
+  server/admission_test.cc
+  server/bearer_auth_test.cc
+  server/live_view_policy_test.cc
+  server/log_text_test.cc
+  server/stall_watchdog_test.cc
+  server/warm_start_cache_test.cc)
+target_link_libraries(server_unit_tests PRIVATE graspd_lib grasp_test_support GTest::gtest_main)
+gtest_discover_tests(server_unit_tests TEST_PREFIX "server." DISCOVERY_TIMEOUT 60
+  PROPERTIES TIMEOUT 60)

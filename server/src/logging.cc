@@ -1,5 +1,7 @@
 #include "logging.h"
 
+#include <algorithm>
+#include <cstdio>
 #include <memory>
 
 #include <spdlog/pattern_formatter.h>
@@ -37,6 +39,29 @@ class JsonMessage : public spdlog::custom_flag_formatter {
 };
 
 }  // namespace
+
+std::string ForLog(std::string_view text, size_t max_bytes) {
+  const std::string_view kept = text.substr(0, std::min(text.size(), max_bytes));
+  std::string out = "\"";
+  for (const char c : kept) {
+    const unsigned char u = static_cast<unsigned char>(c);
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += c;
+    } else if (u < 0x20 || u >= 0x7f) {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\x%02x", u);
+      out += buf;
+    } else {
+      out += c;
+    }
+  }
+  out += '"';
+  if (kept.size() < text.size()) {
+    out += "... (" + std::to_string(text.size()) + " bytes)";
+  }
+  return out;
+}
 
 void SetUpLogging(const std::string& level, bool json) {
   auto logger = spdlog::stderr_logger_mt("graspd");
