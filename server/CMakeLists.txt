@@ -4,11 +4,16 @@ find_package(prometheus-cpp CONFIG REQUIRED)
 find_package(civetweb CONFIG REQUIRED)
 
 add_library(graspd_lib
+  src/admission.cc
+  src/bearer_auth.cc
   src/config.cc
   src/grasp_service.cc
   src/http_server.cc
+  src/live_view_policy.cc
   src/logging.cc
   src/metrics.cc
+  src/solver_slots.cc
+  src/stall_watchdog.cc
   src/warm_start_cache.cc)
 target_include_directories(graspd_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(graspd_lib PUBLIC grasp::convert grasp::web_assets spdlog::spdlog

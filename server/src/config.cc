@@ -1,6 +1,7 @@
 #include "config.h"
 
 #include <cstdlib>
+#include <algorithm>
 #include <functional>
 #include <iostream>
 #include <map>
@@ -15,16 +16,23 @@ struct Flag {
   std::function<bool(const std::string&, Config*)> set;
 };
 
-bool ToInt(const std::string& s, int lo, int hi, int* out) {
+bool ToLong(const std::string& s, long lo, long hi, long* out) {
   try {
     size_t pos = 0;
     const long v = std::stol(s, &pos);
     if (pos != s.size() || v < lo || v > hi) return false;
-    *out = static_cast<int>(v);
+    *out = v;
     return true;
   } catch (...) {
     return false;
   }
+}
+
+bool ToInt(const std::string& s, int lo, int hi, int* out) {
+  long v = 0;
+  if (!ToLong(s, lo, hi, &v)) return false;
+  *out = static_cast<int>(v);
+  return true;
 }
 
 bool ToDouble(const std::string& s, double lo, double hi, double* out) {
@@ -57,6 +65,31 @@ const std::map<std::string, Flag>& Flags() {
       {"max-inflight",
        {"GRASPD_MAX_INFLIGHT", "requests admitted at once; more get RESOURCE_EXHAUSTED (0: 4 per worker)",
         [](const std::string& v, Config* c) { return ToInt(v, 0, 100000, &c->max_inflight); }}},
+      {"max-streams",
+       {"GRASPD_MAX_STREAMS",
+        "streams (StreamIterations and live view) at once, apart from --max-inflight; more get "
+        "RESOURCE_EXHAUSTED (0: 4 per worker)",
+        [](const std::string& v, Config* c) { return ToInt(v, 0, 100000, &c->max_streams); }}},
+      {"cache-max-bytes",
+       {"GRASPD_CACHE_MAX_BYTES", "bytes the warm-start cache may hold (least recently used evicted)",
+        [](const std::string& v, Config* c) {
+          return ToLong(v, 0, 1L << 40, &c->cache_max_bytes);
+        }}},
+      {"stall-timeout",
+       {"GRASPD_STALL_TIMEOUT",
+        "seconds a client may leave a stream unread, or an HTTP request unsent, before graspd "
+        "ends it",
+        [](const std::string& v, Config* c) {
+          return ToDouble(v, 0.1, 3600.0, &c->stall_timeout_seconds);
+        }}},
+      {"http-threads",
+       {"GRASPD_HTTP_THREADS", "HTTP connections served at once on the metrics port",
+        [](const std::string& v, Config* c) { return ToInt(v, 4, 4096, &c->http_threads); }}},
+      {"live-view-origins",
+       {"GRASPD_LIVE_VIEW_ORIGINS",
+        "other origins (comma-separated, e.g. https://ops.example) whose pages may use the live "
+        "view; by default only its own",
+        [](const std::string& v, Config* c) { c->live_view_origins = v; return true; }}},
       {"cache-capacity",
        {"GRASPD_CACHE_CAPACITY", "warm-start entries kept (least recently used evicted; 0: no cache)",
         [](const std::string& v, Config* c) { return ToInt(v, 0, 100000000, &c->cache_capacity); }}},
@@ -117,6 +150,17 @@ int Config::ResolvedMaxInflight() const {
   return max_inflight > 0 ? max_inflight : 4 * ResolvedWorkers();
 }
 
+int Config::ResolvedMaxStreams() const {
+  return max_streams > 0 ? max_streams : 4 * ResolvedWorkers();
+}
+
+int Config::ResolvedGrpcThreads() const {
+  const int admitted = ResolvedMaxInflight() + ResolvedMaxStreams();
+  // A refusal holds its thread for microseconds; a burst of them, and
+  // health checks and reflection, share this headroom.
+  return admitted + std::max(16, admitted / 2);
+}
+
 std::string Usage() {
   std::string u =
       "usage: graspd [flags]\n\n"
@@ -131,7 +175,8 @@ std::string Usage() {
   }
   u += "  --help                    this text\n\n"
        "Defaults: --listen=127.0.0.1:50051 --metrics-listen=127.0.0.1:9464 --cache-capacity=10000\n"
-       "--cache-ttl=600 --max-contacts=1024 --max-message-bytes=4194304 --drain-timeout=10\n"
+       "--cache-ttl=600 --cache-max-bytes=67108864 --max-contacts=1024\n"
+       "--max-message-bytes=4194304 --drain-timeout=10 --stall-timeout=10 --http-threads=128\n"
        "--log-level=info. SIGTERM or SIGINT: health turns NOT_SERVING, new calls are refused,\n"
        "calls in flight finish within --drain-timeout, then graspd exits 0.\n";
   return u;

@@ -1,37 +1,40 @@
 #include "grasp_service.h"
 
+#include <algorithm>
 #include <chrono>
 #include <memory>
+#include <vector>
 
+#include <spdlog/fmt/fmt.h>
 #include <spdlog/spdlog.h>
 
 #include "convert/conversion.h"
 #include "convert/grpc_status.h"
 #include "grasp/core/solver.h"
+#include "logging.h"
 
 namespace graspd {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+using grasp::v1::GraspForceOptimizer;
 
-// Counts a request in flight for its lifetime.
+// Counts a request being served for its lifetime (the inflight gauge).
 class InflightGuard {
  public:
   InflightGuard(std::atomic<int>* counter, Metrics* metrics)
       : counter_(counter), metrics_(metrics) {
-    count_ = counter_->fetch_add(1) + 1;
+    counter_->fetch_add(1);
     metrics_->inflight().Increment();
   }
   ~InflightGuard() {
     counter_->fetch_sub(1);
     metrics_->inflight().Decrement();
   }
-  int count() const { return count_; }
 
  private:
   std::atomic<int>* counter_;
   Metrics* metrics_;
-  int count_;
 };
 
 const char* MethodLabel(grasp::Method m) {
@@ -43,18 +46,27 @@ const char* MethodLabel(grasp::Method m) {
   return "unknown";
 }
 
-}  // namespace
+// Only Newton's answer is defined by the problem alone: a gradient flow's
+// (bounded number of steps) and the initial values are defined by their
+// start, so another caller's forces must never be their start.
+bool WarmStartable(grasp::Method m) { return m == grasp::Method::kNewton; }
 
-GraspService::GraspService(const Config& config, Metrics* metrics,
-                           WarmStartCache* cache, std::string token)
-    : config_(config),
-      metrics_(metrics),
-      cache_(cache),
-      token_(std::move(token)),
-      max_inflight_(config.ResolvedMaxInflight()),
-      free_slots_(config.ResolvedWorkers()) {}
+bool ParseRequest(const grpc::ByteBuffer& bytes, grasp::v1::SolveRequest* request) {
+  std::vector<grpc::Slice> slices;
+  if (!bytes.Dump(&slices).ok()) return false;
+  std::string data;
+  data.reserve(bytes.Length());
+  for (const grpc::Slice& s : slices) {
+    data.append(reinterpret_cast<const char*>(s.begin()), s.size());
+  }
+  return request->ParseFromString(data);
+}
 
-namespace {
+grpc::Status Unparsable() {
+  return grpc::Status(grpc::INVALID_ARGUMENT,
+                      "request does not parse as " +
+                          grasp::v1::SolveRequest::descriptor()->full_name());
+}
 
 CallInfo FromContext(const char* rpc, grpc::ServerContext* context) {
   CallInfo call;
@@ -83,87 +95,154 @@ CallInfo FromContext(const char* rpc, grpc::ServerContext* context) {
 
 }  // namespace
 
-grpc::Status GraspService::Solve(grpc::ServerContext* context,
-                                 const grasp::v1::SolveRequest* request,
-                                 grasp::v1::SolveResponse* response) {
-  return Serve(FromContext("Solve", context), *request, response, nullptr);
+GraspService::GraspService(const Config& config, Metrics* metrics,
+                           WarmStartCache* cache, std::string token)
+    : config_(config),
+      metrics_(metrics),
+      cache_(cache),
+      auth_(std::move(token)),
+      solve_method_("/" + std::string(GraspForceOptimizer::service_full_name()) + "/Solve"),
+      stream_method_("/" + std::string(GraspForceOptimizer::service_full_name()) +
+                     "/StreamIterations"),
+      admission_(config.ResolvedMaxInflight(), config.ResolvedMaxStreams()),
+      slots_(config.ResolvedWorkers()),
+      watchdog_(std::chrono::duration_cast<Clock::duration>(
+          std::chrono::duration<double>(config.stall_timeout_seconds))) {
+  AddMethod(new grpc::internal::RpcServiceMethod(
+      solve_method_.c_str(), grpc::internal::RpcMethod::NORMAL_RPC,
+      new grpc::internal::RpcMethodHandler<GraspService, grpc::ByteBuffer,
+                                           grasp::v1::SolveResponse>(
+          [](GraspService* service, grpc::ServerContext* context,
+             const grpc::ByteBuffer* request, grasp::v1::SolveResponse* response) {
+            return service->Solve(context, request, response);
+          },
+          this)));
+  AddMethod(new grpc::internal::RpcServiceMethod(
+      stream_method_.c_str(), grpc::internal::RpcMethod::SERVER_STREAMING,
+      new grpc::internal::ServerStreamingHandler<GraspService, grpc::ByteBuffer,
+                                                 grasp::v1::SolveEvent>(
+          [](GraspService* service, grpc::ServerContext* context,
+             const grpc::ByteBuffer* request, grpc::ServerWriter<grasp::v1::SolveEvent>* writer) {
+            return service->StreamIterations(context, request, writer);
+          },
+          this)));
 }
 
-grpc::Status GraspService::StreamIterations(
-    grpc::ServerContext* context, const grasp::v1::SolveRequest* request,
-    grpc::ServerWriter<grasp::v1::SolveEvent>* writer) {
+grpc::Status GraspService::Solve(grpc::ServerContext* context, const grpc::ByteBuffer* bytes,
+                                 grasp::v1::SolveResponse* response) {
+  const CallInfo call = FromContext("Solve", context);
+  grasp::v1::SolveRequest request;
+  if (!ParseRequest(*bytes, &request)) {
+    return Finish(call, "", Clock::now(), "unknown", "error", Unparsable());
+  }
+  return Serve(call, request, response, nullptr);
+}
+
+grpc::Status GraspService::StreamIterations(grpc::ServerContext* context,
+                                            const grpc::ByteBuffer* bytes,
+                                            grpc::ServerWriter<grasp::v1::SolveEvent>* writer) {
+  CallInfo call = FromContext("StreamIterations", context);
+  grasp::v1::SolveRequest request;
+  if (!ParseRequest(*bytes, &request)) {
+    return Finish(call, "", Clock::now(), "unknown", "error", Unparsable());
+  }
+  // Write blocks while the client's flow-control window is full; a reader
+  // that takes nothing for --stall-timeout gets its call cancelled.
+  StallWatchdog::Watch watch(&watchdog_, [context] { context->TryCancel(); });
+  call.stalled = [&watch] { return watch.stalled(); };
+  const EventSink sink = [writer, &watch](const grasp::v1::SolveEvent& e) {
+    watch.WriteStarting();
+    const bool ok = writer->Write(e);
+    watch.WriteDone();
+    return ok;
+  };
   grasp::v1::SolveResponse response;
-  // Write blocks while the client's flow-control window is full, so a slow
-  // reader slows the solve instead of growing a buffer.
-  const EventSink sink = [writer](const grasp::v1::SolveEvent& e) { return writer->Write(e); };
-  return Serve(FromContext("StreamIterations", context), *request, &response, &sink);
+  return Serve(call, request, &response, &sink);
+}
+
+grpc::Status GraspService::Finish(const CallInfo& call, const std::string& grasp_id,
+                                  Clock::time_point start, const std::string& method,
+                                  const std::string& outcome, grpc::Status status) {
+  metrics_->CountRequest(call.rpc, grasp::convert::GrpcCodeName(status.error_code()));
+  metrics_->ObserveSolve(call.rpc, method, outcome,
+                         std::chrono::duration<double>(Clock::now() - start).count());
+  if (!status.ok()) {
+    spdlog::warn("{} failed: code={} grasp_id={} peer={} message={}", call.rpc,
+                 grasp::convert::GrpcCodeName(status.error_code()), ForLog(grasp_id),
+                 ForLog(call.peer), ForLog(status.error_message(), 512));
+  }
+  return status;
 }
 
 grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveRequest& request,
                                  grasp::v1::SolveResponse* response, const EventSink* sink) {
-  const char* rpc = call.rpc;
   const Clock::time_point start = Clock::now();
-  calls_seen_.fetch_add(1);
   InflightGuard guard(&inflight_, metrics_);
+  const std::string& id = request.grasp().id();
   std::string method = "unknown";
-  std::string outcome = "error";
-
-  const auto finish = [&](grpc::Status status) {
-    metrics_->CountRequest(rpc, grasp::convert::GrpcCodeName(status.error_code()));
-    metrics_->ObserveSolve(rpc, method, outcome,
-                           std::chrono::duration<double>(Clock::now() - start).count());
-    if (!status.ok()) {
-      spdlog::warn("{} failed: code={} grasp_id='{}' peer={} message={}", rpc,
-                   grasp::convert::GrpcCodeName(status.error_code()), request.grasp().id(), call.peer,
-                   status.error_message());
-    }
-    return status;
-  };
-  const auto should_stop = [&call] {
-    return (call.cancelled && call.cancelled()) ||
-           (call.deadline_passed && call.deadline_passed());
+  const auto finish = [&](const std::string& outcome, grpc::Status status) {
+    return Finish(call, id, start, method, outcome, std::move(status));
   };
   const auto deadline_passed = [&call] { return call.deadline_passed && call.deadline_passed(); };
+  const auto should_stop = [&call, &deadline_passed] {
+    return (call.cancelled && call.cancelled()) || deadline_passed();
+  };
+  const auto stopped = [&](const char* when) {
+    return deadline_passed()
+               ? grpc::Status(grpc::DEADLINE_EXCEEDED, std::string("deadline passed ") + when)
+               : grpc::Status(grpc::CANCELLED, std::string("cancelled ") + when);
+  };
 
-  if (draining_) {
-    outcome = "rejected";
-    return finish(grpc::Status(grpc::UNAVAILABLE, "graspd is draining; retry elsewhere"));
+  if (admission_.draining()) {
+    return finish("rejected", grpc::Status(grpc::UNAVAILABLE, "graspd is draining; retry elsewhere"));
   }
   // Authentication, then admission: never queue beyond the bound.
-  if (!token_.empty()) {
-    if (call.authorization != "Bearer " + token_) {
-      return finish(grpc::Status(grpc::UNAUTHENTICATED,
-                                 "missing or wrong 'authorization: Bearer <token>'"));
-    }
+  if (!auth_.Allows(call.authorization)) {
+    return finish("error", grpc::Status(grpc::UNAUTHENTICATED,
+                                        "missing or wrong 'authorization: Bearer <token>'"));
   }
-  if (guard.count() > max_inflight_) {
-    outcome = "rejected";
-    return finish(grpc::Status(
-        grpc::RESOURCE_EXHAUSTED,
-        "server at capacity (" + std::to_string(max_inflight_) + " requests in flight)"));
+  const Admission::Pool pool = sink != nullptr ? Admission::Pool::kStream : Admission::Pool::kUnary;
+  const Admission::Ticket ticket = admission_.Admit(pool);
+  if (!ticket) {
+    if (admission_.draining()) {
+      return finish("rejected",
+                    grpc::Status(grpc::UNAVAILABLE, "graspd is draining; retry elsewhere"));
+    }
+    const std::string bound = std::to_string(admission_.limit(pool));
+    return finish("rejected",
+                  grpc::Status(grpc::RESOURCE_EXHAUSTED,
+                               pool == Admission::Pool::kUnary
+                                   ? "server at capacity (" + bound +
+                                         " unary calls in flight, --max-inflight)"
+                                   : "server at capacity (" + bound +
+                                         " streams open, --max-streams)"));
+  }
+  if (id.size() > kMaxGraspIdBytes) {
+    return finish("error", grpc::Status(grpc::INVALID_ARGUMENT,
+                                        "grasp.id is " + std::to_string(id.size()) +
+                                            " bytes; this server accepts at most " +
+                                            std::to_string(kMaxGraspIdBytes)));
   }
   if (request.grasp().contacts_size() > config_.max_contacts) {
-    return finish(grpc::Status(
-        grpc::INVALID_ARGUMENT,
-        "grasp has " + std::to_string(request.grasp().contacts_size()) +
-            " contacts; this server accepts at most " +
-            std::to_string(config_.max_contacts) + " (--max-contacts)"));
+    return finish("error",
+                  grpc::Status(grpc::INVALID_ARGUMENT,
+                               "grasp has " + std::to_string(request.grasp().contacts_size()) +
+                                   " contacts; this server accepts at most " +
+                                   std::to_string(config_.max_contacts) + " (--max-contacts)"));
   }
   grasp::convert::CoreRequest core;
   std::string error;
   if (!grasp::convert::FromProto(request, &core, &error)) {
-    return finish(grpc::Status(grpc::INVALID_ARGUMENT, error));
+    return finish("error", grpc::Status(grpc::INVALID_ARGUMENT, error));
   }
   method = MethodLabel(core.options.method);
 
   // Warm start from the cache (keyed by id and geometry fingerprint).
-  const std::string& id = request.grasp().id();
   const bool cacheable = !id.empty() && config_.cache_capacity > 0 && !call.read_only;
   const uint64_t fingerprint = cacheable ? Fingerprint(core.grasp) : 0;
   grasp::ForceMatrix warm;
   bool have_warm = false;
-  if (cacheable && !request.options().cold_start() &&
-      core.options.method != grasp::Method::kInitialOnly) {
+  if (cacheable && !request.options().cold_start() && WarmStartable(core.options.method)) {
     switch (cache_->Get(id, fingerprint, &warm)) {
       case WarmStartCache::Lookup::kHit: have_warm = true; break;
       case WarmStartCache::Lookup::kMiss:
@@ -171,6 +250,7 @@ grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveReq
     }
   }
 
+  SolverSlots::Hold slot(&slots_);
   grasp::SolveHooks hooks;
   hooks.should_stop = should_stop;
   bool write_failed = false;
@@ -179,41 +259,36 @@ grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveReq
     hooks.on_iteration = [&](const grasp::IterationEvent& e) {
       grasp::v1::SolveEvent event;
       grasp::convert::ToProto(e, event.mutable_iteration());
+      // No slot is held while the write may block on the reader.
+      slot.Release();
       if (!(*sink)(event)) {
         write_failed = true;
         return false;
       }
       metrics_->CountStreamEvent();
-      return true;
+      return slot.Acquire(should_stop);
     };
   }
 
   // Wait for a solver slot (bounded: at most max_inflight callers wait).
-  {
-    std::unique_lock<std::mutex> lock(slots_mutex_);
-    while (free_slots_ == 0) {
-      if (slots_free_.wait_for(lock, std::chrono::milliseconds(20)) == std::cv_status::timeout &&
-          hooks.should_stop()) {
-        outcome = "cancelled";
-        return finish(deadline_passed()
-                          ? grpc::Status(grpc::DEADLINE_EXCEEDED, "deadline passed while queued")
-                          : grpc::Status(grpc::CANCELLED, "cancelled while queued"));
-      }
-    }
-    --free_slots_;
-  }
+  if (!slot.Acquire(should_stop)) return finish("cancelled", stopped("while queued"));
   grasp::SolveSummary summary =
       grasp::Solve(core.grasp, core.wrench, core.options, have_warm ? &warm : nullptr, hooks);
-  {
-    std::lock_guard<std::mutex> lock(slots_mutex_);
-    ++free_slots_;
+  bool warm_start_used = summary.warm_started;
+  // A warm start must never make an answer worse: a warm-started Newton
+  // that ran out of iterations is solved again from the safe initial values
+  // (a stream then shows the cold solve's iterations after the first ones).
+  if (summary.warm_started && summary.status == grasp::Status::kIterationLimit &&
+      slot.Acquire(should_stop)) {
+    summary = grasp::Solve(core.grasp, core.wrench, core.options, nullptr, hooks);
+    warm_start_used = false;
   }
-  slots_free_.notify_one();
-  if (have_warm) metrics_->CountWarmStart(summary.warm_started ? "hit" : "rejected");
+  slot.Release();
+  if (have_warm) metrics_->CountWarmStart(warm_start_used ? "hit" : "rejected");
 
   grasp::convert::ToProto(summary, response);
   response->set_grasp_id(id);
-  outcome = grasp::StatusName(summary.status);
+  std::string outcome = grasp::StatusName(summary.status);
   for (char& ch : outcome) ch = static_cast<char>(std::tolower(ch));
 
   switch (summary.status) {
@@ -221,25 +296,21 @@ grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveReq
     case grasp::Status::kIterationLimit:
       break;
     case grasp::Status::kInvalidInput:
-      return finish(grpc::Status(grpc::INVALID_ARGUMENT, summary.message));
+      return finish(outcome, grpc::Status(grpc::INVALID_ARGUMENT, summary.message));
     case grasp::Status::kInfeasibleWrench:
     case grasp::Status::kMarginUnreachable:
-      return finish(grpc::Status(grpc::FAILED_PRECONDITION,
-                                 std::string(grasp::StatusName(summary.status)) + ": " +
-                                     summary.message));
+      return finish(outcome, grpc::Status(grpc::FAILED_PRECONDITION,
+                                          std::string(grasp::StatusName(summary.status)) + ": " +
+                                              summary.message));
     case grasp::Status::kCancelled:
-      if (deadline_passed()) {
-        return finish(grpc::Status(grpc::DEADLINE_EXCEEDED, "deadline passed during the solve"));
-      }
-      return finish(grpc::Status(grpc::CANCELLED,
-                                 write_failed ? "client stopped reading the stream"
-                                              : "cancelled by the client"));
+      if (call.stalled && call.stalled()) return finish("stalled", Stalled());
+      if (deadline_passed()) return finish(outcome, stopped("during the solve"));
+      return finish(outcome, grpc::Status(grpc::CANCELLED,
+                                          write_failed ? "client stopped reading the stream"
+                                                       : "cancelled by the client"));
   }
 
-  if (cacheable) {
-    cache_->Put(id, fingerprint, summary.forces);
-    metrics_->SetCacheEntries(static_cast<double>(cache_->size()));
-  }
+  if (cacheable) cache_->Put(id, fingerprint, summary.forces);
   metrics_->ObserveIterations("initial", summary.initial.iterations);
   metrics_->ObserveIterations("optimize", summary.iterations);
   metrics_->ObserveMinMargin(summary.min_margin);
@@ -248,11 +319,18 @@ grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveReq
     grasp::v1::SolveEvent last;
     *last.mutable_result() = *response;
     if (!(*sink)(last)) {
-      return finish(grpc::Status(grpc::CANCELLED, "client stopped reading the stream"));
+      if (call.stalled && call.stalled()) return finish("stalled", Stalled());
+      return finish("cancelled", grpc::Status(grpc::CANCELLED, "client stopped reading the stream"));
     }
     metrics_->CountStreamEvent();
   }
-  return finish(grpc::Status::OK);
+  return finish(outcome, grpc::Status::OK);
+}
+
+grpc::Status GraspService::Stalled() const {
+  return grpc::Status(grpc::CANCELLED, "client took no data for " +
+                                           fmt::format("{:g} s", config_.stall_timeout_seconds) +
+                                           " (--stall-timeout); stream ended");
 }
 
 }  // namespace graspd

@@ -1,19 +1,25 @@
 // grasp.v1.GraspForceOptimizer: validation, admission, warm starts, the
 // solve, status codes and metrics. Synchronous gRPC handlers on a bounded
 // thread pool; a solve takes microseconds, so handlers run it inline.
+//
+// The methods are registered on raw bytes and parsed here, so that a body
+// that is not a SolveRequest gets INVALID_ARGUMENT with a message (gRPC's
+// generated handlers answer INTERNAL with none).
 #pragma once
 
 #include <atomic>
 #include <functional>
-#include <condition_variable>
-#include <mutex>
 #include <string>
 
 #include <grpcpp/grpcpp.h>
 
+#include "admission.h"
+#include "bearer_auth.h"
 #include "config.h"
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "metrics.h"
+#include "solver_slots.h"
+#include "stall_watchdog.h"
 #include "warm_start_cache.h"
 
 namespace graspd {
@@ -26,51 +32,60 @@ struct CallInfo {
   std::string authorization;           // the header's value, or empty
   std::function<bool()> cancelled;     // the client went away
   std::function<bool()> deadline_passed;
+  std::function<bool()> stalled;       // the reader took no data for too long
   bool read_only = false;              // neither read nor write the cache
 };
 
 // Receives the stream's events; returns false when the reader is gone.
 using EventSink = std::function<bool(const grasp::v1::SolveEvent&)>;
 
-class GraspService final : public grasp::v1::GraspForceOptimizer::Service {
+class GraspService final : public grpc::Service {
  public:
   // token: the bearer token every call must carry; empty: no authentication.
   GraspService(const Config& config, Metrics* metrics, WarmStartCache* cache,
                std::string token);
 
-  grpc::Status Solve(grpc::ServerContext* context,
-                     const grasp::v1::SolveRequest* request,
-                     grasp::v1::SolveResponse* response) override;
-
-  grpc::Status StreamIterations(
-      grpc::ServerContext* context, const grasp::v1::SolveRequest* request,
-      grpc::ServerWriter<grasp::v1::SolveEvent>* writer) override;
+  grpc::Status Solve(grpc::ServerContext* context, const grpc::ByteBuffer* request,
+                     grasp::v1::SolveResponse* response);
+  grpc::Status StreamIterations(grpc::ServerContext* context, const grpc::ByteBuffer* request,
+                                grpc::ServerWriter<grasp::v1::SolveEvent>* writer);
 
   // The transport-neutral path of both RPCs (and of the live view): with a
   // sink, every traced iterate and then the result are sent to it.
   grpc::Status Serve(const CallInfo& call, const grasp::v1::SolveRequest& request,
                      grasp::v1::SolveResponse* response, const EventSink* sink);
 
-  int inflight() const { return inflight_.load(); }
+  // Whether an authorization header's value carries the token.
+  bool Authorized(const std::string& authorization) const {
+    return auth_.Allows(authorization);
+  }
+  bool auth_enabled() const { return auth_.enabled(); }
+
   // From now on new calls get UNAVAILABLE ("draining"); calls already
   // admitted finish normally.
-  void StartDraining() { draining_ = true; }
-  // Calls received so far (admitted or not).
-  long calls_seen() const { return calls_seen_.load(); }
+  void StartDraining() { admission_.StartDraining(); }
+  // Calls admitted and not yet finished (refused ones never count).
+  int admitted() const { return admission_.admitted(); }
+  int inflight() const { return inflight_.load(); }
 
  private:
+  // Counts, and logs a failure, once per call.
+  grpc::Status Finish(const CallInfo& call, const std::string& grasp_id,
+                      std::chrono::steady_clock::time_point start, const std::string& method,
+                      const std::string& outcome, grpc::Status status);
+  // The status of a stream ended by the stall watchdog.
+  grpc::Status Stalled() const;
+
   const Config config_;
   Metrics* metrics_;
   WarmStartCache* cache_;
-  const std::string token_;
-  const int max_inflight_;
+  const BearerAuth auth_;
+  const std::string solve_method_;
+  const std::string stream_method_;
   std::atomic<int> inflight_{0};
-  std::atomic<bool> draining_{false};
-  std::atomic<long> calls_seen_{0};
-  // At most `workers` solves compute at once (one per core).
-  std::mutex slots_mutex_;
-  std::condition_variable slots_free_;
-  int free_slots_;
+  Admission admission_;
+  SolverSlots slots_;
+  StallWatchdog watchdog_;
 };
 
 }  // namespace graspd

@@ -5,12 +5,12 @@
 
 #include <CivetServer.h>
 #include <google/protobuf/struct.pb.h>
-#include <prometheus/text_serializer.h>
 #include <spdlog/spdlog.h>
 
 #include "convert/conversion.h"
 #include "convert/grpc_status.h"
 #include "grasp_web_assets.h"
+#include "live_view_policy.h"
 
 namespace graspd {
 namespace {
@@ -19,12 +19,37 @@ bool WriteAll(mg_connection* conn, const std::string& text) {
   return mg_write(conn, text.data(), text.size()) == static_cast<int>(text.size());
 }
 
+// headers: extra header lines, each ending in \r\n.
 void Reply(mg_connection* conn, int code, const char* reason, const char* type,
-           const std::string& body) {
+           const std::string& body, const std::string& headers = "") {
   WriteAll(conn, "HTTP/1.1 " + std::to_string(code) + " " + reason +
                      "\r\nContent-Type: " + type +
                      "\r\nCache-Control: no-store\r\nContent-Length: " +
-                     std::to_string(body.size()) + "\r\nConnection: close\r\n\r\n" + body);
+                     std::to_string(body.size()) + "\r\n" + headers +
+                     "Connection: close\r\n\r\n" + body);
+}
+
+std::string Header(mg_connection* conn, const char* name) {
+  const char* value = mg_get_header(conn, name);
+  return value != nullptr ? value : "";
+}
+
+// Reads the body, chunked or not, up to limit bytes; false when it is
+// longer (what was read so far is discarded) or the client stops sending.
+bool ReadBody(mg_connection* conn, size_t limit, std::string* body, bool* too_large) {
+  char buf[16384];
+  *too_large = false;
+  for (;;) {
+    const int n = mg_read(conn, buf, sizeof buf);
+    if (n == 0) return true;
+    if (n < 0) return false;
+    if (body->size() + static_cast<size_t>(n) > limit) {
+      *too_large = true;
+      body->clear();
+      return false;
+    }
+    body->append(buf, static_cast<size_t>(n));
+  }
 }
 
 std::string LivePage() {
@@ -44,9 +69,7 @@ class HttpServer::MetricsHandler : public CivetHandler {
  public:
   explicit MetricsHandler(Metrics* metrics) : metrics_(metrics) {}
   bool handleGet(CivetServer*, mg_connection* conn) override {
-    const std::string text =
-        prometheus::TextSerializer().Serialize(metrics_->registry()->Collect());
-    Reply(conn, 200, "OK", "text/plain; version=0.0.4; charset=utf-8", text);
+    Reply(conn, 200, "OK", "text/plain; version=0.0.4; charset=utf-8", metrics_->Scrape());
     return true;
   }
 
@@ -69,43 +92,98 @@ class HttpServer::LivePageHandler : public CivetHandler {
 class HttpServer::LiveSolveHandler : public CivetHandler {
  public:
   LiveSolveHandler(const Config& config, GraspService* service)
-      : config_(config), service_(service) {}
+      : config_(config),
+        service_(service),
+        policy_(config.live_view_origins, !config.tls_cert.empty()) {}
+
+  // A CORS preflight: answered for configured origins only.
+  bool handleOptions(CivetServer*, mg_connection* conn) override {
+    const std::string origin = Header(conn, "Origin");
+    if (!policy_.Configured(origin)) {
+      Reply(conn, 403, "Forbidden", "text/plain", "origin not allowed (--live-view-origins)\n");
+      return true;
+    }
+    Reply(conn, 204, "No Content", "text/plain", "",
+          CorsHeaders(origin) +
+              "Access-Control-Allow-Methods: POST\r\n"
+              "Access-Control-Allow-Headers: Authorization, Content-Type\r\n"
+              "Access-Control-Max-Age: 600\r\n");
+    return true;
+  }
 
   bool handlePost(CivetServer*, mg_connection* conn) override {
     const mg_request_info* info = mg_get_request_info(conn);
-    if (info->content_length > config_.max_message_bytes) {
-      Reply(conn, 413, "Payload Too Large", "text/plain", "request larger than --max-message-bytes\n");
+    const std::string origin = Header(conn, "Origin");
+    const std::string authorization = Header(conn, "Authorization");
+    // Everything that needs no body is decided before a byte of it is read.
+    if (!policy_.OriginAllowed(origin, Header(conn, "Host"))) {
+      Reply(conn, 403, "Forbidden", "text/plain",
+            "the live view answers its own pages only (and --live-view-origins)\n");
       return true;
     }
-    const std::string body = CivetServer::getPostData(conn);
+    const std::string cors = CorsHeaders(origin);
+    if (!authorization.empty() && !policy_.TokenAllowedFrom(info->remote_addr)) {
+      Reply(conn, 403, "Forbidden", "text/plain",
+            "gRPC uses TLS, but this HTTP port does not: a bearer token is accepted here from "
+            "loopback only\n",
+            cors);
+      return true;
+    }
+    if (!service_->Authorized(authorization)) {
+      Reply(conn, 401, "Unauthorized", "text/plain",
+            "missing or wrong 'Authorization: Bearer <token>'\n",
+            cors + "WWW-Authenticate: Bearer\r\n");
+      return true;
+    }
+    const size_t limit = static_cast<size_t>(config_.max_message_bytes);
+    std::string body;
+    bool too_large = info->content_length > static_cast<long long>(limit);
+    if (too_large || !ReadBody(conn, limit, &body, &too_large)) {
+      if (too_large) {
+        Reply(conn, 413, "Payload Too Large", "text/plain",
+              "request larger than " + std::to_string(limit) + " bytes (--max-message-bytes)\n",
+              cors);
+      } else {
+        Reply(conn, 400, "Bad Request", "text/plain", "request body not received\n", cors);
+      }
+      return true;
+    }
     grasp::v1::SolveRequest request;
     std::string error;
     if (!grasp::convert::ParseJson(body, &request, &error)) {
-      Reply(conn, 400, "Bad Request", "text/plain", "not a SolveRequest: " + error + "\n");
+      Reply(conn, 400, "Bad Request", "text/plain", "not a SolveRequest: " + error + "\n", cors);
       return true;
     }
     CallInfo call;
     call.rpc = "LiveView";
     call.peer = std::string("http:") + info->remote_addr;
-    if (const char* auth = mg_get_header(conn, "Authorization")) call.authorization = auth;
+    call.authorization = authorization;
     call.read_only = true;
     // A bound on a browser-started solve; disconnects show as failed writes.
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
     call.deadline_passed = [deadline] { return std::chrono::steady_clock::now() > deadline; };
+    // civetweb gives up a write that has not gone out within its request
+    // timeout (--stall-timeout): a reader that long stalled is ended.
+    bool stalled = false;
+    call.stalled = [&stalled] { return stalled; };
+    const auto stall_bound = std::chrono::duration<double>(config_.stall_timeout_seconds * 0.9);
 
     WriteAll(conn,
              "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\nCache-Control: no-store\r\n"
-             "X-Accel-Buffering: no\r\nConnection: close\r\n\r\n");
-    const EventSink sink = [conn](const grasp::v1::SolveEvent& e) {
+             "X-Accel-Buffering: no\r\n" + cors + "Connection: close\r\n\r\n");
+    const EventSink sink = [conn, &stalled, stall_bound](const grasp::v1::SolveEvent& e) {
       const bool result = e.has_result();
       const std::string data = result ? grasp::convert::ToJson(e.result(), false)
                                       : grasp::convert::ToJson(e.iteration(), false);
-      return WriteAll(conn, std::string("event: ") + (result ? "result" : "iteration") +
-                                "\ndata: " + data + "\n\n");
+      const auto start = std::chrono::steady_clock::now();
+      const bool ok = WriteAll(conn, std::string("event: ") + (result ? "result" : "iteration") +
+                                         "\ndata: " + data + "\n\n");
+      if (!ok && std::chrono::steady_clock::now() - start >= stall_bound) stalled = true;
+      return ok;
     };
     grasp::v1::SolveResponse response;
     const grpc::Status status = service_->Serve(call, request, &response, &sink);
-    if (!status.ok()) {
+    if (!status.ok() && !stalled) {
       google::protobuf::Struct error_event;  // {"code": ..., "message": ...}
       (*error_event.mutable_fields())["code"].set_string_value(
           grasp::convert::GrpcCodeName(status.error_code()));
@@ -116,8 +194,16 @@ class HttpServer::LiveSolveHandler : public CivetHandler {
   }
 
  private:
+  // Access-Control-Allow-Origin for a configured origin; none otherwise
+  // (the same origin needs none).
+  std::string CorsHeaders(const std::string& origin) const {
+    if (!policy_.Configured(origin)) return "";
+    return "Access-Control-Allow-Origin: " + origin + "\r\nVary: Origin\r\n";
+  }
+
   const Config config_;
   GraspService* service_;
+  const LiveViewPolicy policy_;
 };
 
 HttpServer::HttpServer(const Config& config, Metrics* metrics, GraspService* service)
@@ -128,8 +214,17 @@ HttpServer::~HttpServer() {
 }
 
 int HttpServer::Start(const std::string& address, std::string* error) {
+  // Each connection holds a thread while its request is read: many threads,
+  // and a short request timeout (which civetweb also applies to each
+  // write), so that idle or half-sent connections cannot hold /metrics
+  // back. No cross-origin grants beyond the live view's own
+  // (civetweb's default is "*").
   const std::vector<std::string> options = {
-      "listening_ports", address, "num_threads", "4", "request_timeout_ms", "65000"};
+      "listening_ports", address,
+      "num_threads", std::to_string(config_.http_threads),
+      "request_timeout_ms",
+      std::to_string(static_cast<long>(config_.stall_timeout_seconds * 1000)),
+      "access_control_allow_origin", ""};
   try {
     server_ = std::make_unique<CivetServer>(options);
   } catch (const std::exception& e) {

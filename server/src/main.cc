@@ -86,7 +86,14 @@ int Run(const graspd::Config& config) {
   }
 
   graspd::Metrics metrics;
-  graspd::WarmStartCache cache(config.cache_capacity, config.cache_ttl_seconds);
+  graspd::WarmStartCache cache(config.cache_capacity,
+                               static_cast<size_t>(config.cache_max_bytes),
+                               config.cache_ttl_seconds);
+  cache.SetObserver([&metrics](size_t entries, size_t bytes) {
+    metrics.SetCacheSize(entries, bytes);
+  });
+  // Expired entries go even when no request comes to push them out.
+  metrics.OnScrape([&cache] { cache.PurgeExpired(); });
   graspd::GraspService service(config, &metrics, &cache, token);
   graspd::HttpServer http(config, &metrics, &service);
   int metrics_port = 0;
@@ -114,12 +121,16 @@ int Run(const graspd::Config& config) {
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
   builder.SetMaxReceiveMessageSize(config.max_message_bytes);
   builder.SetMaxSendMessageSize(config.max_message_bytes);
-  // Bounded worker model: gRPC's pool holds at most max_inflight handler
-  // threads (reused, never one per request) and answers RESOURCE_EXHAUSTED
-  // beyond; of those, `workers` solve at once and the rest wait their turn.
+  // Bounded worker model: graspd admits at most --max-inflight unary calls
+  // and --max-streams streams and refuses the rest itself, with its own
+  // message; gRPC's pool (threads reused, never one per request) has room
+  // for all admitted calls and for the refusals besides, so that its own
+  // "Server Threadpool Exhausted" never answers first. Of the admitted
+  // calls, `workers` solve at once and the rest wait their turn.
   const int workers = config.ResolvedWorkers();
+  const int threads = config.ResolvedGrpcThreads();
   grpc::ResourceQuota quota("graspd");
-  quota.SetMaxThreads(config.ResolvedMaxInflight() + 1);
+  quota.SetMaxThreads(threads);
   builder.SetResourceQuota(quota);
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::NUM_CQS, 1);
   // Threads never retire for being surplus pollers: with MAX_POLLERS below
@@ -128,8 +139,7 @@ int Run(const graspd::Config& config) {
   // the saturation throughput by ~50 % here (docs/load-test.md).
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MIN_POLLERS,
                               std::max(1, workers));
-  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS,
-                              config.ResolvedMaxInflight() + 1);
+  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS, threads);
   // Pollers wake this often: bounds how long shutdown waits for them.
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::CQ_TIMEOUT_MSEC, 100);
 
@@ -158,7 +168,7 @@ int Run(const graspd::Config& config) {
     int sig = 0;
     sigwait(&signals, &sig);
     spdlog::info("received {}: draining ({} in flight, up to {} s)",
-                 sig == SIGTERM ? "SIGTERM" : "SIGINT", service.inflight(),
+                 sig == SIGTERM ? "SIGTERM" : "SIGINT", service.admitted(),
                  config.drain_timeout_seconds);
     health->SetServingStatus(kServiceName, false);
     health->SetServingStatus(false);
@@ -170,20 +180,14 @@ int Run(const graspd::Config& config) {
         std::chrono::system_clock::now() +
         std::chrono::duration_cast<std::chrono::system_clock::duration>(
             std::chrono::duration<double>(config.drain_timeout_seconds));
-    // Wait until nothing is in flight and no call has arrived for 100 ms:
-    // a call still in the transport at Shutdown would be cancelled, while
-    // one that reaches the handler gets a clean UNAVAILABLE.
-    long seen = service.calls_seen();
-    auto quiet_since = std::chrono::system_clock::now();
+    // Wait until no admitted call is left, and at least 100 ms, so that a
+    // call already in the transport reaches the handler and gets a clean
+    // UNAVAILABLE instead of being cancelled by Shutdown. Refused calls take
+    // no time worth waiting for: they never hold the drain.
+    const auto grace_end = std::chrono::system_clock::now() + std::chrono::milliseconds(100);
     while (std::chrono::system_clock::now() < deadline) {
+      if (service.admitted() == 0 && std::chrono::system_clock::now() >= grace_end) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
-      const auto now = std::chrono::system_clock::now();
-      if (service.calls_seen() != seen || service.inflight() > 0) {
-        seen = service.calls_seen();
-        quiet_since = now;
-      } else if (now - quiet_since > std::chrono::milliseconds(100)) {
-        break;
-      }
     }
     server->Shutdown(deadline);
   });
