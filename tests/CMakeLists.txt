@@ -30,14 +30,25 @@ if(GRASPD_BUILD_BENCHMARKS)
 endif()
 
 # graspd end to end: real servers on loopback ports.
-add_executable(graspd_tests server/graspd_test.cc server/graspd_process.cc)
-target_link_libraries(graspd_tests PRIVATE grasp::convert grasp_reflection_client_proto
-  GTest::gtest_main)
-target_compile_definitions(graspd_tests PRIVATE
+add_library(graspd_test_support STATIC server/graspd_process.cc server/requests.cc)
+target_link_libraries(graspd_test_support PUBLIC grasp::convert GTest::gtest)
+target_compile_definitions(graspd_test_support PUBLIC
   GRASPD_BINARY="$<TARGET_FILE:graspd>"
   TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
-add_dependencies(graspd_tests graspd)
+add_dependencies(graspd_test_support graspd)
+
+add_executable(graspd_tests server/graspd_test.cc)
+target_link_libraries(graspd_tests PRIVATE graspd_test_support grasp_reflection_client_proto
+  GTest::gtest_main)
 gtest_discover_tests(graspd_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+
+# What a public-facing graspd must survive: slow and stalled readers, many
+# streams, hostile HTTP, undecodable bodies, drain under refused traffic,
+# warm starts across callers, log injection.
+add_executable(graspd_hardening_tests
+  server/slow_reader_test.cc)
+target_link_libraries(graspd_hardening_tests PRIVATE graspd_test_support GTest::gtest_main)
+gtest_discover_tests(graspd_hardening_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 180)
 
 # pytest suites (Debian's python3-pytest; /usr/bin/python3 is the interpreter
 # that has Debian's python3-grpcio), each against real graspd processes.

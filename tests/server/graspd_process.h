@@ -39,5 +39,13 @@ class GraspdProcess {
 
 // GET http://127.0.0.1:port/path; returns the body ("" on failure).
 std::string HttpGet(int port, const std::string& path);
+// A TCP connection to 127.0.0.1:port (-1 on failure); rcvbuf > 0 sets a
+// small receive buffer first (a client that reads little).
+int ConnectLoopback(int port, int rcvbuf = 0);
+// Sends raw on a new connection and returns all that comes back until the
+// server closes it, or timeout_seconds pass ("" when it cannot connect).
+std::string HttpExchange(int port, const std::string& raw, double timeout_seconds = 30.0);
+// Writes all of data (false once the peer has gone).
+bool SendAll(int fd, const std::string& data);
 
 }  // namespace graspd::testing

@@ -11,6 +11,7 @@
 #include "grasp/core/solver.h"
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "graspd_process.h"
+#include "requests.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpc/reflection/v1alpha/reflection.grpc.pb.h"
 
@@ -21,16 +22,6 @@ using grasp::v1::SolveEvent;
 using grasp::v1::SolveRequest;
 using grasp::v1::SolveResponse;
 
-SolveRequest LoadRequest(const std::string& name) {
-  std::ifstream in(std::string(TEST_DATA_DIR) + "/" + name);
-  std::stringstream s;
-  s << in.rdbuf();
-  SolveRequest r;
-  std::string error;
-  EXPECT_TRUE(grasp::convert::ParseJson(s.str(), &r, &error)) << name << ": " << error;
-  return r;
-}
-
 SolveResponse SolveLocally(const SolveRequest& request) {
   grasp::convert::CoreRequest core;
   std::string error;
@@ -38,16 +29,6 @@ SolveResponse SolveLocally(const SolveRequest& request) {
   SolveResponse r;
   grasp::convert::ToProto(grasp::Solve(core.grasp, core.wrench, core.options), &r);
   return r;
-}
-
-// A metric's value from the text exposition ("" when absent).
-double MetricValue(const std::string& text, const std::string& series) {
-  std::istringstream in(text);
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.rfind(series + " ", 0) == 0) return std::stod(line.substr(series.size() + 1));
-  }
-  return -1.0;
 }
 
 class GraspdTest : public ::testing::Test {
@@ -227,14 +208,6 @@ TEST_F(GraspdTest, TraceEveryDecimatesTheStream) {
   ASSERT_TRUE(reader->Finish().ok());
   EXPECT_EQ(initial, 7);    // 10, 20, ..., 60 and the last (65)
   EXPECT_EQ(optimize, 30);  // 10, ..., 300
-}
-
-SolveRequest LongFlow() {
-  SolveRequest request = LoadRequest("paper_gravity_margin20.json");
-  request.mutable_options()->set_cold_start(true);
-  request.mutable_options()->set_method(grasp::v1::GRADIENT_FLOW);
-  request.mutable_options()->set_max_iterations(1000000);
-  return request;
 }
 
 TEST_F(GraspdTest, CancellingMidStreamEndsCleanly) {

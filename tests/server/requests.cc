@@ -1,0 +1,39 @@
+#include "requests.h"
+
+#include <fstream>
+#include <sstream>
+
+#include <gtest/gtest.h>
+
+#include "convert/conversion.h"
+
+namespace graspd::testing {
+
+grasp::v1::SolveRequest LoadRequest(const std::string& name) {
+  std::ifstream in(std::string(TEST_DATA_DIR) + "/" + name);
+  std::stringstream s;
+  s << in.rdbuf();
+  grasp::v1::SolveRequest r;
+  std::string error;
+  EXPECT_TRUE(grasp::convert::ParseJson(s.str(), &r, &error)) << name << ": " << error;
+  return r;
+}
+
+grasp::v1::SolveRequest LongFlow() {
+  grasp::v1::SolveRequest request = LoadRequest("paper_gravity_margin20.json");
+  request.mutable_options()->set_cold_start(true);
+  request.mutable_options()->set_method(grasp::v1::GRADIENT_FLOW);
+  request.mutable_options()->set_max_iterations(1000000);
+  return request;
+}
+
+double MetricValue(const std::string& text, const std::string& series) {
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind(series + " ", 0) == 0) return std::stod(line.substr(series.size() + 1));
+  }
+  return -1.0;
+}
+
+}  // namespace graspd::testing
