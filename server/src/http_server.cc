@@ -29,6 +29,13 @@ void Reply(mg_connection* conn, int code, const char* reason, const char* type,
                      "Connection: close\r\n\r\n" + body);
 }
 
+// A refusal before the body has been read: civetweb's error reply, which
+// also closes the connection at once instead of reading and discarding a
+// body that may never end.
+void Refuse(mg_connection* conn, int code, const std::string& message) {
+  mg_send_http_error(conn, code, "%s", message.c_str());
+}
+
 std::string Header(mg_connection* conn, const char* name) {
   const char* value = mg_get_header(conn, name);
   return value != nullptr ? value : "";
@@ -117,35 +124,28 @@ class HttpServer::LiveSolveHandler : public CivetHandler {
     const std::string authorization = Header(conn, "Authorization");
     // Everything that needs no body is decided before a byte of it is read.
     if (!policy_.OriginAllowed(origin, Header(conn, "Host"))) {
-      Reply(conn, 403, "Forbidden", "text/plain",
-            "the live view answers its own pages only (and --live-view-origins)\n");
+      Refuse(conn, 403, "the live view answers its own pages only (and --live-view-origins)\n");
       return true;
     }
     const std::string cors = CorsHeaders(origin);
     if (!authorization.empty() && !policy_.TokenAllowedFrom(info->remote_addr)) {
-      Reply(conn, 403, "Forbidden", "text/plain",
-            "gRPC uses TLS, but this HTTP port does not: a bearer token is accepted here from "
-            "loopback only\n",
-            cors);
+      Refuse(conn, 403,
+             "gRPC uses TLS, but this HTTP port does not: a bearer token is accepted here from "
+             "loopback only\n");
       return true;
     }
     if (!service_->Authorized(authorization)) {
-      Reply(conn, 401, "Unauthorized", "text/plain",
-            "missing or wrong 'Authorization: Bearer <token>'\n",
-            cors + "WWW-Authenticate: Bearer\r\n");
+      Refuse(conn, 401, "missing or wrong 'Authorization: Bearer <token>'\n");
       return true;
     }
     const size_t limit = static_cast<size_t>(config_.max_message_bytes);
     std::string body;
     bool too_large = info->content_length > static_cast<long long>(limit);
     if (too_large || !ReadBody(conn, limit, &body, &too_large)) {
-      if (too_large) {
-        Reply(conn, 413, "Payload Too Large", "text/plain",
-              "request larger than " + std::to_string(limit) + " bytes (--max-message-bytes)\n",
-              cors);
-      } else {
-        Reply(conn, 400, "Bad Request", "text/plain", "request body not received\n", cors);
-      }
+      Refuse(conn, too_large ? 413 : 400,
+             too_large ? "request larger than " + std::to_string(limit) +
+                             " bytes (--max-message-bytes)\n"
+                       : std::string("request body not received\n"));
       return true;
     }
     grasp::v1::SolveRequest request;
