@@ -46,9 +46,11 @@ gtest_discover_tests(graspd_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 # streams, hostile HTTP, undecodable bodies, drain under refused traffic,
 # warm starts across callers, log injection.
 add_executable(graspd_hardening_tests
+  server/drain_test.cc
   server/http_port_test.cc
   server/request_limits_test.cc
-  server/slow_reader_test.cc)
+  server/slow_reader_test.cc
+  server/warm_start_policy_test.cc)
 target_link_libraries(graspd_hardening_tests PRIVATE graspd_test_support GTest::gtest_main)
 gtest_discover_tests(graspd_hardening_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 180)
 
