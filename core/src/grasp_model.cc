@@ -12,6 +12,9 @@ namespace {
 
 constexpr double kOrthonormalTolerance = 1e-3;
 constexpr double kRankTolerance = 1e-10;
+// Beyond this, squares and sums of positions (the torque rows of G, the
+// length scale) overflow to infinity long before any physical grasp.
+constexpr double kMaxCoordinate = 1e100;
 
 bool Finite(const Eigen::Vector3d& v) { return v.allFinite(); }
 
@@ -70,6 +73,11 @@ bool GraspModel::Build(const Grasp& grasp, GraspModel* model,
     }
     if (!Finite(c.position)) {
       *error = Field(i, "position", "is not finite");
+      return false;
+    }
+    if (c.position.cwiseAbs().maxCoeff() > kMaxCoordinate) {
+      *error = Field(i, "position",
+                     "is too large: a coordinate beyond 1e100 overflows the grasp matrix");
       return false;
     }
     if (!Finite(c.normal)) {

@@ -243,6 +243,11 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
         if (mm.best_is_negative) {
           out << ": no force balancing the wrench lies inside every friction "
                  "cone";
+        } else if (mm.best_margin > target) {
+          // The search's best point keeps its margin only off the
+          // equilibrium: stating that margin would contradict the verdict.
+          out << ": no start with that margin balances the wrench (are the "
+                 "contacts' max_normal_force limits too small for it?)";
         } else {
           out << ": the largest reachable smallest margin is "
               << Format(mm.best_margin);

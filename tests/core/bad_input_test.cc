@@ -31,6 +31,8 @@ TEST(BadInput, ContactFieldsAreNamed) {
   const std::vector<Case> cases = {
       {[](Contact& c) { c.position.x() = kNaN; }, "contact 2: position"},
       {[](Contact& c) { c.position.z() = kInf; }, "contact 2: position"},
+      {[](Contact& c) { c.position.y() = 1e308; }, "contact 2: position is too large"},
+      {[](Contact& c) { c.position.x() = -1e101; }, "overflows the grasp matrix"},
       {[](Contact& c) { c.normal = Eigen::Vector3d::Zero(); }, "contact 2: normal is zero"},
       {[](Contact& c) { c.normal.y() = kNaN; }, "contact 2: normal"},
       {[](Contact& c) { c.friction = 0.0; }, "contact 2: friction"},
@@ -48,6 +50,20 @@ TEST(BadInput, ContactFieldsAreNamed) {
     c.spoil(g.contacts[2]);
     ExpectInvalid(g, w, o, c.needle);
   }
+}
+
+// Force limits far too small for the wrench: the verdict and its reason
+// agree (no "largest reachable margin" above the one asked for).
+TEST(BadInput, TinyForceLimitsGiveAConsistentMessage) {
+  Grasp g = testing::PaperGrasp();
+  for (Contact& c : g.contacts) c.max_normal_force = 1e-6;
+  SolverOptions o;
+  o.initial_margin = 0.2;
+  const SolveSummary s = Solve(g, testing::PaperGravity(), o);
+  EXPECT_EQ(s.status, Status::kMarginUnreachable);
+  EXPECT_NE(s.message.find("max_normal_force"), std::string::npos) << s.message;
+  EXPECT_EQ(s.message.find("largest reachable smallest margin is 1"), std::string::npos)
+      << s.message;
 }
 
 TEST(BadInput, NoContacts) {
