@@ -36,14 +36,9 @@ double Quantile(const std::vector<double>& sorted, double q) {
 }
 
 std::shared_ptr<grpc::Channel> Channel(const RemoteOptions& r, int index) {
-  std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
-  if (r.tls || !r.tls_ca.empty()) {
-    grpc::SslCredentialsOptions ssl;
-    creds = grpc::SslCredentials(ssl);
-  }
   grpc::ChannelArguments args;
   args.SetInt("graspctl.bench_connection", index);  // one connection per worker
-  return grpc::CreateCustomChannel(r.server, creds, args);
+  return grpc::CreateCustomChannel(r.server, ChannelCredentials(r), args);
 }
 
 }  // namespace

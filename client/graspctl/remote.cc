@@ -9,21 +9,20 @@
 #include "grpc/health/v1/health.grpc.pb.h"
 
 namespace graspctl {
-Remote::Remote(const RemoteOptions& options) : options_(options) {
-  std::shared_ptr<grpc::ChannelCredentials> credentials;
-  if (options.tls || !options.tls_ca.empty()) {
-    grpc::SslCredentialsOptions ssl;
-    if (!options.tls_ca.empty()) {
-      std::ifstream in(options.tls_ca);
-      std::stringstream s;
-      s << in.rdbuf();
-      ssl.pem_root_certs = s.str();
-    }
-    credentials = grpc::SslCredentials(ssl);
-  } else {
-    credentials = grpc::InsecureChannelCredentials();
+std::shared_ptr<grpc::ChannelCredentials> ChannelCredentials(const RemoteOptions& options) {
+  if (!options.tls && options.tls_ca.empty()) return grpc::InsecureChannelCredentials();
+  grpc::SslCredentialsOptions ssl;
+  if (!options.tls_ca.empty()) {
+    std::ifstream in(options.tls_ca);
+    std::stringstream s;
+    s << in.rdbuf();
+    ssl.pem_root_certs = s.str();
   }
-  channel_ = grpc::CreateChannel(options.server, credentials);
+  return grpc::SslCredentials(ssl);
+}
+
+Remote::Remote(const RemoteOptions& options) : options_(options) {
+  channel_ = grpc::CreateChannel(options.server, ChannelCredentials(options));
 }
 
 void Remote::Prepare(grpc::ClientContext* context) const {

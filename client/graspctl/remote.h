@@ -20,6 +20,10 @@ struct RemoteOptions {
   std::string token;    // bearer token; empty: none
 };
 
+// The channel credentials these options ask for: TLS with the system's
+// roots, TLS with the roots in tls_ca, or plaintext.
+std::shared_ptr<grpc::ChannelCredentials> ChannelCredentials(const RemoteOptions& options);
+
 class Remote {
  public:
   explicit Remote(const RemoteOptions& options);

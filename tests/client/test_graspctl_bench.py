@@ -92,3 +92,18 @@ def test_bad_flags_exit_2_with_a_message(graspctl, flags, message):
                           *flags], capture_output=True, text=True, timeout=30)
     assert out.returncode == 2
     assert message in out.stderr
+
+
+def test_tls_ca_is_honoured(graspctl, tmp_path):
+    key, cert = tmp_path / "graspd.key", tmp_path / "graspd.crt"
+    made = subprocess.run(
+        ["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1",
+         "-subj", "/CN=localhost", "-addext", "subjectAltName=IP:127.0.0.1,DNS:localhost",
+         "-keyout", str(key), "-out", str(cert)], capture_output=True, timeout=60)
+    assert made.returncode == 0, made.stderr
+    with running_graspd(f"--tls-cert={cert}", f"--tls-key={key}") as server:
+        _, r = bench(graspctl, server, "--tls-ca", str(cert), "--duration", "0.5")
+        assert r["ok"] > 0 and r["errors"] == {}
+        # Without the roots that signed it, the server is not trusted.
+        out, r = bench(graspctl, server, "--tls", "--duration", "0.5", check=False)
+        assert out.returncode == 4 and r["ok"] == 0
