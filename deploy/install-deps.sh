@@ -12,7 +12,7 @@ PACKAGES=(
   libgtest-dev libbenchmark-dev
   clang libclang-rt-14-dev
   prometheus
-  curl openssl
+  curl openssl nghttp2-client
   gnuplot-nox chromium
   python3 python3-grpcio python3-protobuf python3-numpy python3-pytest
 )

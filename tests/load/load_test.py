@@ -87,8 +87,6 @@ def bench(graspctl, server, seconds, rpc="solve", concurrency=8, rate=0, ids=1, 
 
 
 def h2load_solve(build, server_port, requests=20000):
-    if shutil.which("h2load") is None:
-        return None
     sys.path.insert(0, os.path.join(build, "python"))
     from graspclient._proto import pb
     from google.protobuf import json_format
@@ -107,7 +105,9 @@ def h2load_solve(build, server_port, requests=20000):
     os.unlink(body)
     rps = re.search(r"finished in [\d.]+\w+, ([\d.]+) req/s", out.stdout)
     ok = re.search(r"status codes: (\d+) 2xx", out.stdout)
-    return {"rps": float(rps.group(1)) if rps else None,
+    if not rps:
+        sys.exit("load test: h2load reported no req/s:\n" + out.stdout[-2000:] + out.stderr[-2000:])
+    return {"rps": float(rps.group(1)),
             "2xx": int(ok.group(1)) if ok else None, "requests": requests}
 
 
@@ -137,6 +137,11 @@ def main():
     parser.add_argument("--soak-ids", type=int, default=100000)
     parser.add_argument("--report", default=os.path.join(ROOT, "docs", "load-test.md"))
     args = parser.parse_args()
+    if shutil.which("h2load") is None:
+        # The outside generator is what tells the server's tail from the
+        # load generator's: without it the report would be half a report.
+        sys.exit("load test: h2load is missing; install nghttp2-client "
+                 "(deploy/install-deps.sh installs it)")
     graspd_bin = os.path.join(args.build, "server", "graspd")
     graspctl = os.path.join(args.build, "client", "graspctl", "graspctl")
 
@@ -233,11 +238,10 @@ def main():
           f"{cpu_total:.1f} CPU-seconds spent: on 2 cores the client takes a large share, so "
           "these throughputs are lower bounds for a server with its own cores.")
     w("")
-    if h2 and h2["rps"]:
-        w(f"Outside load generator: `h2load -n {h2['requests']} -c 4 -m 8` posting a pre-framed "
-          f"Solve (5-byte gRPC header + message): **{h2['rps']:.0f} req/s**, "
-          f"{h2['2xx']} of {h2['requests']} with HTTP 200.")
-        w("")
+    w(f"Outside load generator: `h2load -n {h2['requests']} -c 4 -m 8` posting a pre-framed "
+      f"Solve (5-byte gRPC header + message): **{h2['rps']:.0f} req/s**, "
+      f"{h2['2xx']} of {h2['requests']} with HTTP 200.")
+    w("")
     w(f"## Latency in open loop (8 connections, fixed rate, latency from the scheduled time, "
       f"after {WARMUP} s of warm-up)")
     w("")
