@@ -154,11 +154,16 @@ int Config::ResolvedMaxStreams() const {
   return max_streams > 0 ? max_streams : 4 * ResolvedWorkers();
 }
 
-int Config::ResolvedGrpcThreads() const {
+int Config::ResolvedGrpcPollers() const {
   const int admitted = ResolvedMaxInflight() + ResolvedMaxStreams();
-  // A refusal holds its thread for microseconds; a burst of them, and
-  // health checks and reflection, share this headroom.
+  // A refusal holds its thread for microseconds; health checks and
+  // reflection share this headroom.
   return admitted + std::max(16, admitted / 2);
+}
+
+int Config::ResolvedGrpcThreadCap() const {
+  // Threads past the pollers exist only during a burst and then end.
+  return std::max(1024, 2 * ResolvedGrpcPollers());
 }
 
 std::string Usage() {

@@ -36,9 +36,13 @@ struct Config {
   int ResolvedWorkers() const;
   int ResolvedMaxInflight() const;
   int ResolvedMaxStreams() const;
-  // gRPC's handler threads: every admitted call, plus room for graspd's own
-  // refusals and for health and reflection, so that graspd answers first.
-  int ResolvedGrpcThreads() const;
+  // gRPC's handler threads kept polling: every admitted call, plus room for
+  // graspd's own refusals and for health and reflection.
+  int ResolvedGrpcPollers() const;
+  // The most threads gRPC may run: above the pollers, so that a burst of
+  // calls to refuse gets threads to be refused on, by graspd, instead of
+  // gRPC's own "Server Threadpool Exhausted".
+  int ResolvedGrpcThreadCap() const;
 };
 
 // Parses argv (and the environment for flags not given). On --help prints

@@ -123,23 +123,26 @@ int Run(const graspd::Config& config) {
   builder.SetMaxSendMessageSize(config.max_message_bytes);
   // Bounded worker model: graspd admits at most --max-inflight unary calls
   // and --max-streams streams and refuses the rest itself, with its own
-  // message; gRPC's pool (threads reused, never one per request) has room
-  // for all admitted calls and for the refusals besides, so that its own
-  // "Server Threadpool Exhausted" never answers first. Of the admitted
-  // calls, `workers` solve at once and the rest wait their turn.
+  // message. gRPC's pool keeps threads for all admitted calls and room for
+  // refusals (reused, never one per request); a burst beyond that gets
+  // short-lived threads up to a hard cap rather than gRPC's own "Server
+  // Threadpool Exhausted" (which it answers when no thread is left to
+  // poll). Of the admitted calls, `workers` solve at once, the rest wait.
   const int workers = config.ResolvedWorkers();
-  const int threads = config.ResolvedGrpcThreads();
+  const int pollers = config.ResolvedGrpcPollers();
   grpc::ResourceQuota quota("graspd");
-  quota.SetMaxThreads(threads);
+  quota.SetMaxThreads(config.ResolvedGrpcThreadCap());
   builder.SetResourceQuota(quota);
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::NUM_CQS, 1);
-  // Threads never retire for being surplus pollers: with MAX_POLLERS below
-  // the pool size, gRPC ended and created a thread every few requests (439
-  // threads in 2 s at 4 000 req/s under `perf sched`); a fixed pool raised
-  // the saturation throughput by ~50 % here (docs/load-test.md).
+  // Threads up to MAX_POLLERS (every admitted call and more) never retire
+  // for being surplus pollers: with MAX_POLLERS below the calls' concurrency,
+  // gRPC ended and created a thread every few requests (439 threads in 2 s
+  // at 4 000 req/s under `perf sched`); a fixed pool raised the saturation
+  // throughput by ~50 % here (docs/load-test.md). Only the threads of a
+  // burst past it retire.
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MIN_POLLERS,
                               std::max(1, workers));
-  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS, threads);
+  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS, pollers);
   // Pollers wake this often: bounds how long shutdown waits for them.
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::CQ_TIMEOUT_MSEC, 100);
 

@@ -3,6 +3,7 @@
 // reader's call is ended after --stall-timeout.
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <memory>
 #include <thread>
@@ -206,6 +207,44 @@ TEST(GraspdAdmission, ManyStreamsCannotStarveSolve) {
   EXPECT_EQ(ok.load(), 40);
   EXPECT_EQ(server.Log().find("Threadpool"), std::string::npos);
   for (auto& s : streams) s->context.TryCancel();
+  EXPECT_EQ(server.Terminate(20.0), 0) << server.Log();
+}
+
+// A burst of 200 slow unary calls at once: graspd admits --max-inflight and
+// refuses the others itself; gRPC's pool never refuses first.
+TEST(GraspdAdmission, ABurstIsRefusedByGraspdItself) {
+  GraspdProcess server({"--workers=2", "--max-inflight=8", "--max-streams=8"});
+  std::string error;
+  ASSERT_TRUE(server.Start(&error)) << error;
+  auto channel = grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials());
+  ASSERT_TRUE(channel->WaitForConnected(std::chrono::system_clock::now() + 20s));
+  std::atomic<int> ready{0}, ok{0}, refused{0};
+  std::vector<std::thread> clients;
+  for (int t = 0; t < 200; ++t) {
+    clients.emplace_back([&] {
+      auto stub = GraspForceOptimizer::NewStub(channel);
+      const SolveRequest request = LongFlow();
+      ++ready;
+      while (ready.load() < 200) std::this_thread::yield();  // all at once
+      grpc::ClientContext context;
+      context.set_deadline(std::chrono::system_clock::now() + 60s);
+      SolveResponse response;
+      const grpc::Status status = stub->Solve(&context, request, &response);
+      if (status.ok()) {
+        ++ok;
+      } else if (status.error_code() == grpc::RESOURCE_EXHAUSTED &&
+                 status.error_message().find("--max-inflight") != std::string::npos) {
+        ++refused;
+      } else {
+        ADD_FAILURE() << status.error_code() << ": " << status.error_message();
+      }
+    });
+  }
+  for (std::thread& t : clients) t.join();
+  EXPECT_GE(ok.load(), 8);
+  EXPECT_EQ(ok.load() + refused.load(), 200);
+  std::cout << "burst of 200: " << ok.load() << " served, " << refused.load()
+            << " refused by graspd\n";
   EXPECT_EQ(server.Terminate(20.0), 0) << server.Log();
 }
 
