@@ -19,21 +19,14 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using grasp::v1::GraspForceOptimizer;
 
-// Counts a request being served for its lifetime (the inflight gauge).
+// Counts a request being served, admitted or not, for its lifetime (the
+// inflight gauge).
 class InflightGuard {
  public:
-  InflightGuard(std::atomic<int>* counter, Metrics* metrics)
-      : counter_(counter), metrics_(metrics) {
-    counter_->fetch_add(1);
-    metrics_->inflight().Increment();
-  }
-  ~InflightGuard() {
-    counter_->fetch_sub(1);
-    metrics_->inflight().Decrement();
-  }
+  explicit InflightGuard(Metrics* metrics) : metrics_(metrics) { metrics_->inflight().Increment(); }
+  ~InflightGuard() { metrics_->inflight().Decrement(); }
 
  private:
-  std::atomic<int>* counter_;
   Metrics* metrics_;
 };
 
@@ -177,7 +170,7 @@ grpc::Status GraspService::Finish(const CallInfo& call, const std::string& grasp
 grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveRequest& request,
                                  grasp::v1::SolveResponse* response, const EventSink* sink) {
   const Clock::time_point start = Clock::now();
-  InflightGuard guard(&inflight_, metrics_);
+  InflightGuard guard(metrics_);
   const std::string& id = request.grasp().id();
   std::string method = "unknown";
   const auto finish = [&](const std::string& outcome, grpc::Status status) {

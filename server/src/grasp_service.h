@@ -7,7 +7,6 @@
 // generated handlers answer INTERNAL with none).
 #pragma once
 
-#include <atomic>
 #include <functional>
 #include <string>
 
@@ -66,7 +65,6 @@ class GraspService final : public grpc::Service {
   void StartDraining() { admission_.StartDraining(); }
   // Calls admitted and not yet finished (refused ones never count).
   int admitted() const { return admission_.admitted(); }
-  int inflight() const { return inflight_.load(); }
 
  private:
   // Counts, and logs a failure, once per call.
@@ -82,7 +80,6 @@ class GraspService final : public grpc::Service {
   const BearerAuth auth_;
   const std::string solve_method_;
   const std::string stream_method_;
-  std::atomic<int> inflight_{0};
   Admission admission_;
   SolverSlots slots_;
   StallWatchdog watchdog_;
