@@ -12,6 +12,7 @@
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "graspd_process.h"
 #include "requests.h"
+#include "shared_graspd.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpc/reflection/v1alpha/reflection.grpc.pb.h"
 
@@ -31,41 +32,7 @@ SolveResponse SolveLocally(const SolveRequest& request) {
   return r;
 }
 
-class GraspdTest : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    server_ = new GraspdProcess();
-    std::string error;
-    ASSERT_TRUE(server_->Start(&error)) << error;
-  }
-  static void TearDownTestSuite() {
-    if (server_ != nullptr) EXPECT_EQ(server_->Terminate(10.0), 0) << server_->Log();
-    delete server_;
-    server_ = nullptr;
-  }
-  void SetUp() override {
-    ASSERT_NE(server_, nullptr);
-    channel_ = grpc::CreateChannel(server_->address(), grpc::InsecureChannelCredentials());
-    stub_ = grasp::v1::GraspForceOptimizer::NewStub(channel_);
-  }
-  void TearDown() override { EXPECT_TRUE(server_->Running()) << "graspd died: " << server_->Log(); }
-
-  grpc::Status Solve(const SolveRequest& request, SolveResponse* response,
-                     double timeout = 10.0) {
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() +
-                         std::chrono::milliseconds(static_cast<int>(timeout * 1000)));
-    return stub_->Solve(&context, request, response);
-  }
-
-  std::string Metrics() { return HttpGet(server_->metrics_port(), "/metrics"); }
-
-  static GraspdProcess* server_;
-  std::shared_ptr<grpc::Channel> channel_;
-  std::unique_ptr<grasp::v1::GraspForceOptimizer::Stub> stub_;
-};
-
-GraspdProcess* GraspdTest::server_ = nullptr;
+using GraspdTest = SharedGraspdTest;
 
 TEST_F(GraspdTest, HealthIsServing) {
   auto health = grpc::health::v1::Health::NewStub(channel_);

@@ -10,6 +10,7 @@
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "graspd_process.h"
 #include "requests.h"
+#include "shared_graspd.h"
 
 namespace graspd::testing {
 namespace {
@@ -18,26 +19,11 @@ using namespace std::chrono_literals;
 using grasp::v1::SolveRequest;
 using grasp::v1::SolveResponse;
 
-class GraspdWarmStartPolicy : public ::testing::Test {
+class GraspdWarmStartPolicy : public SharedGraspdTest {
  protected:
-  static void SetUpTestSuite() {
-    server_ = new GraspdProcess();
-    std::string error;
-    ASSERT_TRUE(server_->Start(&error)) << error;
-  }
-  static void TearDownTestSuite() {
-    EXPECT_EQ(server_->Terminate(20.0), 0) << server_->Log();
-    delete server_;
-  }
-  void SetUp() override {
-    stub_ = grasp::v1::GraspForceOptimizer::NewStub(
-        grpc::CreateChannel(server_->address(), grpc::InsecureChannelCredentials()));
-  }
   SolveResponse Solve(const SolveRequest& request) {
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + 20s);
     SolveResponse response;
-    const grpc::Status status = stub_->Solve(&context, request, &response);
+    const grpc::Status status = SharedGraspdTest::Solve(request, &response);
     EXPECT_TRUE(status.ok()) << status.error_message();
     return response;
   }
@@ -53,12 +39,7 @@ class GraspdWarmStartPolicy : public ::testing::Test {
     force->set_z(force->z() * 100);
     Solve(other);
   }
-
-  static GraspdProcess* server_;
-  std::unique_ptr<grasp::v1::GraspForceOptimizer::Stub> stub_;
 };
-
-GraspdProcess* GraspdWarmStartPolicy::server_ = nullptr;
 
 TEST_F(GraspdWarmStartPolicy, GradientFlowAndInitialOnlyAreNeverWarmStarted) {
   for (const auto method : {grasp::v1::GRADIENT_FLOW, grasp::v1::INITIAL_ONLY}) {
@@ -103,6 +84,14 @@ TEST_F(GraspdWarmStartPolicy, AWarmStartNeverMakesAnAnswerWorse) {
       if (cold.status() == grasp::v1::OPTIMAL) {
         EXPECT_EQ(warm.status(), grasp::v1::OPTIMAL) << where;
       }
+      if (warm.status() == grasp::v1::ITERATION_LIMIT) {
+        // Solved again cold: exactly the cold answer.
+        EXPECT_FALSE(warm.warm_started()) << where;
+        ASSERT_EQ(warm.forces_size(), cold.forces_size());
+        for (int i = 0; i < cold.forces_size(); ++i) {
+          EXPECT_EQ(warm.forces(i).normal(), cold.forces(i).normal()) << where;
+        }
+      }
       EXPECT_LE(warm.cost(), cold.cost() + 1e-9 * std::max(1.0, std::abs(cold.cost()))) << where;
       EXPECT_GE(warm.min_margin(), cold.min_margin() - 1e-9) << where;
     }
@@ -112,6 +101,38 @@ TEST_F(GraspdWarmStartPolicy, AWarmStartNeverMakesAnAnswerWorse) {
   std::cout << "warm starts used " << after.first - before.first << ", given up "
             << after.second - before.second << "\n";
   EXPECT_GT(after.first - before.first + after.second - before.second, 0.0);
+}
+
+// A warm start the core accepts (the previous answer for a slightly
+// different wrench), with too few iterations to finish from it: the answer
+// is the cold solve's, not the warm attempt's.
+TEST_F(GraspdWarmStartPolicy, AWarmNewtonAtItsIterationLimitIsSolvedAgainCold) {
+  SolveRequest first = LoadRequest("paper_wrench_margin20.json");
+  first.mutable_grasp()->set_id("solved-again-cold");
+  first.mutable_options()->set_method(grasp::v1::NEWTON);
+  SolveRequest next = first;
+  next.mutable_wrench()->mutable_force()->set_x(-1.05);
+  // With iterations enough, this warm start is used.
+  Solve(first);
+  EXPECT_TRUE(Solve(next).warm_started());
+  for (int max_iterations : {1, 2, 3}) {
+    Solve(first);  // what the cache holds
+    SolveRequest limited = next;
+    limited.mutable_options()->set_max_iterations(max_iterations);
+    SolveRequest cold_request = limited;
+    cold_request.mutable_options()->set_cold_start(true);
+    const SolveResponse cold = Solve(cold_request);
+    const SolveResponse warm = Solve(limited);
+    ASSERT_EQ(cold.status(), grasp::v1::ITERATION_LIMIT) << max_iterations;
+    EXPECT_EQ(warm.status(), grasp::v1::ITERATION_LIMIT) << max_iterations;
+    EXPECT_FALSE(warm.warm_started()) << max_iterations;
+    EXPECT_EQ(warm.cost(), cold.cost()) << max_iterations;
+    ASSERT_EQ(warm.forces_size(), cold.forces_size());
+    for (int i = 0; i < cold.forces_size(); ++i) {
+      EXPECT_EQ(warm.forces(i).normal(), cold.forces(i).normal()) << max_iterations;
+      EXPECT_EQ(warm.forces(i).tangent(), cold.forces(i).tangent()) << max_iterations;
+    }
+  }
 }
 
 }  // namespace
