@@ -1,7 +1,13 @@
 #include "http_server.h"
 
+#include <netdb.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <atomic>
 #include <chrono>
 #include <cstring>
+#include <thread>
 
 #include <CivetServer.h>
 #include <google/protobuf/struct.pb.h>
@@ -34,6 +40,33 @@ void Reply(mg_connection* conn, int code, const char* reason, const char* type,
 // body that may never end.
 void Refuse(mg_connection* conn, int code, const std::string& message) {
   mg_send_http_error(conn, code, "%s", message.c_str());
+}
+
+// Where this host reaches a listener bound to address ("host:port", a
+// wildcard host meaning loopback).
+std::string ReachableHost(const std::string& address) {
+  const size_t colon = address.rfind(':');
+  std::string host = colon == std::string::npos ? "" : address.substr(0, colon);
+  if (host.size() >= 2 && host.front() == '[' && host.back() == ']') {
+    host = host.substr(1, host.size() - 2);
+  }
+  if (host.empty() || host == "0.0.0.0") return "127.0.0.1";
+  if (host == "::") return "::1";
+  return host;
+}
+
+// Opens a TCP connection to host:port and closes it again.
+void ConnectOnce(const std::string& host, int port) {
+  addrinfo hints{};
+  hints.ai_socktype = SOCK_STREAM;
+  addrinfo* found = nullptr;
+  if (getaddrinfo(host.c_str(), std::to_string(port).c_str(), &hints, &found) != 0) return;
+  const int fd = socket(found->ai_family, SOCK_STREAM, 0);
+  if (fd >= 0) {
+    connect(fd, found->ai_addr, found->ai_addrlen);
+    close(fd);
+  }
+  freeaddrinfo(found);
 }
 
 std::string Header(mg_connection* conn, const char* name) {
@@ -210,7 +243,20 @@ HttpServer::HttpServer(const Config& config, Metrics* metrics, GraspService* ser
     : config_(config), metrics_(metrics), service_(service) {}
 
 HttpServer::~HttpServer() {
-  if (server_) server_->close();
+  if (!server_) return;
+  // civetweb's accept loop sees a stop only when its poll returns (a second
+  // without traffic): a connection to the listener makes it return at once,
+  // so that graspd exits as soon as it has drained.
+  std::atomic<bool> closed{false};
+  std::thread waker([this, &closed] {
+    for (int i = 0; i < 100 && !closed; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      ConnectOnce(listen_host_, port_);
+    }
+  });
+  server_->close();
+  closed = true;
+  waker.join();
 }
 
 int HttpServer::Start(const std::string& address, std::string* error) {
@@ -244,7 +290,9 @@ int HttpServer::Start(const std::string& address, std::string* error) {
     *error = "no listening port";
     return 0;
   }
-  return ports.front();
+  listen_host_ = ReachableHost(address);
+  port_ = ports.front();
+  return port_;
 }
 
 }  // namespace graspd

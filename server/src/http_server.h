@@ -35,6 +35,8 @@ class HttpServer {
   std::unique_ptr<LivePageHandler> page_handler_;
   std::unique_ptr<LiveSolveHandler> solve_handler_;
   std::unique_ptr<CivetServer> server_;
+  std::string listen_host_;  // where this host reaches the listener
+  int port_ = 0;
 };
 
 }  // namespace graspd

@@ -47,8 +47,9 @@ TEST(GraspdDrainTraffic, RefusedCallsDoNotHoldTheDrain) {
   EXPECT_GT(ok.load(), 0);
   std::cout << "drain with a call every 50 ms and nothing in flight: " << seconds * 1e3
             << " ms\n";
-  // Required: at most about 1 s with nothing in flight; the old behaviour
-  // waited the whole --drain-timeout (30 s here).
+  // Required: at most about 1 s with nothing in flight (about 0.2 s here);
+  // the old behaviour waited the whole --drain-timeout (30 s here). 5 s
+  // allows for a loaded shared machine.
   EXPECT_LT(seconds, 5.0);
 }
 
