@@ -154,10 +154,13 @@ int Run(const graspd::Config& config) {
   grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
   health->SetServingStatus(kServiceName, true);
   health->SetServingStatus(true);
-  spdlog::info("serving {} on port {} (metrics port {}, {} workers, cache {} entries / {} s, TLS {}, auth {})",
-               kServiceName, grpc_port, metrics_port, workers, config.cache_capacity,
-               config.cache_ttl_seconds, config.tls_cert.empty() ? "off" : "on",
-               token.empty() ? "off" : "bearer token");
+  spdlog::info(
+      "serving {} on port {} (metrics port {}, {} workers, admitting {} unary calls and {} "
+      "streams, cache {} entries / {} bytes / {} s, TLS {}, auth {})",
+      kServiceName, grpc_port, metrics_port, workers, config.ResolvedMaxInflight(),
+      config.ResolvedMaxStreams(), config.cache_capacity, config.cache_max_bytes,
+      config.cache_ttl_seconds, config.tls_cert.empty() ? "off" : "on",
+      token.empty() ? "off" : "bearer token");
   if (!config.ready_file.empty()) {
     const std::string tmp = config.ready_file + ".tmp";
     {
