@@ -40,7 +40,8 @@ add_dependencies(graspd_test_support graspd)
 add_executable(graspd_tests server/graspd_test.cc)
 target_link_libraries(graspd_tests PRIVATE graspd_test_support grasp_reflection_client_proto
   GTest::gtest_main)
-gtest_discover_tests(graspd_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+gtest_discover_tests(graspd_tests TEST_PREFIX "graspd." DISCOVERY_TIMEOUT 60
+  PROPERTIES TIMEOUT 120)
 
 # What a public-facing graspd must survive: slow and stalled readers, many
 # streams, hostile HTTP, undecodable bodies, drain under refused traffic,
@@ -52,7 +53,8 @@ add_executable(graspd_hardening_tests
   server/slow_reader_test.cc
   server/warm_start_policy_test.cc)
 target_link_libraries(graspd_hardening_tests PRIVATE graspd_test_support GTest::gtest_main)
-gtest_discover_tests(graspd_hardening_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 180)
+gtest_discover_tests(graspd_hardening_tests TEST_PREFIX "graspd." DISCOVERY_TIMEOUT 60
+  PROPERTIES TIMEOUT 180)
 
 # pytest suites (Debian's python3-pytest; /usr/bin/python3 is the interpreter
 # that has Debian's python3-grpcio), each against real graspd processes.
