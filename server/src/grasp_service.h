@@ -58,7 +58,6 @@ class GraspService final : public grpc::Service {
   bool Authorized(const std::string& authorization) const {
     return auth_.Allows(authorization);
   }
-  bool auth_enabled() const { return auth_.enabled(); }
 
   // From now on new calls get UNAVAILABLE ("draining"); calls already
   // admitted finish normally.
