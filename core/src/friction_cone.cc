@@ -9,17 +9,33 @@
 
 namespace grasp {
 
-double SafetyMargin(ContactModel model, double friction,
-                    double torsional_friction, const Eigen::Vector4d& f) {
-  double q = 0.0;
-  if (model != ContactModel::kFrictionless) {
-    q += (f[0] * f[0] + f[1] * f[1]) / friction;
-  }
-  if (model == ContactModel::kSoftFinger) q += f[3] * f[3] / torsional_friction;
+namespace {
+
+// rho of eq. (4) from eq. (2)'s factors: alpha^2 = 1/mu (paper) or 1/mu^2
+// (Coulomb), beta likewise.
+double MarginFromFactors(double alpha, double beta, const double* f) {
+  const double q = alpha * alpha * (f[0] * f[0] + f[1] * f[1]) + beta * beta * f[3] * f[3];
   const double lambda = f[2] - std::sqrt(q);  // eq. (3)
   if (f[2] > 0.0) return lambda / f[2];      // eq. (4)
   if (f[2] < 0.0) return lambda / -f[2];     // <= -1: never mistaken for safe
   return q > 0.0 ? -std::numeric_limits<double>::infinity() : -1.0;
+}
+
+double Factor(FrictionConvention convention, double coefficient) {
+  return convention == FrictionConvention::kPaper ? std::sqrt(1.0 / coefficient)
+                                                  : 1.0 / coefficient;
+}
+
+}  // namespace
+
+double SafetyMargin(ContactModel model, FrictionConvention convention,
+                    double friction, double torsional_friction,
+                    const Eigen::Vector4d& f) {
+  const double alpha =
+      model == ContactModel::kFrictionless ? 0.0 : Factor(convention, friction);
+  const double beta =
+      model == ContactModel::kSoftFinger ? Factor(convention, torsional_friction) : 0.0;
+  return MarginFromFactors(alpha, beta, f.data());
 }
 
 namespace internal {
@@ -40,7 +56,7 @@ ConeSet::ConeSet(const GraspModel& model, const SolverOptions& options,
     }
     b.max_normal = f.max_normal_force;
     Vector4 wp = Vector4::Constant(options.force_weight);
-    Vector4 wi = Vector4::Constant(options.barrier_weight);
+    Vector4 wi = Vector4::Constant(options.barrier_weight.value_or(1e-3));
     if (!options.contact_weights.empty()) {
       wp = options.contact_weights[i].force;
       wi = options.contact_weights[i].barrier;
@@ -338,13 +354,15 @@ double ConeSet::MaxAbsEntry(const Eigen::VectorXd& d) const {
   return m;
 }
 
+double ContactMargin(const ContactFrame& frame, const double* force) {
+  return MarginFromFactors(frame.alpha, frame.beta, force);
+}
+
 Eigen::VectorXd Margins(const GraspModel& model, const Eigen::VectorXd& x) {
   const int k = model.contact_count();
   Eigen::VectorXd rho(k);
   for (int i = 0; i < k; ++i) {
-    const ContactFrame& f = model.frame(i);
-    rho[i] = SafetyMargin(f.model, f.friction, f.torsional_friction,
-                          x.segment<4>(4 * i));
+    rho[i] = ContactMargin(model.frame(i), x.data() + 4 * i);
   }
   return rho;
 }

@@ -81,6 +81,8 @@ class ConeSet {
   double sigma_ = 1.0;
 };
 
+// rho of eq. (4) of one contact force (4 slots), untightened.
+double ContactMargin(const ContactFrame& frame, const double* force);
 // rho_i of eq. (4), untightened.
 Eigen::VectorXd Margins(const GraspModel& model, const Eigen::VectorXd& x);
 ForceMatrix ToForceMatrix(const Eigen::VectorXd& x);

@@ -46,7 +46,7 @@ OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
   for (int i = 0; i < k; ++i) v[i].contact = i;
 
   const int max_iterations = c.options->ResolvedMaxIterations();
-  const double theta = c.options->step;
+  const double theta = c.options->step.value_or(0.05);  // resolved by the solver
   Eigen::VectorXd g(n), z(n), d(n), next(n);
   for (int it = 1; it <= max_iterations; ++it) {
     // d = -W^-1/2 (I - Q Q^T) W^-1/2 grad psi, contact by contact with

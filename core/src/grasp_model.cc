@@ -49,8 +49,22 @@ int ComponentCount(ContactModel model) {
   return 0;
 }
 
-bool GraspModel::Build(const Grasp& grasp, GraspModel* model,
-                       std::string* error) {
+const char* FrictionConventionName(FrictionConvention convention) {
+  switch (convention) {
+    case FrictionConvention::kCoulomb: return "COULOMB";
+    case FrictionConvention::kPaper: return "PAPER";
+  }
+  return "UNKNOWN";
+}
+
+bool GraspModel::Build(const Grasp& grasp, FrictionConvention convention,
+                       GraspModel* model, std::string* error) {
+  if (convention != FrictionConvention::kCoulomb &&
+      convention != FrictionConvention::kPaper) {
+    *error = "options.friction_convention is not a known convention";
+    return false;
+  }
+  model->convention_ = convention;
   const int k = static_cast<int>(grasp.contacts.size());
   if (k == 0) {
     *error = "grasp has no contacts";
@@ -139,10 +153,14 @@ bool GraspModel::Build(const Grasp& grasp, GraspModel* model,
     f.friction = has_friction ? c.friction : 0.0;
     f.torsional_friction =
         c.model == ContactModel::kSoftFinger ? c.torsional_friction : 0.0;
-    f.alpha = has_friction ? std::sqrt(1.0 / c.friction) : 0.0;
-    f.beta = c.model == ContactModel::kSoftFinger
-                 ? std::sqrt(1.0 / c.torsional_friction)
-                 : 0.0;
+    const bool paper = convention == FrictionConvention::kPaper;
+    if (has_friction) {
+      f.alpha = paper ? std::sqrt(1.0 / c.friction) : 1.0 / c.friction;
+    }
+    if (c.model == ContactModel::kSoftFinger) {
+      f.beta = paper ? std::sqrt(1.0 / c.torsional_friction)
+                     : 1.0 / c.torsional_friction;
+    }
     f.max_normal_force = c.max_normal_force;
     f.active = {has_friction, has_friction, true,
                 c.model == ContactModel::kSoftFinger};
@@ -215,6 +233,10 @@ bool GraspModel::Build(const Grasp& grasp, GraspModel* model,
     model->r_inv_t_.setZero();
   }
   return true;
+}
+
+void GraspModel::ScaleNormalLimits(double factor) {
+  for (ContactFrame& f : frames_) f.max_normal_force *= factor;
 }
 
 Vector6d GraspModel::Apply(const Eigen::VectorXd& f) const { return g_ * f; }

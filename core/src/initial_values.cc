@@ -4,7 +4,7 @@
 #include <cmath>
 #include <limits>
 
-#include "grasp/core/solver.h"
+#include "friction_cone.h"
 
 namespace grasp::internal {
 namespace {
@@ -89,8 +89,7 @@ bool PaperIteration::Passes(const Eigen::VectorXd& f, double rho_d) const {
     const ContactFrame& fr = model_.frame(i);
     const Eigen::Vector4d fi = f.segment<4>(4 * i);
     if (!(fi[2] > 0.0)) return false;
-    if (!(SafetyMargin(fr.model, fr.friction, fr.torsional_friction, fi) >=
-          rho_d)) {
+    if (!(ContactMargin(fr, fi.data()) >= rho_d)) {
       return false;
     }
     if (fr.model == ContactModel::kSoftFinger &&
@@ -101,15 +100,17 @@ bool PaperIteration::Passes(const Eigen::VectorXd& f, double rho_d) const {
   return true;
 }
 
-std::optional<int> PaperIteration::FirstPassing(double rho_d) const {
+RayInterval PassingInterval(const GraspModel& model, const Eigen::VectorXd& av,
+                            const Eigen::VectorXd& hv, double rho_d,
+                            bool torsion_check) {
   const double c_cone = 1.0 - rho_d;
   Interval all;
-  for (int i = 0; i < model_.contact_count() && !all.empty(); ++i) {
-    const ContactFrame& fr = model_.frame(i);
-    const double* a = particular_.data() + 4 * i;
-    const double* h = direction_.data() + 4 * i;
+  for (int i = 0; i < model.contact_count() && !all.empty(); ++i) {
+    const ContactFrame& fr = model.frame(i);
+    const double* a = av.data() + 4 * i;
+    const double* h = hv.data() + 4 * i;
     Interval ci = Linear(a[2], h[2]);  // f3 >= 0 (strictness checked below)
-    if (fr.model == ContactModel::kSoftFinger) {
+    if (torsion_check && fr.model == ContactModel::kSoftFinger) {
       const double mt = fr.torsional_friction;
       ci.Intersect(Linear(mt * a[2] - a[3], mt * h[2] - h[3]));
       ci.Intersect(Linear(mt * a[2] + a[3], mt * h[2] + h[3]));
@@ -134,6 +135,11 @@ std::optional<int> PaperIteration::FirstPassing(double rho_d) const {
     ci = Quadratic(qa, qb, qc, ci);
     all.Intersect(ci);
   }
+  return {all.lo, all.hi};
+}
+
+std::optional<int> PaperIteration::FirstPassing(double rho_d) const {
+  const RayInterval all = PassingInterval(model_, particular_, direction_, rho_d);
   if (all.empty() || !(all.hi > 0.0)) return std::nullopt;
 
   // First c >= 1 with eps^c delta0 >= lo, then confirm literally (rounding at

@@ -18,6 +18,19 @@
 
 namespace grasp::internal {
 
+// {s >= 0 : a + s h passes the detector at rho_d at every contact} (f3 >= 0,
+// rho_i >= rho_d, and, with torsion_check, the paper's |f4| <=
+// torsional_friction f3): one interval, since each cone is convex. lo > hi
+// when empty.
+struct RayInterval {
+  double lo = 0.0;
+  double hi = 0.0;
+  bool empty() const { return lo > hi; }
+};
+RayInterval PassingInterval(const GraspModel& model, const Eigen::VectorXd& a,
+                            const Eigen::VectorXd& h, double rho_d,
+                            bool torsion_check = true);
+
 class PaperIteration {
  public:
   PaperIteration(const GraspModel& model, const Vector6d& external_wrench,

@@ -9,6 +9,7 @@
 
 #include "block_kkt.h"
 #include "friction_cone.h"
+#include "initial_values.h"
 
 namespace grasp::internal {
 namespace {
@@ -227,7 +228,7 @@ double Sigma(double t) { return 1.0 / (1.0 - t); }
 
 MaxMarginResult FindMaxMarginStart(const GraspModel& model,
                                    const Vector6d& external_wrench,
-                                   double target) {
+                                   double target, int max_steps) {
   MaxMarginResult result;
   const int n = model.size();
   const Vector6d rhs = -external_wrench;
@@ -302,17 +303,30 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model,
   result.best_margin = *best;
   if (!(result.best_margin > target)) return result;
 
-  // A start between the target and the best margin, from early on the
-  // barrier path, so that its forces stay moderate.
-  const double mid = target + 0.5 * (result.best_margin - target);
-  PhaseOneResult start = phase_one.Run(last.h, last.s, Sigma(mid), true);
-  result.iterations += start.steps;
-  if (!start.feasible) start = last;
-  result.forces = start.h / start.s;
+  // The least force along the segment from f_p = G^+ rhs (of the order of
+  // the load) through the max-margin force f* = h / s whose margins all
+  // reach m, halfway from the target to the best margin: f_p + lambda d,
+  // d = f* - f_p an internal force, lambda in the interval where the
+  // detector passes at m (it holds lambda = 1).
+  const double m = target + 0.5 * (result.best_margin - target);
+  result.start_margin = target + 0.25 * (result.best_margin - target);
+  const Eigen::VectorXd fp = model.PseudoInverseApply(rhs);
+  const Eigen::VectorXd d = model.ProjectToNullSpace(last.h / last.s - fp);
+  const RayInterval ray = PassingInterval(model, fp, d, m, /*torsion_check=*/false);
+  double lambda = 1.0;
+  if (!ray.empty() && ray.lo <= 1.0 && ray.hi >= 1.0) {
+    double push = 0.0;  // d(sum f3) / d lambda
+    for (int i = 0; i < model.contact_count(); ++i) push += d[4 * i + kNormalSlot];
+    // (f3 >= 0 bounds the interval wherever the sum of f3 decreases.)
+    lambda = push >= 0.0 ? ray.lo : (std::isfinite(ray.hi) ? ray.hi : 1.0);
+  }
+  result.forces = fp + lambda * d;
+  if (!(Margins(model, result.forces).minCoeff() > target)) result.forces = fp + d;
   // Put the force back exactly onto the equilibrium.
   result.forces -= model.PseudoInverseApply(model.Apply(result.forces) - rhs);
   result.found = Margins(model, result.forces).minCoeff() > target;
   if (!result.found) result.message = "max-margin start lost its margin";
+  result.limit_reached = result.iterations > max_steps;
   return result;
 }
 

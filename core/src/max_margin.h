@@ -22,15 +22,23 @@ namespace grasp::internal {
 
 struct MaxMarginResult {
   bool found = false;        // forces has every margin > target
+  bool limit_reached = false;  // stopped at max_steps Newton steps
   double best_margin = 0.0;  // the largest reachable smallest margin
+  // Every margin of forces is above this (> target), a quarter of the way
+  // from the target to the best.
+  double start_margin = 0.0;
   bool best_is_negative = false;  // no force is inside every cone
   Eigen::VectorXd forces;
   int iterations = 0;  // Newton steps in all
   std::string message;
 };
 
+// The start's forces are the least-force point, along the segment from
+// -G^+ f_e to the max-margin force, whose margins reach halfway from the
+// target to the largest margin: of the order of the load, not of the
+// homogenised search's scale.
 MaxMarginResult FindMaxMarginStart(const GraspModel& model,
                                    const Vector6d& external_wrench,
-                                   double target);
+                                   double target, int max_steps);
 
 }  // namespace grasp::internal

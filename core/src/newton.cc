@@ -50,9 +50,9 @@ bool Emit(const OptimizeContext& c, Phase phase, int index,
   IterationEvent e;
   e.phase = phase;
   e.index = index;
-  e.forces = ToForceMatrix(x);
+  e.forces = ToForceMatrix(x) * c.force_scale;
   e.margins = Margins(*c.model, x);
-  e.cost = c.cones->Cost(x);
+  e.cost = c.cones->Cost(x) * c.force_scale;
   e.step = step;
   return c.hooks->on_iteration(e);
 }

@@ -22,6 +22,9 @@ struct OptimizeContext {
   const SolverOptions* options = nullptr;
   bool guard_cones = false;  // keep every iterate strictly inside the cones
   const SolveHooks* hooks = nullptr;
+  // The solve works in units of the load scale F (forces / F); traced
+  // forces and costs are multiplied back by it.
+  double force_scale = 1.0;
 };
 
 struct OptimizeResult {

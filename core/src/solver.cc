@@ -33,6 +33,9 @@ const char* StatusName(Status status) {
     case Status::kMarginUnreachable: return "MARGIN_UNREACHABLE";
     case Status::kInvalidInput: return "INVALID_INPUT";
     case Status::kCancelled: return "CANCELLED";
+    case Status::kConeViolated: return "CONE_VIOLATED";
+    case Status::kInitialLimit: return "INITIAL_LIMIT";
+    case Status::kInternalError: return "INTERNAL_ERROR";
   }
   return "UNKNOWN";
 }
@@ -53,19 +56,27 @@ std::string SolverOptions::Validate(int contact_count) const {
       method != Method::kInitialOnly) {
     return "options.method is not a known method";
   }
-  if (bad(initial_margin) || initial_margin < 0.0 || initial_margin >= 1.0) {
+  if (friction_convention != FrictionConvention::kCoulomb &&
+      friction_convention != FrictionConvention::kPaper) {
+    return "options.friction_convention is not a known convention";
+  }
+  if (initial_margin &&
+      (bad(*initial_margin) || *initial_margin < 0.0 || *initial_margin >= 1.0)) {
     return "options.initial_margin must be in [0, 1)";
   }
   if (bad(epsilon) || epsilon <= 1.0) return "options.epsilon must be > 1";
-  if (bad(delta0) || delta0 <= 0.0) return "options.delta0 must be > 0";
-  if (bad(step) || step <= 0.0) return "options.step must be > 0";
+  if (delta0 && (bad(*delta0) || *delta0 <= 0.0)) return "options.delta0 must be > 0";
+  if (step && (bad(*step) || *step <= 0.0)) return "options.step must be > 0";
+  if (max_initial_iterations < 0 || max_initial_iterations > 10000000) {
+    return "options.max_initial_iterations must be in [0, 10000000] (0: default)";
+  }
   if (max_iterations < 0 || max_iterations > 1000000) {
     return "options.max_iterations must be in [0, 1000000] (0: default)";
   }
   if (bad(force_weight) || force_weight <= 0.0) {
     return "options.force_weight must be > 0";
   }
-  if (bad(barrier_weight) || barrier_weight <= 0.0) {
+  if (barrier_weight && (bad(*barrier_weight) || *barrier_weight <= 0.0)) {
     return "options.barrier_weight must be > 0";
   }
   if (!contact_weights.empty()) {
@@ -114,11 +125,28 @@ std::string Format(double v) {
   return out.str();
 }
 
-SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
-                       const SolverOptions& options,
-                       const ForceMatrix* warm_start,
-                       const SolveHooks& hooks) {
-  const Clock::time_point t0 = Clock::now();
+// The load scale F (see SolverOptions): forces are solved as multiples of it.
+double LoadScale(const GraspModel& model, const Wrench& wrench) {
+  const double f = std::max(wrench.force.norm(), wrench.torque.norm() / model.length_scale());
+  return f > 0.0 && std::isfinite(f) ? f : 1.0;
+}
+
+// A validated problem in units of F, with every default resolved.
+struct Problem {
+  GraspModel model;
+  Vector6d fe = Vector6d::Zero();  // f_e / F
+  double force_scale = 1.0;        // F
+  SolverOptions options;           // weights, delta0 and step in units of F
+  // The floor the method keeps (nullopt: the unguarded flow) and whether the
+  // caller asked for it (directly or through rho_d) or it is the default.
+  std::optional<double> floor;
+  bool floor_is_default = false;
+  double target = 0.0;  // rho_d of the initial values
+};
+
+// Step 1: validate the input and put it in units of F.
+std::optional<SolveSummary> Prepare(const Grasp& grasp, const Wrench& wrench,
+                                    const SolverOptions& options, Problem* p) {
   const int k = static_cast<int>(grasp.contacts.size());
   if (!wrench.force.allFinite()) {
     return Fail(Status::kInvalidInput, "wrench.force is not finite");
@@ -129,224 +157,433 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
   if (std::string e = options.Validate(k); !e.empty()) {
     return Fail(Status::kInvalidInput, e);
   }
-  GraspModel model;
   std::string error;
-  if (!GraspModel::Build(grasp, &model, &error)) {
+  if (!GraspModel::Build(grasp, options.friction_convention, &p->model, &error)) {
     return Fail(Status::kInvalidInput, error);
   }
-  const Vector6d fe = wrench.AsVector();
-  if (model.rank() < 6) {
+  const double scale = LoadScale(p->model, wrench);
+  p->force_scale = scale;
+  p->fe = wrench.AsVector() / scale;
+  p->model.ScaleNormalLimits(1.0 / scale);
+
+  SolverOptions& o = p->options;
+  o = options;
+  const double scale2 = scale * scale;
+  o.barrier_weight = options.barrier_weight ? *options.barrier_weight / scale2
+                                            : kDefaultRelativeBarrierWeight;
+  o.delta0 = options.delta0 ? *options.delta0 / scale : kDefaultRelativeDelta0;
+  o.step = options.step ? *options.step / scale : kDefaultRelativeStep;
+  for (ContactWeights& w : o.contact_weights) w.barrier /= scale2;
+  p->target = options.initial_margin.value_or(0.0);
+  if (options.margin_floor) {
+    p->floor = *options.margin_floor;
+  } else if (options.method == Method::kNewton) {
+    p->floor = options.initial_margin.value_or(kDefaultMarginFloor);
+    p->floor_is_default = !options.initial_margin.has_value();
+  }
+  if (p->model.rank() < 6) {
     std::ostringstream out;
-    out << "grasp matrix G has rank " << model.rank()
+    out << "grasp matrix G has rank " << p->model.rank()
         << " < 6: the contacts cannot balance every wrench";
-    const double residual = model.RangeResidual(fe);
+    const double residual = p->model.RangeResidual(p->fe);
     if (residual > 1e-9) {
       out << ", and this wrench is not in the range of G (relative residual "
           << Format(residual) << ")";
     }
     return Fail(Status::kInfeasibleWrench, out.str());
   }
+  return std::nullopt;
+}
 
-  const double floor = options.margin_floor.value_or(0.0);
-  const bool guarded =
-      options.method == Method::kNewton || options.margin_floor.has_value();
-  const internal::ConeSet cones(model, options, 1.0 / (1.0 - floor));
+// Inward normals point from each contact towards the grasp's interior; take
+// the contacts' centroid for it. Most normals pointing away is a likely sign
+// error.
+std::optional<std::string> OutwardNormalsWarning(const GraspModel& model) {
+  const int k = model.contact_count();
+  if (k < 2) return std::nullopt;
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const ContactFrame& f : model.frames()) centroid += f.position;
+  centroid /= k;
+  int outward = 0;
+  std::ostringstream which;
+  for (int i = 0; i < k; ++i) {
+    const ContactFrame& f = model.frame(i);
+    const Eigen::Vector3d in = centroid - f.position;
+    if (in.norm() > 1e-9 * model.length_scale() && f.normal.dot(in) < 0.0) {
+      which << (outward++ ? ", " : "") << i;
+    }
+  }
+  if (2 * outward <= k) return std::nullopt;
+  std::ostringstream out;
+  out << "normals of contacts " << which.str()
+      << " point away from the grasp's interior (the contacts' centroid); "
+         "normals must point into the object";
+  return out.str();
+}
+
+// Everything the start and the optimisation share.
+struct Run {
+  const Problem* problem;
+  const SolveHooks* hooks;
+  double floor = 0.0;  // the floor in force (0 without one)
+  bool guarded = false;
+  std::optional<internal::ConeSet> cones;
   internal::OptimizeContext context;
-  context.model = &model;
-  context.cones = &cones;
-  context.rhs = -fe;
-  context.options = &options;
-  context.guard_cones = guarded;
-  context.hooks = &hooks;
 
+  void SetFloor(double rho_min) {
+    floor = rho_min;
+    cones.emplace(problem->model, problem->options, 1.0 / (1.0 - rho_min));
+    context.cones = &*cones;
+  }
+};
+
+void InitRun(const Problem& p, const SolveHooks& hooks, Run* run) {
+  run->problem = &p;
+  run->hooks = &hooks;
+  run->guarded = p.floor.has_value();
+  run->context.model = &p.model;
+  run->context.rhs = -p.fe;
+  run->context.options = &p.options;
+  run->context.guard_cones = run->guarded;
+  run->context.hooks = &hooks;
+  run->context.force_scale = p.force_scale;
+  run->SetFloor(p.floor.value_or(0.0));
+}
+
+bool ClearEnough(const Run& run, const Eigen::VectorXd& f, double clearance) {
+  return run.cones->StrictlyInside(f) &&
+         internal::Margins(run.problem->model, f).minCoeff() - run.floor >= clearance;
+}
+
+// Step 2a: the caller's previous answer, corrected onto the new equilibrium.
+// A start far closer to a cone's edge than the previous answer was makes
+// Newton's first steps ill-conditioned, so the corrected start must keep at
+// least half of the previous answer's clearance above the floor. Returns the
+// corrected forces when they are rejected (for the blend of step 2c).
+Eigen::VectorXd TryWarmStart(const Run& run, const ForceMatrix& warm,
+                             Eigen::VectorXd* x, double* clearance,
+                             SolveSummary* s) {
+  const GraspModel& model = run.problem->model;
+  const int k = model.contact_count();
+  if (warm.rows() != k) {
+    s->warm_start_note = "warm start has a different number of contacts";
+    return {};
+  }
+  if (!warm.allFinite()) {
+    s->warm_start_note = "warm start is not finite";
+    return {};
+  }
+  Eigen::VectorXd w = Eigen::Map<const Eigen::VectorXd>(warm.data(), 4 * k) /
+                      run.problem->force_scale;
+  for (int i = 0; i < k; ++i) {
+    for (int j = 0; j < 4; ++j) {
+      if (!model.frame(i).active[j]) w[4 * i + j] = 0.0;
+    }
+  }
+  if (run.cones->StrictlyInside(w)) {
+    *clearance = 0.5 * (internal::Margins(model, w).minCoeff() - run.floor);
+  }
+  internal::ProjectOntoEquilibrium(run.context, &w);
+  if (ClearEnough(run, w, *clearance)) {
+    *x = w;
+    s->warm_started = true;
+    s->warm_start_note = "warm start accepted";
+    s->initial.initializer = Initializer::kWarmStart;
+    return {};
+  }
+  s->warm_start_note = run.cones->StrictlyInside(w)
+                           ? "warm start rejected: corrected forces too near a cone's edge"
+                           : "warm start rejected: corrected forces leave a friction cone";
+  return w;
+}
+
+std::optional<SolveSummary> EmitPaperIterates(const Run& run,
+                                              const internal::PaperIteration& paper,
+                                              int count) {
+  if (internal::HasCallback(run.context)) {
+    for (int c = 1; c <= count; ++c) {
+      if (!internal::Emit(run.context, Phase::kInitial, c, paper.At(c), 0.0, c == count)) {
+        return Fail(Status::kCancelled, "cancelled during the initial values");
+      }
+    }
+  } else if (!internal::Emit(run.context, Phase::kInitial, count, paper.At(count), 0.0)) {
+    return Fail(Status::kCancelled, "cancelled during the initial values");
+  }
+  return std::nullopt;
+}
+
+// The max-margin force can be far larger than the load (the largest margin
+// may be reached only as internal forces grow). A few Newton steps on psi
+// over the cones tightened to the start's margin bring it to the order of
+// the load while keeping that margin.
+void ShrinkToTheLoad(const Run& run, double start_margin, Eigen::VectorXd* x) {
+  const Problem& p = *run.problem;
+  const internal::ConeSet cones(p.model, p.options, 1.0 / (1.0 - start_margin));
+  if (!cones.StrictlyInside(*x)) return;
+  SolverOptions shrink = p.options;
+  shrink.max_iterations = 40;
+  shrink.tolerance = 1e-3;  // a start, not an answer
+  internal::OptimizeContext c = run.context;
+  c.cones = &cones;
+  c.options = &shrink;
+  c.guard_cones = true;
+  c.hooks = nullptr;
+  internal::OptimizeResult r = internal::RunNewton(c, *x);
+  if (r.x.allFinite() && cones.StrictlyInside(r.x)) *x = std::move(r.x);
+}
+
+// Step 2b: safe initial values: the paper's iteration when it gives a start
+// strictly inside the (tightened) cones, else the max-margin start. A default
+// floor the grasp cannot reach is lowered to half the largest reachable
+// margin; a floor or rho_d the caller asked for never is.
+std::optional<SolveSummary> FindStart(Run* run, Eigen::VectorXd* x, SolveSummary* s) {
+  const Problem& p = *run->problem;
+  const int cap = p.options.ResolvedMaxInitialIterations();
+  internal::PaperIteration paper(p.model, p.fe, p.options.epsilon, *p.options.delta0);
+  const auto usable = [&](const Eigen::VectorXd& f) {
+    return !run->guarded || run->cones->StrictlyInside(f);
+  };
+  // The paper's start at rho_d, then (guarded) with some clearance above the
+  // floor, so that Newton does not start on the floor's edge.
+  std::vector<double> targets = {p.target};
+  if (run->guarded) {
+    const double raised = run->floor + 0.05 * (1.0 - run->floor);
+    if (raised > p.target) targets.push_back(raised);
+  }
+  for (double t : targets) {
+    const std::optional<int> count = paper.FirstPassing(t);
+    if (!count || !usable(paper.At(*count))) continue;
+    if (*count > cap) {
+      std::ostringstream out;
+      out << "safe initial values: eq. (13) needs " << *count
+          << " iterations, more than max_initial_iterations = " << cap
+          << " (raise it, or epsilon or delta0)";
+      return Fail(Status::kInitialLimit, out.str());
+    }
+    *x = paper.At(*count);
+    s->initial.iterations = *count;
+    s->initial.initializer = Initializer::kPaperIteration;
+    return EmitPaperIterates(*run, paper, *count);
+  }
+
+  // The max-margin start: margins above max(rho_d, floor).
+  const auto target_of = [&] { return std::max(p.target, run->guarded ? run->floor : 0.0); };
+  internal::MaxMarginResult mm =
+      internal::FindMaxMarginStart(p.model, p.fe, target_of(), cap);
+  s->initial.iterations = mm.iterations;
+  if (mm.limit_reached) {
+    std::ostringstream out;
+    out << "safe initial values: the max-margin start needs more than "
+           "max_initial_iterations = " << cap << " Newton steps";
+    return Fail(Status::kInitialLimit, out.str());
+  }
+  if (!mm.found && p.floor_is_default && !mm.best_is_negative &&
+      mm.best_margin > 0.0 && p.target < 0.5 * mm.best_margin) {
+    const double lowered = 0.5 * mm.best_margin;
+    std::ostringstream w;
+    w << "the default margin floor " << Format(run->floor)
+      << " is above this grasp's largest reachable margin " << Format(mm.best_margin)
+      << "; solved with the floor at half of it, " << Format(lowered);
+    s->warnings.push_back(w.str());
+    run->SetFloor(lowered);
+    mm = internal::FindMaxMarginStart(p.model, p.fe, target_of(), cap);
+    s->initial.iterations += mm.iterations;
+  }
+  if (!mm.found || !usable(mm.forces)) {
+    std::ostringstream out;
+    if (mm.best_is_negative) {
+      out << "no force balancing the wrench lies inside every friction cone";
+    } else {
+      out << "no equilibrium force has every safety margin above "
+          << Format(target_of()) << ": the largest reachable smallest margin is "
+          << Format(mm.best_margin);
+    }
+    if (!mm.message.empty()) out << " (" << mm.message << ")";
+    SolveSummary f = Fail(Status::kMarginUnreachable, out.str());
+    f.min_margin = mm.best_is_negative ? -1.0 : mm.best_margin;
+    return f;
+  }
+  *x = mm.forces;
+  ShrinkToTheLoad(*run, mm.start_margin, x);
+  s->initial.initializer = Initializer::kMaxMargin;
+  if (!internal::Emit(run->context, Phase::kInitial, 1, *x, 0.0, /*last=*/true)) {
+    return Fail(Status::kCancelled, "cancelled during the initial values");
+  }
+  return std::nullopt;
+}
+
+// Step 2c: an optimum hugs its cones' edges, so after a change of wrench the
+// corrected previous answer is often just outside. The segment from it to the
+// safe initial values lies in the equilibrium set, and near its safe end
+// inside every cone: take the point closest to the previous answer that is
+// inside with the clearance wanted.
+void BlendWarmStart(const Run& run, const Eigen::VectorXd& rejected,
+                    double clearance, Eigen::VectorXd* x, SolveSummary* s) {
+  if (rejected.size() == 0 || !run.cones->StrictlyInside(*x)) return;
+  for (double tau = 1.0 / 1024; tau <= 0.5; tau *= 2.0) {
+    const Eigen::VectorXd blend = (1.0 - tau) * rejected + tau * *x;
+    if (ClearEnough(run, blend, clearance)) {
+      *x = blend;
+      s->warm_started = true;
+      s->initial.initializer = Initializer::kWarmStart;
+      std::ostringstream note;
+      note << "warm start moved " << tau
+           << " of the way to the safe initial values to enter the cones";
+      s->warm_start_note = note.str();
+      return;
+    }
+  }
+}
+
+// Step 3: optimise from x; sets the status.
+internal::OptimizeResult Optimize(const Run& run, const Eigen::VectorXd& x, SolveSummary* s) {
+  const SolverOptions& o = run.problem->options;
+  internal::OptimizeResult r = o.method == Method::kNewton
+                                   ? internal::RunNewton(run.context, x)
+                                   : internal::RunGradientFlow(run.context, x);
+  s->iterations = r.iterations;
+  s->violations = r.violations;
+  s->newton_decrement = r.decrement;
+  if (r.cancelled) {
+    s->status = Status::kCancelled;
+    s->message = "cancelled during the optimisation";
+  } else if (r.converged) {
+    s->status = Status::kOptimal;
+  } else {
+    s->status = Status::kIterationLimit;
+    s->message = r.message.empty()
+                     ? "stopped at max_iterations before the Newton certificate"
+                     : r.message;
+  }
+  return r;
+}
+
+// The first contact whose force is outside its cone or limit, or -1.
+int FirstOutsideCone(const GraspModel& model, const Eigen::VectorXd& x,
+                     const Eigen::VectorXd& margins) {
+  for (int i = 0; i < model.contact_count(); ++i) {
+    const double f3 = x[4 * i + internal::kNormalSlot];
+    const double fmax = model.frame(i).max_normal_force;
+    if (!(f3 > 0.0) || !(margins[i] >= 0.0) || (fmax > 0.0 && f3 > fmax)) return i;
+  }
+  return -1;
+}
+
+// Step 4: the answer in the caller's units, with object-frame forces and
+// frames; a force outside a cone is never reported as an answer.
+void Summarize(const Run& run, const Eigen::VectorXd& x, SolveSummary* s) {
+  const Problem& p = *run.problem;
+  const GraspModel& model = p.model;
+  const double scale = p.force_scale;
+  const int k = model.contact_count();
+  s->friction_convention = model.convention();
+  s->forces = internal::ToForceMatrix(x) * scale;
+  s->margins = internal::Margins(model, x);
+  s->min_margin = s->margins.minCoeff();
+  s->cost = run.cones->Cost(x) * scale;
+  s->equilibrium_residual = (model.Apply(x) + p.fe).norm() * scale;
+  if (run.guarded) s->margin_floor = run.floor;
+  s->frames.resize(k);
+  s->object_forces.resize(k, 3);
+  s->object_moments.resize(k, 3);
+  for (int i = 0; i < k; ++i) {
+    const ContactFrame& f = model.frame(i);
+    s->frames[i] = {f.tangent, f.bitangent, f.normal};
+    const Eigen::RowVector4d fi = s->forces.row(i);
+    s->object_forces.row(i) =
+        (fi[0] * f.tangent + fi[1] * f.bitangent + fi[2] * f.normal).transpose();
+    s->object_moments.row(i) = (fi[3] * f.normal).transpose();
+  }
+  if (s->ok() || s->status == Status::kCancelled) {
+    const int outside = FirstOutsideCone(model, x, s->margins);
+    if (outside >= 0 && s->status != Status::kCancelled) {
+      std::ostringstream out;
+      out << "contact " << outside << " ends outside its friction cone (f3 = "
+          << Format(s->forces(outside, internal::kNormalSlot)) << ", margin "
+          << Format(s->margins[outside]) << "): not safe to apply";
+      if (!s->message.empty()) out << "; " << s->message;
+      s->status = Status::kConeViolated;
+      s->message = out.str();
+    }
+  }
+}
+
+SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
+                       const SolverOptions& options,
+                       const ForceMatrix* warm_start,
+                       const SolveHooks& hooks) {
+  const Clock::time_point t0 = Clock::now();
+  Problem problem;
+  if (std::optional<SolveSummary> failed = Prepare(grasp, wrench, options, &problem)) {
+    return *failed;
+  }
   SolveSummary s;
   s.status = Status::kOptimal;
-  Eigen::VectorXd x;
+  if (std::optional<std::string> w = OutwardNormalsWarning(problem.model)) {
+    s.warnings.push_back(*w);
+  }
+  Run run;
+  InitRun(problem, hooks, &run);
   const bool optimizing = options.method != Method::kInitialOnly;
 
-  // 1. Warm start, corrected onto the new equilibrium. A start far closer
-  // to a cone's edge than the previous answer was makes Newton's first
-  // steps ill-conditioned, so the corrected start must keep at least half
-  // of the previous answer's clearance above the floor.
-  Eigen::VectorXd rejected_warm;  // corrected but outside, or too near, a cone
-  double wanted_clearance = 0.0;
-  const auto clear_enough = [&](const Eigen::VectorXd& f) {
-    return cones.StrictlyInside(f) &&
-           internal::Margins(model, f).minCoeff() - floor >= wanted_clearance;
-  };
+  Eigen::VectorXd x;
+  Eigen::VectorXd rejected_warm;
+  double clearance = 0.0;
   if (warm_start != nullptr && optimizing) {
-    if (warm_start->rows() != k) {
-      s.warm_start_note = "warm start has a different number of contacts";
-    } else if (!warm_start->allFinite()) {
-      s.warm_start_note = "warm start is not finite";
-    } else {
-      Eigen::VectorXd w = Eigen::Map<const Eigen::VectorXd>(warm_start->data(), 4 * k);
-      for (int i = 0; i < k; ++i) {
-        for (int j = 0; j < 4; ++j) {
-          if (!model.frame(i).active[j]) w[4 * i + j] = 0.0;
-        }
-      }
-      if (cones.StrictlyInside(w)) {
-        wanted_clearance = 0.5 * (internal::Margins(model, w).minCoeff() - floor);
-      }
-      internal::ProjectOntoEquilibrium(context, &w);
-      if (clear_enough(w)) {
-        x = w;
-        s.warm_started = true;
-        s.warm_start_note = "warm start accepted";
-        s.initial.initializer = Initializer::kWarmStart;
-      } else {
-        rejected_warm = w;
-        s.warm_start_note = cones.StrictlyInside(w)
-                                ? "warm start rejected: corrected forces too near a cone's edge"
-                                : "warm start rejected: corrected forces leave a friction cone";
-      }
-    }
+    rejected_warm = TryWarmStart(run, *warm_start, &x, &clearance, &s);
   }
-
-  // 2. Safe initial values: the paper's iteration, else the max-margin start.
   if (!s.warm_started) {
     const Clock::time_point ti = Clock::now();
-    internal::PaperIteration paper(model, fe, options.epsilon, options.delta0);
-    double target = options.initial_margin;
-    const auto usable = [&](const Eigen::VectorXd& f) {
-      return !guarded || cones.StrictlyInside(f);
-    };
-    std::optional<int> count = paper.FirstPassing(target);
-    if (!(count && usable(paper.At(*count))) && guarded &&
-        target <= floor + 0.05 * (1.0 - floor)) {
-      // Start strictly above the floor, as the margin guarantee requires.
-      target = floor + 0.05 * (1.0 - floor);
-      count = paper.FirstPassing(target);
+    if (std::optional<SolveSummary> failed = FindStart(&run, &x, &s)) {
+      failed->warnings.insert(failed->warnings.begin(), s.warnings.begin(), s.warnings.end());
+      return *failed;
     }
-    if (count && usable(paper.At(*count))) {
-      x = paper.At(*count);
-      s.initial.iterations = *count;
-      s.initial.initializer = Initializer::kPaperIteration;
-      if (internal::HasCallback(context)) {
-        for (int c = 1; c <= *count; ++c) {
-          if (!internal::Emit(context, Phase::kInitial, c, paper.At(c), 0.0,
-                              c == *count)) {
-            return Fail(Status::kCancelled, "cancelled during the initial values");
-          }
-        }
-      } else if (!internal::Emit(context, Phase::kInitial, *count, x, 0.0)) {
-        return Fail(Status::kCancelled, "cancelled during the initial values");
-      }
-    } else {
-      const internal::MaxMarginResult mm =
-          internal::FindMaxMarginStart(model, fe, target);
-      if (!mm.found || (guarded && !cones.StrictlyInside(mm.forces))) {
-        std::ostringstream out;
-        out << "no equilibrium force reaches the safety margin "
-            << Format(target);
-        if (mm.best_is_negative) {
-          out << ": no force balancing the wrench lies inside every friction "
-                 "cone";
-        } else {
-          out << ": the largest reachable smallest margin is "
-              << Format(mm.best_margin);
-        }
-        if (!mm.message.empty()) out << " (" << mm.message << ")";
-        SolveSummary f = Fail(Status::kMarginUnreachable, out.str());
-        f.min_margin = mm.best_is_negative ? -1.0 : mm.best_margin;
-        return f;
-      }
-      x = mm.forces;
-      s.initial.iterations = mm.iterations;
-      s.initial.initializer = Initializer::kMaxMargin;
-      if (!internal::Emit(context, Phase::kInitial, 1, x, 0.0, /*last=*/true)) {
-        return Fail(Status::kCancelled, "cancelled during the initial values");
-      }
-    }
-    // An optimum hugs its cones' edges, so after a change of wrench the
-    // corrected previous answer is often just outside. The segment from it
-    // to the safe initial values lies in the equilibrium set, and near its
-    // safe end inside every cone: take the point closest to the previous
-    // answer that is inside with the clearance wanted.
-    if (rejected_warm.size() > 0 && cones.StrictlyInside(x)) {
-      for (double tau = 1.0 / 1024; tau <= 0.5; tau *= 2.0) {
-        const Eigen::VectorXd blend = (1.0 - tau) * rejected_warm + tau * x;
-        if (clear_enough(blend)) {
-          x = blend;
-          s.warm_started = true;
-          s.initial.initializer = Initializer::kWarmStart;
-          std::ostringstream note;
-          note << "warm start moved " << tau
-               << " of the way to the safe initial values to enter the cones";
-          s.warm_start_note = note.str();
-          break;
-        }
-      }
-    }
+    BlendWarmStart(run, rejected_warm, clearance, &x, &s);
     s.initial.seconds = Seconds(ti, Clock::now());
   }
-  s.initial.forces = internal::ToForceMatrix(x);
-  s.initial.margins = internal::Margins(model, x);
+  s.initial.forces = internal::ToForceMatrix(x) * problem.force_scale;
+  s.initial.margins = internal::Margins(problem.model, x);
   const Clock::time_point t1 = Clock::now();
   s.setup_seconds = Seconds(t0, t1);
 
-  // 3. Optimise.
   if (optimizing) {
-    internal::OptimizeResult r = options.method == Method::kNewton
-                                     ? internal::RunNewton(context, x)
-                                     : internal::RunGradientFlow(context, x);
-    if (r.stalled && s.warm_started) {
+    internal::OptimizeResult r = Optimize(run, x, &s);
+    if (s.warm_started && (r.stalled || s.status == Status::kIterationLimit)) {
       // Never worse than cold: solve again from the safe initial values
       // (a stream then shows the initial phase again).
       SolveSummary cold = SolveImpl(grasp, wrench, options, nullptr, hooks);
       std::ostringstream note;
-      note << "warm start abandoned (" << r.message << " after " << r.iterations
-           << " Newton steps from it); solved from the safe initial values";
+      note << "warm start abandoned (" << s.message << " after " << r.iterations
+           << " steps from it); solved from the safe initial values";
       cold.warm_start_note = note.str();
       cold.total_seconds = Seconds(t0, Clock::now());
       return cold;
     }
-    x = r.x;
-    s.iterations = r.iterations;
-    s.violations = r.violations;
-    s.newton_decrement = r.decrement;
-    if (r.cancelled) {
-      s.status = Status::kCancelled;
-      s.message = "cancelled during the optimisation";
-    } else if (r.converged) {
-      s.status = Status::kOptimal;
-    } else {
-      s.status = Status::kIterationLimit;
-      s.message = r.message.empty()
-                      ? "stopped at max_iterations before the Newton certificate"
-                      : r.message;
-    }
+    x = std::move(r.x);
   } else {
     s.message = "safe initial values only (no optimisation requested)";
   }
   const Clock::time_point t2 = Clock::now();
   s.optimize_seconds = Seconds(t1, t2);
-
-  s.forces = internal::ToForceMatrix(x);
-  s.margins = internal::Margins(model, x);
-  s.min_margin = s.margins.minCoeff();
-  s.cost = cones.Cost(x);
-  s.equilibrium_residual = (model.Apply(x) + fe).norm();
+  Summarize(run, x, &s);
   s.total_seconds = Seconds(t0, Clock::now());
   return s;
 }
 
 }  // namespace
 
-double Cost(const Grasp& grasp, const ForceMatrix& forces,
+double Cost(const Grasp& grasp, const Wrench& wrench, const ForceMatrix& forces,
             const SolverOptions& options) {
-  GraspModel model;
-  std::string error;
+  Problem p;
   const int k = static_cast<int>(grasp.contacts.size());
-  if (!options.Validate(k).empty() || !GraspModel::Build(grasp, &model, &error) ||
-      forces.rows() != k) {
+  if (forces.rows() != k || Prepare(grasp, wrench, options, &p).has_value()) {
     return std::numeric_limits<double>::quiet_NaN();
   }
-  const internal::ConeSet cones(model, options,
+  const internal::ConeSet cones(p.model, p.options,
                                 1.0 / (1.0 - options.margin_floor.value_or(0.0)));
-  const Eigen::VectorXd x = Eigen::Map<const Eigen::VectorXd>(forces.data(), 4 * k);
-  return cones.Cost(x);
+  const Eigen::VectorXd x =
+      Eigen::Map<const Eigen::VectorXd>(forces.data(), 4 * k) / p.force_scale;
+  return cones.Cost(x) * p.force_scale;
 }
 
 SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
@@ -364,9 +601,9 @@ SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
     return SolveImpl(grasp, wrench, options, warm_start, hooks);
   } catch (const std::exception& e) {
     // Allocation failure or an exception from the callback: never escapes.
-    return Fail(Status::kInvalidInput, std::string("internal error: ") + e.what());
+    return Fail(Status::kInternalError, std::string("internal error: ") + e.what());
   } catch (...) {
-    return Fail(Status::kInvalidInput, "internal error");
+    return Fail(Status::kInternalError, "internal error");
   }
 }
 

@@ -56,13 +56,23 @@ bool FromProto(const v1::SolveRequest& request, CoreRequest* out,
       *error = "options.method is not a known method";
       return false;
   }
-  s.initial_margin = o.initial_margin();
+  switch (o.friction_convention()) {
+    case v1::FRICTION_CONVENTION_UNSPECIFIED:
+    case v1::COULOMB: s.friction_convention = FrictionConvention::kCoulomb; break;
+    case v1::PAPER: s.friction_convention = FrictionConvention::kPaper; break;
+    default:
+      *error = "options.friction_convention is not a known convention";
+      return false;
+  }
+  if (o.has_initial_margin()) s.initial_margin = o.initial_margin();
   s.epsilon = OrDefault(o.epsilon(), s.epsilon);
-  s.delta0 = OrDefault(o.delta0(), s.delta0);
-  s.step = OrDefault(o.step(), s.step);
+  // Zero: the default, a multiple of the load (resolved by the core).
+  if (o.delta0() != 0.0) s.delta0 = o.delta0();
+  if (o.step() != 0.0) s.step = o.step();
+  if (o.barrier_weight() != 0.0) s.barrier_weight = o.barrier_weight();
   s.max_iterations = o.max_iterations();
+  s.max_initial_iterations = o.max_initial_iterations();
   s.force_weight = OrDefault(o.force_weight(), s.force_weight);
-  s.barrier_weight = OrDefault(o.barrier_weight(), s.barrier_weight);
   if (o.has_margin_floor()) s.margin_floor = o.margin_floor();
   s.tolerance = OrDefault(o.tolerance(), s.tolerance);
   if (o.trace_every() < 0) {
@@ -96,6 +106,9 @@ v1::SolveStatus ToProto(Status status) {
     case Status::kMarginUnreachable: return v1::MARGIN_UNREACHABLE;
     case Status::kInvalidInput: return v1::INVALID_INPUT;
     case Status::kCancelled: return v1::CANCELLED;
+    case Status::kConeViolated: return v1::CONE_VIOLATED;
+    case Status::kInitialLimit: return v1::INITIAL_LIMIT;
+    case Status::kInternalError: return v1::INTERNAL_ERROR;
   }
   return v1::SOLVE_STATUS_UNSPECIFIED;
 }
@@ -129,12 +142,39 @@ v1::Initializer ToProto(Initializer i) {
   }
   return v1::INITIALIZER_UNSPECIFIED;
 }
+
+void SetVec(const Eigen::Vector3d& v, v1::Vec3* out) {
+  out->set_x(v.x());
+  out->set_y(v.y());
+  out->set_z(v.z());
+}
 }  // namespace
 
 void ToProto(const SolveSummary& s, v1::SolveResponse* r) {
   r->set_status(ToProto(s.status));
   r->set_message(s.message);
   AddForces(s.forces, s.margins, r->mutable_forces());
+  for (int i = 0; i < r->forces_size() && i < s.object_forces.rows(); ++i) {
+    SetVec(s.object_forces.row(i).transpose(), r->mutable_forces(i)->mutable_force());
+    SetVec(s.object_moments.row(i).transpose(), r->mutable_forces(i)->mutable_moment());
+  }
+  r->clear_frames();
+  for (const FrameAxes& f : s.frames) {
+    v1::ContactFrame* pf = r->add_frames();
+    SetVec(f.tangent, pf->mutable_tangent());
+    SetVec(f.bitangent, pf->mutable_bitangent());
+    SetVec(f.normal, pf->mutable_normal());
+  }
+  r->clear_warnings();
+  for (const std::string& w : s.warnings) r->add_warnings(w);
+  r->set_friction_convention(s.friction_convention == FrictionConvention::kPaper
+                                 ? v1::PAPER
+                                 : v1::COULOMB);
+  if (s.margin_floor) {
+    r->set_margin_floor(*s.margin_floor);
+  } else {
+    r->clear_margin_floor();
+  }
   AddForces(s.initial.forces, s.initial.margins,
             r->mutable_initial()->mutable_forces());
   r->mutable_initial()->set_iterations(s.initial.iterations);

@@ -222,8 +222,15 @@ grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveReq
       break;
     case grasp::Status::kInvalidInput:
       return finish(grpc::Status(grpc::INVALID_ARGUMENT, summary.message));
+    case grasp::Status::kConeViolated:
+      // The literal flow's experiment: forces and trace come back, marked
+      // unsafe by the status (and never cached as a warm start).
+      break;
+    case grasp::Status::kInternalError:
+      return finish(grpc::Status(grpc::INTERNAL, summary.message));
     case grasp::Status::kInfeasibleWrench:
     case grasp::Status::kMarginUnreachable:
+    case grasp::Status::kInitialLimit:
       return finish(grpc::Status(grpc::FAILED_PRECONDITION,
                                  std::string(grasp::StatusName(summary.status)) + ": " +
                                      summary.message));
@@ -236,7 +243,7 @@ grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveReq
                                               : "cancelled by the client"));
   }
 
-  if (cacheable) {
+  if (cacheable && summary.status != grasp::Status::kConeViolated) {
     cache_->Put(id, fingerprint, summary.forces);
     metrics_->SetCacheEntries(static_cast<double>(cache_->size()));
   }

@@ -21,7 +21,7 @@ Grasp GraspFor(int k) { return k == 4 ? testing::PaperGrasp() : testing::SphereG
 void RunSolve(benchmark::State& state, Method method) {
   const Grasp g = GraspFor(static_cast<int>(state.range(0)));
   const Wrench w = testing::PaperGravity();
-  SolverOptions o;
+  SolverOptions o = testing::PaperOptions();
   o.method = method;
   int iterations = 0;
   for (auto _ : state) {
@@ -43,8 +43,8 @@ void BM_NaiveFlow(benchmark::State& state) {
   const Grasp g = GraspFor(static_cast<int>(state.range(0)));
   GraspModel m;
   std::string error;
-  GraspModel::Build(g, &m, &error);
-  SolverOptions o;
+  GraspModel::Build(g, FrictionConvention::kPaper, &m, &error);
+  SolverOptions o = testing::PaperOptions();
   o.method = Method::kInitialOnly;
   const SolveSummary init = Solve(g, testing::PaperGravity(), o);
   const Eigen::VectorXd f0 =

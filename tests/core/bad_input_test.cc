@@ -83,14 +83,14 @@ TEST(BadInput, OptionsOutOfRange) {
       {[](SolverOptions& o) { o.method = static_cast<Method>(9); }, "options.method"},
   };
   for (const Case& c : cases) {
-    SolverOptions o;
+    SolverOptions o = testing::PaperOptions();
     c.spoil(o);
     ExpectInvalid(testing::PaperGrasp(), testing::PaperGravity(), o, c.needle);
   }
 }
 
 TEST(BadInput, CostOfInvalidInputIsNaN) {
-  EXPECT_TRUE(std::isnan(Cost(Grasp(), ForceMatrix(), SolverOptions())));
+  EXPECT_TRUE(std::isnan(Cost(Grasp(), Wrench(), ForceMatrix(), SolverOptions())));
 }
 
 }  // namespace

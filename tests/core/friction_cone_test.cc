@@ -18,8 +18,8 @@ TEST(FrictionCone, ClosedFormDerivativesMatchTracesAndFiniteDifferences) {
       g.contacts[1].max_normal_force = 3.0;
       GraspModel m;
       std::string error;
-      ASSERT_TRUE(GraspModel::Build(g, &m, &error));
-      SolverOptions o;
+      ASSERT_TRUE(GraspModel::Build(g, FrictionConvention::kPaper, &m, &error));
+      SolverOptions o = testing::PaperOptions();
       o.contact_weights.resize(3);
       for (auto& w : o.contact_weights) {
         w.force = Eigen::Vector4d(1.0, 2.0, 0.5, 1.5);

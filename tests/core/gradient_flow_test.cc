@@ -14,7 +14,7 @@ Eigen::VectorXd Flat(const ForceMatrix& f) {
 }
 
 SolverOptions FlowOptions(double rho_d) {
-  SolverOptions o;
+  SolverOptions o = testing::PaperOptions();
   o.method = Method::kGradientFlow;
   o.initial_margin = rho_d;
   return o;
@@ -25,7 +25,7 @@ TEST(GradientFlow, EveryIterateBalancesTheWrench) {
   const Wrench w = testing::PaperGravity();
   GraspModel m;
   std::string error;
-  ASSERT_TRUE(GraspModel::Build(g, &m, &error));
+  ASSERT_TRUE(GraspModel::Build(g, FrictionConvention::kPaper, &m, &error));
   int iterates = 0;
   const SolveSummary s =
       Solve(g, w, FlowOptions(0.0), nullptr, [&](const IterationEvent& e) {
@@ -84,7 +84,7 @@ TEST(GradientFlow, HeadsTowardsThePapersAnswer) {
 TEST(GradientFlow, ConstraintProjectorEqualsStructureProjector) {
   GraspModel m;
   std::string error;
-  ASSERT_TRUE(GraspModel::Build(testing::PaperGrasp(), &m, &error));
+  ASSERT_TRUE(GraspModel::Build(testing::PaperGrasp(), FrictionConvention::kPaper, &m, &error));
   const testing::DenseGradientFlow literal(
       m, 1.0, 1e-3, testing::DenseGradientFlow::Projector::kFromConstraints);
   const testing::DenseGradientFlow basis(
@@ -98,7 +98,7 @@ TEST(GradientFlow, MatchesTheLiteralDenseFlow) {
     const Grasp g = testing::PaperGrasp();
     GraspModel m;
     std::string error;
-    ASSERT_TRUE(GraspModel::Build(g, &m, &error));
+    ASSERT_TRUE(GraspModel::Build(g, FrictionConvention::kPaper, &m, &error));
     const testing::DenseGradientFlow dense(
         m, 1.0, 1e-3, testing::DenseGradientFlow::Projector::kFromConstraints);
     std::vector<Eigen::VectorXd> fast;

@@ -12,7 +12,7 @@ namespace {
 TEST(GraspModel, PaperGraspMatrixFollowsEquationFive) {
   GraspModel m;
   std::string error;
-  ASSERT_TRUE(GraspModel::Build(testing::PaperGrasp(), &m, &error)) << error;
+  ASSERT_TRUE(GraspModel::Build(testing::PaperGrasp(), FrictionConvention::kPaper, &m, &error)) << error;
   EXPECT_EQ(m.rank(), 6);
   const ContactFrame& f = m.frame(3);
   const Eigen::MatrixXd g = m.matrix();
@@ -31,7 +31,7 @@ TEST(GraspModel, PseudoInverseMatchesDenseAndProjectsOntoNullSpace) {
         testing::SurfaceGrasp(testing::Shape::kBox, 9, model, 40.0, &rng);
     GraspModel m;
     std::string error;
-    ASSERT_TRUE(GraspModel::Build(grasp, &m, &error)) << error;
+    ASSERT_TRUE(GraspModel::Build(grasp, FrictionConvention::kPaper, &m, &error)) << error;
     ASSERT_EQ(m.rank(), 6);
     const Eigen::MatrixXd g = m.matrix();
     const Eigen::MatrixXd pinv = g.completeOrthogonalDecomposition().pseudoInverse();
@@ -50,7 +50,7 @@ TEST(GraspModel, BuildsRightHandedFramesWhenTangentsAreAbsent) {
                                             ContactModel::kSoftFinger, 1.0, &rng);
   GraspModel m;
   std::string error;
-  ASSERT_TRUE(GraspModel::Build(grasp, &m, &error));
+  ASSERT_TRUE(GraspModel::Build(grasp, FrictionConvention::kPaper, &m, &error));
   for (const ContactFrame& f : m.frames()) {
     EXPECT_NEAR(f.tangent.norm(), 1.0, 1e-12);
     EXPECT_NEAR(f.tangent.dot(f.normal), 0.0, 1e-12);
@@ -69,7 +69,7 @@ TEST(GraspModel, DetectsRankDeficiency) {
   }
   GraspModel m;
   std::string error;
-  ASSERT_TRUE(GraspModel::Build(grasp, &m, &error));
+  ASSERT_TRUE(GraspModel::Build(grasp, FrictionConvention::kPaper, &m, &error));
   EXPECT_EQ(m.rank(), 3);
 }
 

@@ -8,7 +8,7 @@ namespace grasp {
 namespace {
 
 SolveSummary Initial(const Wrench& w, double rho_d) {
-  SolverOptions o;
+  SolverOptions o = testing::PaperOptions();
   o.method = Method::kInitialOnly;
   o.initial_margin = rho_d;
   return Solve(testing::PaperGrasp(), w, o);
@@ -68,7 +68,7 @@ TEST(PaperInitialValues, ClosedFormMatchesLiteralLoop) {
                                           ContactModel::kSoftFinger, 0.05, &rng);
     const Wrench w = testing::RandomWrench(2.0, 0.05, &rng);
     const double rho_d = 0.1 * (trial % 4);
-    SolverOptions o;
+    SolverOptions o = testing::PaperOptions();
     o.method = Method::kInitialOnly;
     o.initial_margin = rho_d;
     std::vector<IterationEvent> trace;
@@ -86,7 +86,7 @@ TEST(PaperInitialValues, ClosedFormMatchesLiteralLoop) {
         const Eigen::Vector4d f = trace[j].forces.row(i).transpose();
         const Contact& c = g.contacts[i];
         pass = pass && f[2] > 0 &&
-               SafetyMargin(c.model, c.friction, c.torsional_friction, f) >= rho_d &&
+               SafetyMargin(c.model, FrictionConvention::kPaper, c.friction, c.torsional_friction, f) >= rho_d &&
                std::abs(f[3]) <= c.torsional_friction * f[2];
       }
       EXPECT_EQ(pass, j + 1 == trace.size()) << "trial " << trial << " j " << j;

@@ -37,13 +37,13 @@ Wrench Gravity() {
 TEST(MaxMarginStart, ProjectedNormalsLeaveContactsOutsideTheirCones) {
   GraspModel m;
   std::string error;
-  ASSERT_TRUE(GraspModel::Build(FiveFingerBox(), &m, &error));
+  ASSERT_TRUE(GraspModel::Build(FiveFingerBox(), FrictionConvention::kPaper, &m, &error));
   Eigen::VectorXd normals = Eigen::VectorXd::Zero(m.size());
   for (int i = 0; i < 5; ++i) normals[4 * i + 2] = 1.0;
   const Eigen::VectorXd h = m.ProjectToNullSpace(normals);
   int outside = 0;
   for (int i = 0; i < 5; ++i) {
-    if (SafetyMargin(ContactModel::kHardFinger, 0.5, 0, h.segment<4>(4 * i)) < 0)
+    if (SafetyMargin(ContactModel::kHardFinger, FrictionConvention::kPaper, 0.5, 0, h.segment<4>(4 * i)) < 0)
       ++outside;
   }
   EXPECT_GE(outside, 1);
@@ -51,7 +51,7 @@ TEST(MaxMarginStart, ProjectedNormalsLeaveContactsOutsideTheirCones) {
 
 TEST(MaxMarginStart, ReachesTheMarginThePaperIterationCannot) {
   for (double rho_d : {0.0, 0.18}) {
-    SolverOptions o;
+    SolverOptions o = testing::PaperOptions();
     o.method = Method::kInitialOnly;
     o.initial_margin = rho_d;
     const SolveSummary s = Solve(FiveFingerBox(), Gravity(), o);
@@ -63,18 +63,18 @@ TEST(MaxMarginStart, ReachesTheMarginThePaperIterationCannot) {
 }
 
 TEST(MaxMarginStart, NewtonOptimisesFromIt) {
-  SolverOptions o;
+  SolverOptions o = testing::PaperOptions();
   o.initial_margin = 0.18;
   o.margin_floor = 0.1;
   const SolveSummary s = Solve(FiveFingerBox(), Gravity(), o);
   ASSERT_EQ(s.status, Status::kOptimal) << s.message;
   EXPECT_EQ(s.initial.initializer, Initializer::kMaxMargin);
   EXPECT_GE(s.min_margin, 0.1);
-  EXPECT_LT(s.cost, Cost(FiveFingerBox(), s.initial.forces, o));
+  EXPECT_LT(s.cost, Cost(FiveFingerBox(), Gravity(), s.initial.forces, o));
 }
 
 TEST(MaxMarginStart, ReportsTheLargestReachableMargin) {
-  SolverOptions o;
+  SolverOptions o = testing::PaperOptions();
   o.method = Method::kInitialOnly;
   o.initial_margin = 0.95;
   const SolveSummary s = Solve(FiveFingerBox(), Gravity(), o);

@@ -13,6 +13,14 @@
 namespace grasp {
 namespace {
 
+// The paper's reading and weights, and the plain optimum of psi (no floor).
+SolverOptions PlainOptimum() {
+  SolverOptions o = testing::PaperOptions();
+  o.margin_floor = 0.0;
+  return o;
+}
+
+
 Eigen::VectorXd Flat(const ForceMatrix& f) {
   return Eigen::Map<const Eigen::VectorXd>(f.data(), f.size());
 }
@@ -72,9 +80,9 @@ Eigen::VectorXd DenseOptimum(const GraspModel& m, Eigen::VectorXd f) {
 TEST(Newton, PaperCasesReachTheCertificate) {
   GraspModel m;
   std::string error;
-  ASSERT_TRUE(GraspModel::Build(testing::PaperGrasp(), &m, &error));
+  ASSERT_TRUE(GraspModel::Build(testing::PaperGrasp(), FrictionConvention::kPaper, &m, &error));
   for (const Wrench& w : {testing::PaperGravity(), testing::PaperExternalWrench()}) {
-    const SolveSummary s = Solve(testing::PaperGrasp(), w, SolverOptions());
+    const SolveSummary s = Solve(testing::PaperGrasp(), w, PlainOptimum());
     ASSERT_EQ(s.status, Status::kOptimal) << s.message;
     EXPECT_LT(ProjectedGradient(m, Flat(s.forces)), 1e-8);
     EXPECT_LE(s.equilibrium_residual, 1e-9);
@@ -85,7 +93,7 @@ TEST(Newton, PaperCasesReachTheCertificate) {
 
 TEST(Newton, NoFlowIterateIsCheaper) {
   for (double floor : {-1.0, 0.1}) {
-    SolverOptions newton, flow;
+    SolverOptions newton = testing::PaperOptions(), flow = testing::PaperOptions();
     flow.method = Method::kGradientFlow;
     flow.initial_margin = 0.2;
     if (floor >= 0) newton.margin_floor = flow.margin_floor = floor;
@@ -115,14 +123,14 @@ TEST(Newton, AgreesWithAnIndependentDenseSolver) {
     const testing::Shape shape = static_cast<testing::Shape>(trial % 3);
     const Grasp g = testing::SurfaceGrasp(shape, 4 + trial % 5, model, 1.0, &rng);
     const Wrench w = testing::RandomWrench(1.0, 0.3, &rng);
-    const SolveSummary s = Solve(g, w, SolverOptions());
+    const SolveSummary s = Solve(g, w, PlainOptimum());
     if (s.status != Status::kOptimal) continue;
     GraspModel m;
     std::string error;
-    ASSERT_TRUE(GraspModel::Build(g, &m, &error));
+    ASSERT_TRUE(GraspModel::Build(g, FrictionConvention::kPaper, &m, &error));
     const Eigen::VectorXd ours = Flat(s.forces);
     const Eigen::VectorXd theirs = DenseOptimum(m, Flat(s.initial.forces));
-    EXPECT_LT((ours - theirs).norm(), 1e-5 * ours.norm()) << "trial " << trial;
+    EXPECT_LT((ours - theirs).norm(), 1e-5 * ours.norm()) << "trial " << trial << " init " << InitializerName(s.initial.initializer) << " sum f3 " << s.initial.forces.col(2).sum() << " ours " << ours.norm() << " theirs " << theirs.norm();
     EXPECT_LT(ProjectedGradient(m, ours), 1e-8)
         << "trial " << trial << " decrement " << s.newton_decrement << " min margin "
         << s.min_margin << " iterations " << s.iterations << " cost " << s.cost;
@@ -133,7 +141,7 @@ TEST(Newton, AgreesWithAnIndependentDenseSolver) {
 
 TEST(Newton, MarginFloorHoldsAtEveryIterate) {
   for (double floor : {0.0, 0.2, 0.5}) {
-    SolverOptions o;
+    SolverOptions o = testing::PaperOptions();
     o.margin_floor = floor;
     double worst = 1.0;
     const SolveSummary s = Solve(testing::PaperGrasp(), testing::PaperExternalWrench(),
@@ -155,28 +163,28 @@ TEST(Newton, BeatsThePapersPrintedAnswerWithAFloor) {
   ForceMatrix paper(4, 4);
   paper << 1.0690, -0.9872, 2.0839, -0.0031, -0.0306, 3.7720, 7.2506, 0.0277,
       0.4383, 4.1793, 9.1604, -0.0336, -3.0074, -1.5640, 6.1661, 0.0103;
-  const double paper_cost = Cost(g, paper, SolverOptions());
+  const double paper_cost = Cost(g, testing::PaperGravity(), paper, testing::PaperOptions());
   EXPECT_NEAR(paper_cost, 98.69, 0.01);
   double paper_min = 1.0;
   for (int i = 0; i < 4; ++i) {
-    paper_min = std::min(paper_min, SafetyMargin(ContactModel::kSoftFinger, 0.5, 0.3,
+    paper_min = std::min(paper_min, SafetyMargin(ContactModel::kSoftFinger, FrictionConvention::kPaper, 0.5, 0.3,
                                                  paper.row(i).transpose()));
   }
   EXPECT_NEAR(paper_min, 0.0125, 5e-4);
 
-  SolverOptions o;
+  SolverOptions o = testing::PaperOptions();
   o.initial_margin = 0.2;
   o.margin_floor = 0.2;
   const SolveSummary s = Solve(g, testing::PaperGravity(), o);
   ASSERT_EQ(s.status, Status::kOptimal) << s.message;
-  EXPECT_LT(Cost(g, s.forces, SolverOptions()), paper_cost);
+  EXPECT_LT(Cost(g, testing::PaperGravity(), s.forces, testing::PaperOptions()), paper_cost);
   EXPECT_LT(s.cost, paper_cost);
   EXPECT_GT(s.min_margin, paper_min);
   EXPECT_GE(s.min_margin, 0.2 - 1e-12);
 }
 
 TEST(Newton, NormalForceLimitsAreKept) {
-  SolverOptions o;
+  SolverOptions o = testing::PaperOptions();
   Grasp g = testing::PaperGrasp();
   for (Contact& c : g.contacts) c.max_normal_force = 30.0;
   double worst = 0.0;

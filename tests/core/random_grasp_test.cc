@@ -17,7 +17,7 @@ struct Tally {
 void CheckOptimal(const Grasp& g, const Wrench& w, const SolveSummary& s) {
   GraspModel m;
   std::string error;
-  ASSERT_TRUE(GraspModel::Build(g, &m, &error));
+  ASSERT_TRUE(GraspModel::Build(g, FrictionConvention::kPaper, &m, &error));
   const Eigen::VectorXd f = Eigen::Map<const Eigen::VectorXd>(s.forces.data(), s.forces.size());
   const double scale = std::max(1.0, w.AsVector().norm());
   EXPECT_LE(s.equilibrium_residual, 1e-9 * scale * std::max(1.0, f.norm()));
@@ -32,9 +32,12 @@ void CheckOptimal(const Grasp& g, const Wrench& w, const SolveSummary& s) {
   }
   const testing::DenseGradientFlow dense(
       m, 1.0, 1e-3, testing::DenseGradientFlow::Projector::kNone);
-  // Projected gradient, relative to the size of the balancing terms.
+  // Projected gradient, relative to the size of the balancing terms. The
+  // dense P^-1 W_i P^-1 carries a relative error ~ eps / rho^2 near a cone's
+  // edge, which bounds what the reference can confirm.
   const Eigen::VectorXd grad = dense.ForceGradient(f);
-  EXPECT_LT(m.ProjectToNullSpace(grad).norm(), 1e-8 * dense.ForceGradientScale(f))
+  const double resolvable = std::max(1e-8, 100.0 * 2.2e-16 / (s.min_margin * s.min_margin));
+  EXPECT_LT(m.ProjectToNullSpace(grad).norm(), resolvable * dense.ForceGradientScale(f))
       << StatusName(s.status) << " decrement " << s.newton_decrement << " k "
       << g.contacts.size() << " " << ContactModelName(g.contacts[0].model) << " margin "
       << s.min_margin << " iterations " << s.iterations << " cost " << s.cost;
@@ -52,8 +55,9 @@ TEST(RandomGrasps, EveryOutcomeIsValidOrExplained) {
           const Grasp g = testing::SurfaceGrasp(static_cast<testing::Shape>(shape), k,
                                                 model, 0.1, &rng);
           const Wrench w = testing::RandomWrench(2.0, 0.05, &rng);
-          SolverOptions o;
+          SolverOptions o = testing::PaperOptions();
           o.initial_margin = 0.1 * rep;
+          o.margin_floor = 0.0;  // the plain optimum: CheckOptimal's condition
           const SolveSummary s = Solve(g, w, o);
           switch (s.status) {
             case Status::kOptimal:

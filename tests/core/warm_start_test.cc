@@ -16,7 +16,7 @@ Wrench Along(double t) {
 
 TEST(WarmStart, TrajectoryNeedsFewerNewtonIterations) {
   const Grasp g = testing::PaperGrasp();
-  SolverOptions o;
+  SolverOptions o = testing::PaperOptions();
   o.initial_margin = 0.2;
   ForceMatrix previous;
   int warm_total = 0, cold_total = 0;
@@ -47,7 +47,7 @@ TEST(WarmStart, TrajectoryNeedsFewerNewtonIterations) {
 // cone, where Newton's first step used to stall.
 TEST(WarmStart, EveryWarmStartAlongManyTrajectoriesIsOptimal) {
   const Grasp g = testing::PaperGrasp();
-  SolverOptions o;
+  SolverOptions o = testing::PaperOptions();
   o.initial_margin = 0.2;
   int warm_started = 0, abandoned = 0;
   for (int id = 0; id < 45; ++id) {
@@ -82,8 +82,9 @@ TEST(WarmStart, EveryWarmStartAlongManyTrajectoriesIsOptimal) {
 // solve falls back to the safe initial values instead of failing.
 TEST(WarmStart, AStalledWarmStartFallsBackToTheColdStart) {
   const Grasp g = testing::PaperGrasp();
-  SolverOptions o;
+  SolverOptions o = testing::PaperOptions();
   o.initial_margin = 0.2;
+  o.margin_floor = 0.0;  // the plain optimum, on the cones' edges
   const Wrench w = testing::PaperGravity();
   const SolveSummary cold = Solve(g, w, o);
   ASSERT_EQ(cold.status, Status::kOptimal);
@@ -91,7 +92,7 @@ TEST(WarmStart, AStalledWarmStartFallsBackToTheColdStart) {
     double m = 1.0;
     for (int i = 0; i < f.rows(); ++i) {
       const Contact& c = g.contacts[i];
-      m = std::min(m, SafetyMargin(c.model, c.friction, c.torsional_friction,
+      m = std::min(m, SafetyMargin(c.model, FrictionConvention::kPaper, c.friction, c.torsional_friction,
                                    f.row(i).transpose()));
     }
     return m;
@@ -140,9 +141,9 @@ TEST(WarmStart, RejectsAWrongShape) {
 
 TEST(WarmStart, KeepsTheMarginFloor) {
   const Grasp g = testing::PaperGrasp();
-  SolverOptions plain;
+  SolverOptions plain = testing::PaperOptions();
   const SolveSummary first = Solve(g, testing::PaperGravity(), plain);
-  SolverOptions floored;
+  SolverOptions floored = testing::PaperOptions();
   floored.margin_floor = 0.3;
   // The plain optimum has margins far below 0.3: not usable as it is, only
   // after moving towards the safe initial values.

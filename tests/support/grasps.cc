@@ -107,4 +107,13 @@ Wrench RandomWrench(double force_scale, double torque_scale, std::mt19937* rng) 
   return w;
 }
 
+SolverOptions PaperOptions() {
+  SolverOptions o;
+  o.friction_convention = FrictionConvention::kPaper;
+  o.barrier_weight = 1e-3;
+  o.delta0 = 0.02;
+  o.step = 0.05;
+  return o;
+}
+
 }  // namespace grasp::testing

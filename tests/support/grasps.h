@@ -4,6 +4,7 @@
 
 #include <random>
 
+#include "grasp/core/solver_options.h"
 #include "grasp/core/types.h"
 
 namespace grasp::testing {
@@ -23,6 +24,11 @@ Grasp SurfaceGrasp(Shape shape, int k, ContactModel model, double radius,
 // k soft fingers evenly spread on a sphere (Fibonacci lattice), like the
 // paper's but with any k.
 Grasp SphereGrasp(int k, double radius = 50.0);
+
+// The paper's reading of friction (eqs. 1-2) and its fixed weights and steps
+// (W_i = 1e-3, delta0 = 0.02, theta = 0.05): today's figures for its cases.
+// No margin floor is set.
+SolverOptions PaperOptions();
 
 Wrench RandomWrench(double force_scale, double torque_scale, std::mt19937* rng);
 

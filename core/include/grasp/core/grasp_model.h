@@ -21,8 +21,10 @@ struct ContactFrame {
   Eigen::Vector3d position, tangent, bitangent, normal;
   double friction = 0.0;
   double torsional_friction = 0.0;
-  double alpha = 0.0;  // sqrt(1 / mu) of eq. (2)
-  double beta = 0.0;   // sqrt(1 / mu_t) of eq. (2)
+  // Eq. (2)'s factors: sqrt(1 / mu), sqrt(1 / mu_t) under the paper's
+  // convention; 1 / mu, 1 / gamma under Coulomb's.
+  double alpha = 0.0;
+  double beta = 0.0;
   double max_normal_force = 0.0;  // 0: none
   std::array<bool, 4> active{};   // which of [t, tau, n, torsion] exist
 };
@@ -31,7 +33,12 @@ class GraspModel {
  public:
   // Validates the grasp. On failure returns false and sets *error to a
   // message naming the contact index and the field.
-  static bool Build(const Grasp& grasp, GraspModel* model, std::string* error);
+  static bool Build(const Grasp& grasp, FrictionConvention convention,
+                    GraspModel* model, std::string* error);
+
+  FrictionConvention convention() const { return convention_; }
+  // Multiplies every normal-force limit (a solve works in units of the load).
+  void ScaleNormalLimits(double factor);
 
   int contact_count() const { return static_cast<int>(frames_.size()); }
   int size() const { return 4 * contact_count(); }
@@ -71,6 +78,7 @@ class GraspModel {
   Eigen::VectorXd active_;  // 1 on active slots, 0 on inactive ones
   double length_scale_ = 1.0;
   int rank_ = 0;
+  FrictionConvention convention_ = FrictionConvention::kCoulomb;
 };
 
 }  // namespace grasp

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -18,6 +19,15 @@ enum class Status {
   kMarginUnreachable,  // no equilibrium force reaches the requested margin
   kInvalidInput,       // the message names the contact and field
   kCancelled,          // the callback or should_stop asked to stop
+  // The method ended with a force outside a friction cone (f3 <= 0, rho < 0,
+  // or above a normal-force limit): the literal flow can. Forces and trace
+  // are returned, but they are not safe to apply.
+  kConeViolated,
+  // The initial phase needed more than max_initial_iterations.
+  kInitialLimit,
+  // An exception inside the core (a bug or allocation failure), not the
+  // caller's input.
+  kInternalError,
 };
 
 const char* StatusName(Status status);
@@ -74,13 +84,29 @@ struct InitialValues {
   double seconds = 0.0;
 };
 
+// A contact's frame as used (object frame): the directions of f1, f2, f3.
+struct FrameAxes {
+  Eigen::Vector3d tangent, bitangent, normal;
+};
+
 struct SolveSummary {
   Status status = Status::kInvalidInput;
   std::string message;
+  // Valid input that is probably wrong (outward normals), or a default the
+  // solve had to change (a lowered default margin floor).
+  std::vector<std::string> warnings;
+  FrictionConvention friction_convention = FrictionConvention::kCoulomb;
 
-  ForceMatrix forces;       // k x 4
-  Eigen::VectorXd margins;  // rho_i of eq. (4)
+  ForceMatrix forces;       // k x 4, each in its contact's frame
+  Eigen::VectorXd margins;  // rho_i of eq. (4), in friction_convention
+  // The same forces in the object frame: f1 t + f2 tau + f3 n, and the
+  // torsion as a moment f4 n (k x 3 each).
+  Eigen::Matrix<double, Eigen::Dynamic, 3> object_forces;
+  Eigen::Matrix<double, Eigen::Dynamic, 3> object_moments;
+  std::vector<FrameAxes> frames;  // one per contact
   InitialValues initial;
+  // The margin floor the solve kept (nullopt: none, the unguarded flow).
+  std::optional<double> margin_floor;
 
   double cost = 0.0;  // psi of the problem solved (cones tightened by the floor)
   int iterations = 0; // optimisation iterations
@@ -95,6 +121,7 @@ struct SolveSummary {
   double optimize_seconds = 0.0;
   double total_seconds = 0.0;
 
+  // An answer a robot may apply: balanced and inside every cone.
   bool ok() const {
     return status == Status::kOptimal || status == Status::kIterationLimit;
   }

@@ -25,15 +25,19 @@ SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
                    const SolveHooks& hooks);
 
 // psi = tr(W_p P + W_i P^-1) of eq. (21) at the given forces, with the weights
-// and (when set) the margin floor's tightening of options. NaN when the input
-// is invalid.
-double Cost(const Grasp& grasp, const ForceMatrix& forces,
+// (defaults resolved for this wrench) and, when set, the margin floor's
+// tightening of options. NaN when the input is invalid.
+double Cost(const Grasp& grasp, const Wrench& wrench, const ForceMatrix& forces,
             const SolverOptions& options);
 
-// rho = lambda / f3 of eqs. (3)-(4) for one contact force [t, tau, n, torsion].
-// Frictionless: 1 whenever f3 > 0. For f3 <= 0 the margin is negative
-// (lambda / |f3|, or -infinity at f3 = 0), so "rho > 0" alone is the detector.
-double SafetyMargin(ContactModel model, double friction,
-                    double torsional_friction, const Eigen::Vector4d& force);
+// rho = lambda / f3 of eqs. (3)-(4) for one contact force [t, tau, n, torsion],
+// with lambda = f3 - sqrt(alpha^2 (f1^2 + f2^2) + beta^2 f4^2) and alpha, beta
+// as the convention reads the coefficients (Coulomb: 1/mu, 1/gamma; paper:
+// sqrt(1/mu), sqrt(1/mu_t)). Frictionless: 1 whenever f3 > 0. For f3 <= 0
+// the margin is negative (lambda / |f3|, or -infinity at f3 = 0), so
+// "rho > 0" alone is the detector.
+double SafetyMargin(ContactModel model, FrictionConvention convention,
+                    double friction, double torsional_friction,
+                    const Eigen::Vector4d& force);
 
 }  // namespace grasp

@@ -24,20 +24,36 @@ enum class ContactModel {
 
 const char* ContactModelName(ContactModel model);
 
+// How a contact's friction coefficients are read.
+//  kCoulomb (default): mu is Coulomb's coefficient, |f_t| <= mu f3: hard
+//    finger f1^2 + f2^2 <= mu^2 f3^2; soft finger (f1^2 + f2^2)/mu^2 +
+//    f4^2/gamma^2 <= f3^2, with gamma = torsional_friction a length (the
+//    torsional moment per unit normal force).
+//  kPaper: eqs. (1)-(2) of the paper, (f1^2 + f2^2)/mu + f4^2/mu_t <= f3^2,
+//    i.e. alpha = sqrt(1/mu), beta = sqrt(1/mu_t).
+enum class FrictionConvention { kCoulomb, kPaper };
+
+const char* FrictionConventionName(FrictionConvention convention);
+
 // Number of force components a contact of this model transmits.
 int ComponentCount(ContactModel model);
 
 struct Contact {
   Eigen::Vector3d position = Eigen::Vector3d::Zero();  // r_i, object frame
   Eigen::Vector3d normal = Eigen::Vector3d::Zero();    // inward, need not be unit
-  // Optional tangents t_i and tau_i. When absent a right-handed orthonormal
-  // frame (t, tau, n) is built. When given they must be orthonormal with n to
-  // 1e-3 after normalising (the paper's inputs are rounded to 4 decimals).
+  // Optional tangents t_i and tau_i. When given they must be orthonormal with
+  // n to 1e-3 after normalising (the paper's inputs are rounded to 4
+  // decimals). When one is given the other completes a right-handed frame
+  // (tau = n x t, or t = tau x n). When both are absent, t is the world axis
+  // least aligned with n (x before y before z on ties), made orthogonal to n
+  // and normalised, and tau = n x t.
   std::optional<Eigen::Vector3d> tangent;
   std::optional<Eigen::Vector3d> bitangent;
   ContactModel model = ContactModel::kSoftFinger;
-  double friction = 0.0;            // mu_i > 0 (hard and soft fingers)
-  double torsional_friction = 0.0;  // mu_t,i > 0 (soft fingers)
+  // mu_i > 0 (hard and soft fingers); read as FrictionConvention says.
+  double friction = 0.0;
+  // Soft fingers, > 0: gamma_i, a length, under kCoulomb; mu_t,i under kPaper.
+  double torsional_friction = 0.0;
   double max_normal_force = 0.0;    // upper limit on f3; 0 means none
 };
 
