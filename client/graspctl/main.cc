@@ -21,6 +21,8 @@ constexpr int kExitNotServing = 1;
 constexpr int kExitUsage = 2;
 constexpr int kExitRejected = 3;    // invalid, infeasible or unreachable request
 constexpr int kExitTransport = 4;   // unreachable server, deadline, auth, ...
+constexpr int kExitUnsafe = 5;      // CONE_VIOLATED: forces shown, not safe to apply
+constexpr int kExitInternal = 6;    // INTERNAL_ERROR: a failure inside graspd or the core
 
 const char kUsage[] =
     "usage: graspctl COMMAND [flags]\n"
@@ -198,14 +200,20 @@ grasp::v1::SolveResponse SolveLocally(
 }
 
 int Report(const grasp::v1::SolveResponse& response, bool json) {
+  const bool unsafe = response.status() == grasp::v1::CONE_VIOLATED;
   if (json) {
     std::cout << grasp::convert::ToJson(response, true) << "\n";
-  } else if (Succeeded(response)) {
+  } else if (Succeeded(response) || unsafe) {
     graspctl::PrintTable(response, std::cout);
+  }
+  for (const std::string& w : response.warnings()) {
+    std::cerr << "graspctl: warning: " << w << "\n";
   }
   if (!Succeeded(response)) {
     std::cerr << "graspctl: " << grasp::v1::SolveStatus_Name(response.status()) << ": "
               << response.message() << "\n";
+    if (unsafe) return kExitUnsafe;
+    if (response.status() == grasp::v1::INTERNAL_ERROR) return kExitInternal;
     return kExitRejected;
   }
   return kExitOk;
@@ -216,6 +224,7 @@ int ReportRpcError(const Args& args, const grpc::Status& status) {
   switch (status.error_code()) {
     case grpc::INVALID_ARGUMENT:
     case grpc::FAILED_PRECONDITION: return kExitRejected;
+    case grpc::INTERNAL: return kExitInternal;
     default: return kExitTransport;
   }
 }

@@ -30,6 +30,14 @@ void PrintTable(const grasp::v1::SolveResponse& r, std::ostream& out) {
   if (!r.message().empty()) out << " (" << r.message() << ")";
   out << "\n";
   if (r.forces_size() == 0) return;
+  out << "friction convention:  "
+      << grasp::v1::FrictionConvention_Name(r.friction_convention())
+      << (r.friction_convention() == grasp::v1::PAPER ? " (eq. 1: |f_t|^2 <= mu f3^2)"
+                                                      : " (|f_t| <= mu f3)")
+      << "\n";
+  out << "margin floor:         "
+      << (r.has_margin_floor() ? Fixed(r.margin_floor(), 0, 4) : std::string("none"))
+      << "\n";
   out << "initial values: " << r.initial().iterations() << " iterations, "
       << grasp::v1::Initializer_Name(r.initial().initializer())
       << (r.warm_started() ? " (warm start)" : "") << "\n";

@@ -17,16 +17,27 @@ struct NewtonWorkspace {
   Eigen::MatrixXd rows;
   std::vector<Eigen::Matrix4d> blocks;
   BlockKktSolver solver;
+  bool damped = false;  // the last system needed damping
 };
 
 bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w,
                 const Eigen::VectorXd& x, double* cost,
                 Eigen::VectorXd* gradient, BlockKktStep* step) {
+  w->damped = false;
   *cost = c.cones->Derivatives(x, gradient, &w->blocks);
   BlockKktProblem p;
   p.blocks = &w->blocks;
   p.gradient = gradient;
   p.rows = &w->rows;
+  if (w->solver.Solve(p, step)) return true;
+  // A contact whose force tends to zero has a huge Hessian block and takes
+  // its columns of G out of the reduced system, which then looks singular.
+  // Damping every block towards its own diagonal scale restores a descent
+  // step (the line search judges it; the certificate is taken only from
+  // undamped systems, see RunNewton).
+  for (Eigen::Matrix4d& h : w->blocks) h.diagonal() *= 1.0 + 1e-6;
+  for (Eigen::Matrix4d& h : w->blocks) h += 1e-9 * h.diagonal().maxCoeff() * Eigen::Matrix4d::Identity();
+  w->damped = true;
   return w->solver.Solve(p, step);
 }
 
@@ -97,7 +108,9 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
       break;
     }
     r.decrement = std::sqrt(std::max(0.0, step.decrement_squared));
-    if (!r.converged && MeetsCertificate(c, r.decrement, cost)) r.converged = true;
+    if (!r.converged && !w.damped && MeetsCertificate(c, r.decrement, cost)) {
+      r.converged = true;
+    }
     if (r.converged) {
       // Polish: psi no longer resolves the decrease (it is below psi's
       // rounding), so the merit is the decrement itself: the longest step

@@ -8,6 +8,8 @@
 #include <limits>
 #include <sstream>
 
+#include <Eigen/Cholesky>
+
 #include "friction_cone.h"
 #include "grasp/core/grasp_model.h"
 #include "initial_values.h"
@@ -181,43 +183,53 @@ std::optional<SolveSummary> Prepare(const Grasp& grasp, const Wrench& wrench,
     p->floor = options.initial_margin.value_or(kDefaultMarginFloor);
     p->floor_is_default = !options.initial_margin.has_value();
   }
-  if (p->model.rank() < 6) {
-    std::ostringstream out;
-    out << "grasp matrix G has rank " << p->model.rank()
-        << " < 6: the contacts cannot balance every wrench";
-    const double residual = p->model.RangeResidual(p->fe);
-    if (residual > 1e-9) {
-      out << ", and this wrench is not in the range of G (relative residual "
-          << Format(residual) << ")";
-    }
-    return Fail(Status::kInfeasibleWrench, out.str());
-  }
   return std::nullopt;
 }
 
-// Inward normals point from each contact towards the grasp's interior; take
-// the contacts' centroid for it. Most normals pointing away is a likely sign
-// error.
+// Inward normals point into the object. The point nearest (least squares) to
+// every contact's normal line is inside it for any convex-ish grasp and does
+// not depend on the normals' signs; most normals pointing away from it is a
+// likely sign error.
 std::optional<std::string> OutwardNormalsWarning(const GraspModel& model) {
   const int k = model.contact_count();
   if (k < 2) return std::nullopt;
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
   for (const ContactFrame& f : model.frames()) centroid += f.position;
   centroid /= k;
+  // Parallel normals leave the lines' nearest point free along them: a small
+  // pull towards the centroid fixes it.
+  const double pull = 1e-3 * k;
+  Eigen::Matrix3d a = pull * Eigen::Matrix3d::Identity();
+  Eigen::Vector3d b = pull * centroid;
+  for (const ContactFrame& f : model.frames()) {
+    const Eigen::Matrix3d off = Eigen::Matrix3d::Identity() - f.normal * f.normal.transpose();
+    a += off;
+    b += off * f.position;
+  }
+  const Eigen::Vector3d inside = a.ldlt().solve(b);
   int outward = 0;
   std::ostringstream which;
   for (int i = 0; i < k; ++i) {
     const ContactFrame& f = model.frame(i);
-    const Eigen::Vector3d in = centroid - f.position;
-    if (in.norm() > 1e-9 * model.length_scale() && f.normal.dot(in) < 0.0) {
-      which << (outward++ ? ", " : "") << i;
-    }
+    if (f.normal.dot(inside - f.position) < 0.0) which << (outward++ ? ", " : "") << i;
   }
   if (2 * outward <= k) return std::nullopt;
   std::ostringstream out;
   out << "normals of contacts " << which.str()
-      << " point away from the grasp's interior (the contacts' centroid); "
+      << " point away from the grasp's interior (the point nearest every normal line); "
          "normals must point into the object";
+  return out.str();
+}
+
+std::string RankMessage(const Problem& p) {
+  std::ostringstream out;
+  out << "grasp matrix G has rank " << p.model.rank()
+      << " < 6: the contacts cannot balance every wrench";
+  const double residual = p.model.RangeResidual(p.fe);
+  if (residual > 1e-9) {
+    out << ", and this wrench is not in the range of G (relative residual "
+        << Format(residual) << ")";
+  }
   return out.str();
 }
 
@@ -521,6 +533,11 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
   s.status = Status::kOptimal;
   if (std::optional<std::string> w = OutwardNormalsWarning(problem.model)) {
     s.warnings.push_back(*w);
+  }
+  if (problem.model.rank() < 6) {
+    SolveSummary f = Fail(Status::kInfeasibleWrench, RankMessage(problem));
+    f.warnings = s.warnings;
+    return f;
   }
   Run run;
   InitRun(problem, hooks, &run);

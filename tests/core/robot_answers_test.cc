@@ -1,0 +1,308 @@
+// Properties a robot relies on, over random grasps on spheres, boxes and
+// cylinders with every contact model: Coulomb's inequality, answers that do
+// not depend on units, the margin floor at every reachable level, a start
+// sized to the load, object-frame equilibrium, and warnings for likely
+// mistakes.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <stdexcept>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "grasp/core/solver.h"
+#include "support/grasps.h"
+
+namespace grasp {
+namespace {
+
+struct Case {
+  Grasp grasp;
+  Wrench wrench;
+};
+
+// k in 3..9, all shapes and models; unit-size objects, loads of a few units.
+std::vector<Case> RandomCases(int count, unsigned seed) {
+  std::mt19937 rng(seed);
+  const ContactModel models[] = {ContactModel::kSoftFinger, ContactModel::kHardFinger,
+                                 ContactModel::kFrictionless};
+  std::vector<Case> cases;
+  for (int i = 0; i < count; ++i) {
+    const auto shape = static_cast<testing::Shape>(i % 3);
+    const ContactModel model = models[(i / 3) % 3];
+    const int k = 3 + i % 7;
+    cases.push_back({testing::SurfaceGrasp(shape, k, model, 1.0, &rng),
+                     testing::RandomWrench(2.0, 0.5, &rng)});
+  }
+  return cases;
+}
+
+// The largest reachable smallest margin: what a refusal reports.
+double LargestMargin(const Case& c, SolverOptions o) {
+  o.margin_floor = 0.999;
+  const SolveSummary s = Solve(c.grasp, c.wrench, o);
+  return s.status == Status::kMarginUnreachable ? s.min_margin : 1.0;
+}
+
+TEST(RobotAnswers, EveryDefaultAnswerKeepsCoulombsInequalityWithClearance) {
+  int answers = 0, lowered = 0, stalled = 0;
+  for (const Case& c : RandomCases(240, 7)) {
+    const SolveSummary s = Solve(c.grasp, c.wrench, SolverOptions());
+    if (s.status == Status::kIterationLimit) {
+      // Newton still stalls on a few degenerate hard-finger grasps (a
+      // contact whose force tends to zero); counted, and bounded below.
+      ++stalled;
+      continue;
+    }
+    if (s.status != Status::kOptimal) {
+      EXPECT_TRUE(s.status == Status::kMarginUnreachable ||
+                  s.status == Status::kInfeasibleWrench)
+          << StatusName(s.status) << ": " << s.message << " k " << c.grasp.contacts.size()
+          << " " << ContactModelName(c.grasp.contacts[0].model);
+      continue;
+    }
+    ++answers;
+    EXPECT_EQ(s.friction_convention, FrictionConvention::kCoulomb);
+    for (int i = 0; i < s.forces.rows(); ++i) {
+      const Contact& contact = c.grasp.contacts[i];
+      const double f3 = s.forces(i, 2);
+      const double ft2 = s.forces(i, 0) * s.forces(i, 0) + s.forces(i, 1) * s.forces(i, 1);
+      ASSERT_GT(f3, 0.0);
+      if (contact.model == ContactModel::kFrictionless) continue;
+      EXPECT_LE(std::sqrt(ft2), contact.friction * f3 * (1.0 + 1e-9));
+      if (contact.model == ContactModel::kSoftFinger) {
+        const double mu = contact.friction, gamma = contact.torsional_friction;
+        EXPECT_LE(ft2 / (mu * mu) + s.forces(i, 3) * s.forces(i, 3) / (gamma * gamma),
+                  f3 * f3 * (1.0 + 1e-9));
+      }
+    }
+    // Off the cones' edges: the default floor, or half the best with a warning.
+    if (s.warnings.empty()) {
+      EXPECT_GE(s.min_margin, kDefaultMarginFloor - 1e-9);
+    } else {
+      ++lowered;
+      EXPECT_NE(s.warnings[0].find("default margin floor"), std::string::npos) << s.warnings[0];
+      EXPECT_GT(s.min_margin, 0.0);
+      EXPECT_NEAR(*s.margin_floor, 0.5 * LargestMargin(c, SolverOptions()), 1e-3);
+    }
+  }
+  EXPECT_GE(answers, 100);
+  EXPECT_LE(stalled, answers / 100);
+  RecordProperty("lowered_default_floors", lowered);
+}
+
+// The same grasp in N and mN, in m and mm.
+TEST(RobotAnswers, AnswersDoNotDependOnUnits) {
+  int compared = 0;
+  for (const FrictionConvention convention :
+       {FrictionConvention::kCoulomb, FrictionConvention::kPaper}) {
+    for (const Case& c : RandomCases(60, 11)) {
+      SolverOptions o;
+      o.friction_convention = convention;
+      const SolveSummary base = Solve(c.grasp, c.wrench, o);
+      if (base.status != Status::kOptimal) continue;
+      ++compared;
+      const double s = 1000.0;
+      // Forces in mN.
+      Wrench milli = c.wrench;
+      milli.force *= s;
+      milli.torque *= s;
+      const SolveSummary f = Solve(c.grasp, milli, o);
+      ASSERT_EQ(f.status, Status::kOptimal) << f.message;
+      EXPECT_LT((f.forces - s * base.forces).norm(), 1e-6 * s * base.forces.norm());
+      EXPECT_LT((f.margins - base.margins).cwiseAbs().maxCoeff(), 1e-6);
+      // Lengths in mm: positions, torques and the torsional coefficient.
+      Case mm = c;
+      mm.wrench.torque *= s;
+      for (Contact& contact : mm.grasp.contacts) {
+        contact.position *= s;
+        contact.torsional_friction *= convention == FrictionConvention::kPaper ? s * s : s;
+      }
+      const SolveSummary l = Solve(mm.grasp, mm.wrench, o);
+      ASSERT_EQ(l.status, Status::kOptimal) << l.message;
+      ForceMatrix expected = base.forces;
+      expected.col(3) *= s;  // torsional moments carry a length
+      const double size = std::max(base.forces.leftCols(3).norm(), 1e-300);
+      EXPECT_LT((l.forces.leftCols(3) - expected.leftCols(3)).norm(), 1e-6 * size);
+      EXPECT_LT((l.forces.col(3) - expected.col(3)).norm(), 1e-6 * s * base.forces.norm());
+      EXPECT_LT((l.margins - base.margins).cwiseAbs().maxCoeff(), 1e-6);
+    }
+  }
+  EXPECT_GE(compared, 40);
+}
+
+// Floors from 0 to just below the largest reachable margin are all solved,
+// to the certificate, in the paper's convention.
+TEST(RobotAnswers, EveryReachableFloorIsSolvedToTheCertificate) {
+  int solved = 0, stalled = 0;
+  SolverOptions paper;
+  paper.friction_convention = FrictionConvention::kPaper;
+  for (const Case& c : RandomCases(300, 23)) {
+    const double best = LargestMargin(c, paper);
+    if (!(best > 1e-3) || best >= 1.0) continue;
+    for (double fraction : {0.0, 0.25, 0.5, 0.75, 0.9, 0.97}) {
+      SolverOptions o = paper;
+      o.margin_floor = fraction * best;
+      const SolveSummary s = Solve(c.grasp, c.wrench, o);
+      if (s.status == Status::kIterationLimit) {
+        ++stalled;  // see the bound below
+        continue;
+      }
+      ASSERT_EQ(s.status, Status::kOptimal)
+          << "floor " << fraction << " x " << best << ": " << s.message << " k "
+          << c.grasp.contacts.size() << " " << ContactModelName(c.grasp.contacts[0].model)
+          << " iterations " << s.iterations << " init " << InitializerName(s.initial.initializer);
+      EXPECT_GE(s.min_margin, *o.margin_floor - 1e-9);
+      ++solved;
+    }
+    // Just above the reported best is refused with the same best, or (where
+    // the search fell short of the best by less than 2e-3) solved.
+    SolverOptions o = paper;
+    o.margin_floor = std::min(0.999, best + 1e-3);
+    const SolveSummary s = Solve(c.grasp, c.wrench, o);
+    if (s.status == Status::kMarginUnreachable) {
+      EXPECT_NEAR(s.min_margin, best, 2e-3);
+    } else if (s.status == Status::kIterationLimit) {
+      ++stalled;
+    } else {
+      ASSERT_EQ(s.status, Status::kOptimal) << s.message;
+      EXPECT_GE(s.min_margin, *o.margin_floor - 1e-9);
+      EXPECT_LT(*o.margin_floor, best + 2e-3);
+    }
+  }
+  EXPECT_GE(solved, 600);
+  // Newton's remaining stalls (degenerate hard-finger grasps): under 1 %.
+  EXPECT_LE(stalled, solved / 100) << stalled << " of " << solved + stalled;
+  RecordProperty("stalled", stalled);
+}
+
+TEST(RobotAnswers, TheMaxMarginStartIsSizedToTheLoad) {
+  int started = 0;
+  for (const Case& c : RandomCases(300, 31)) {
+    SolverOptions o;
+    o.method = Method::kInitialOnly;
+    o.initial_margin = 0.05;
+    const SolveSummary s = Solve(c.grasp, c.wrench, o);
+    if (s.status != Status::kOptimal || s.initial.initializer != Initializer::kMaxMargin) {
+      continue;
+    }
+    ++started;
+    EXPECT_LE(s.initial.forces.col(2).sum(), 100.0 * c.wrench.force.norm())
+        << "k " << c.grasp.contacts.size();
+    EXPECT_GT(s.initial.margins.minCoeff(), 0.05);
+  }
+  EXPECT_GE(started, 20);
+}
+
+TEST(RobotAnswers, ObjectFrameForcesBalanceTheWrench) {
+  int checked = 0;
+  for (const Case& c : RandomCases(120, 41)) {
+    const SolveSummary s = Solve(c.grasp, c.wrench, SolverOptions());
+    if (!s.ok()) continue;
+    ++checked;
+    Eigen::Vector3d force = c.wrench.force, torque = c.wrench.torque;
+    double size = c.wrench.force.norm() + c.wrench.torque.norm();
+    for (int i = 0; i < s.forces.rows(); ++i) {
+      const Eigen::Vector3d f = s.object_forces.row(i).transpose();
+      const Eigen::Vector3d m = s.object_moments.row(i).transpose();
+      const Eigen::Vector3d r = c.grasp.contacts[i].position;
+      force += f;
+      torque += r.cross(f) + m;
+      size += f.norm() * (1.0 + r.norm()) + m.norm();
+      // The frame is right-handed and orthonormal, its normal the input's.
+      const FrameAxes& a = s.frames[i];
+      EXPECT_NEAR(a.tangent.cross(a.bitangent).dot(a.normal), 1.0, 1e-12);
+      EXPECT_NEAR(a.normal.dot(c.grasp.contacts[i].normal.normalized()), 1.0, 1e-12);
+    }
+    EXPECT_LT(force.norm(), 1e-9 * size);
+    EXPECT_LT(torque.norm(), 1e-9 * size);
+  }
+  EXPECT_GE(checked, 60);
+}
+
+TEST(RobotAnswers, OutwardNormalsAreWarned) {
+  int flipped = 0;
+  for (const Case& c : RandomCases(60, 53)) {
+    const SolveSummary inward = Solve(c.grasp, c.wrench, SolverOptions());
+    for (const std::string& w : inward.warnings) {
+      EXPECT_EQ(w.find("point away"), std::string::npos) << w;
+    }
+    Grasp out = c.grasp;
+    for (Contact& contact : out.contacts) contact.normal = -contact.normal;
+    const SolveSummary s = Solve(out, c.wrench, SolverOptions());
+    bool warned = false;
+    for (const std::string& w : s.warnings) warned |= w.find("point away") != std::string::npos;
+    EXPECT_TRUE(warned) << StatusName(s.status);
+    ++flipped;
+  }
+  EXPECT_EQ(flipped, 60);
+}
+
+TEST(RobotAnswers, AnExplicitFloorIsNeverLowered) {
+  // Find a grasp whose largest margin is below the default floor.
+  for (const Case& c : RandomCases(300, 61)) {
+    const double best = LargestMargin(c, SolverOptions());
+    if (!(best > 0.01 && best < kDefaultMarginFloor)) continue;
+    SolverOptions o;
+    o.margin_floor = kDefaultMarginFloor;
+    const SolveSummary asked = Solve(c.grasp, c.wrench, o);
+    EXPECT_EQ(asked.status, Status::kMarginUnreachable);
+    EXPECT_NE(asked.message.find("largest reachable smallest margin"), std::string::npos);
+    SolverOptions rho_d;
+    rho_d.initial_margin = kDefaultMarginFloor;
+    EXPECT_EQ(Solve(c.grasp, c.wrench, rho_d).status, Status::kMarginUnreachable);
+    const SolveSummary lowered = Solve(c.grasp, c.wrench, SolverOptions());
+    ASSERT_EQ(lowered.status, Status::kOptimal) << lowered.message;
+    ASSERT_EQ(lowered.warnings.size(), 1u);
+    EXPECT_GE(lowered.min_margin, 0.5 * best - 1e-9);
+    return;
+  }
+  FAIL() << "no grasp with a largest margin below the default floor";
+}
+
+TEST(RobotAnswers, AnExplicitZeroFloorIsThePlainOptimum) {
+  SolverOptions o = testing::PaperOptions();
+  o.margin_floor = 0.0;
+  o.initial_margin = 0.2;
+  const SolveSummary s = Solve(testing::PaperGrasp(), testing::PaperGravity(), o);
+  ASSERT_EQ(s.status, Status::kOptimal);
+  EXPECT_NEAR(s.cost, 43.477, 1e-3);
+  EXPECT_LT(s.min_margin, 0.01);  // the paper's cost sits on a cone's edge
+  o.margin_floor.reset();          // rho_d is then the floor
+  EXPECT_GE(Solve(testing::PaperGrasp(), testing::PaperGravity(), o).min_margin, 0.2 - 1e-9);
+}
+
+TEST(RobotAnswers, TheLiteralFlowLeavingAConeIsNotAnAnswer) {
+  SolverOptions o = testing::PaperOptions();
+  o.method = Method::kGradientFlow;
+  o.initial_margin = 0.0;
+  const SolveSummary s = Solve(testing::PaperGrasp(), testing::PaperGravity(), o);
+  EXPECT_EQ(s.status, Status::kConeViolated) << s.message;
+  EXPECT_FALSE(s.ok());
+  EXPECT_EQ(s.forces.rows(), 4);  // the paper's experiment is still returned
+  EXPECT_FALSE(s.violations.empty());
+  EXPECT_NE(s.message.find("outside its friction cone"), std::string::npos) << s.message;
+}
+
+TEST(RobotAnswers, TheInitialPhaseIsCapped) {
+  SolverOptions o = testing::PaperOptions();
+  o.epsilon = 1.0001;
+  o.delta0 = 1e-300;
+  const SolveSummary s = Solve(testing::PaperGrasp(), testing::PaperGravity(), o);
+  EXPECT_EQ(s.status, Status::kInitialLimit);
+  EXPECT_NE(s.message.find("max_initial_iterations"), std::string::npos) << s.message;
+}
+
+TEST(RobotAnswers, AnExceptionInsideIsAnInternalErrorNotTheCallersFault) {
+  SolveHooks hooks;
+  hooks.on_iteration = [](const IterationEvent&) -> bool { throw std::runtime_error("boom"); };
+  const SolveSummary s =
+      Solve(testing::PaperGrasp(), testing::PaperGravity(), SolverOptions(), nullptr, hooks);
+  EXPECT_EQ(s.status, Status::kInternalError);
+  EXPECT_NE(s.message.find("boom"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace grasp
