@@ -231,9 +231,13 @@ grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveReq
     case grasp::Status::kInfeasibleWrench:
     case grasp::Status::kMarginUnreachable:
     case grasp::Status::kInitialLimit:
-      return finish(grpc::Status(grpc::FAILED_PRECONDITION,
-                                 std::string(grasp::StatusName(summary.status)) + ": " +
-                                     summary.message));
+    {
+      // The status carries no response: warnings travel in the message.
+      std::string message = std::string(grasp::StatusName(summary.status)) + ": " +
+                            summary.message;
+      for (const std::string& w : summary.warnings) message += "; warning: " + w;
+      return finish(grpc::Status(grpc::FAILED_PRECONDITION, message));
+    }
     case grasp::Status::kCancelled:
       if (deadline_passed()) {
         return finish(grpc::Status(grpc::DEADLINE_EXCEEDED, "deadline passed during the solve"));

@@ -62,9 +62,11 @@ def test_live_view_streams_and_draws(live_graspd, chromium):
     dom = chromium(url, "--virtual-time-budget=20000", "--dump-dom").stdout
     assert 'data-plots-drawn="3"' in dom, dom[-3000:]
     # The default example is the paper's gravity case with the flow:
-    # 65 initial iterations and 300 flow steps.
+    # 65 initial iterations and 300 flow steps, ending with contacts outside
+    # their cones (the paper's warning): shown as unsafe.
     assert 'data-events="365"' in dom, dom[-3000:]
-    assert "done: ITERATION_LIMIT" in dom or "done: OPTIMAL" in dom
+    assert "done, UNSAFE: CONE_VIOLATED" in dom, dom[-3000:]
+    assert 'data-safe="false"' in dom
     if os.environ.get("GRASPD_UPDATE_SCREENSHOTS"):
         os.makedirs(SCREENSHOTS, exist_ok=True)
         chromium(url, "--virtual-time-budget=20000", "--window-size=1200,1400",

@@ -43,8 +43,10 @@ def run(server: str, steps: int, grasp_id: str = "planner-sphere", out=sys.stdou
     with GraspClient(server, timeout=5.0) as client:
         for step in range(steps):
             force, torque = wrench_at(step, steps)
-            solution = client.solve(grasp, force, torque, options={"initialMargin": 0.2,
-                                                                    "marginFloor": 0.1})
+            # The paper's sphere, with its coefficients read as the paper does.
+            solution = client.solve(grasp, force, torque,
+                                    options={"frictionConvention": "PAPER",
+                                             "initialMargin": 0.2, "marginFloor": 0.1})
             results.append(solution)
             normals = " ".join(f"{f:7.3f}" for f in solution.normal_forces)
             print(f"step {step:3d}  f3=[{normals}]  min margin {solution.min_margin:.3f}  "

@@ -60,7 +60,11 @@ class Grasp:
     """k contacts on an object, in the object frame.
 
     positions, normals: (k, 3) arrays (normals point into the object).
-    friction, torsional_friction, max_normal_force: scalars or (k,) arrays.
+    friction: Coulomb's mu (|f_t| <= mu f3) unless the request's options set
+        frictionConvention "PAPER"; required, a scalar or a (k,) array.
+    torsional_friction: soft fingers only, required for them: a length
+        (gamma, |f4| <= gamma f3) under Coulomb, mu_t under "PAPER".
+    max_normal_force: scalars or (k,) arrays (0: no limit).
     model: "soft", "hard" or "frictionless", or one per contact.
     tangents, bitangents: optional (k, 3) frames (built by graspd if absent).
     id: the grasp's identity across calls, for warm starts ("" = none).
@@ -68,8 +72,8 @@ class Grasp:
 
     positions: ArrayLike
     normals: ArrayLike
-    friction: Union[float, ArrayLike] = 0.5
-    torsional_friction: Union[float, ArrayLike] = 0.3
+    friction: Union[float, ArrayLike]
+    torsional_friction: Optional[Union[float, ArrayLike]] = None
     model: Union[str, Sequence[str]] = "soft"
     tangents: Optional[ArrayLike] = None
     bitangents: Optional[ArrayLike] = None
@@ -85,12 +89,20 @@ class Grasp:
         normals = _vectors(self.normals, k, "normals")
         tangents = None if self.tangents is None else _vectors(self.tangents, k, "tangents")
         bitangents = None if self.bitangents is None else _vectors(self.bitangents, k, "bitangents")
+        if self.friction is None:
+            raise ValueError("friction is required (Coulomb's mu per contact)")
         friction = _per_contact(self.friction, k, "friction")
-        torsion = _per_contact(self.torsional_friction, k, "torsional_friction")
-        fmax = _per_contact(self.max_normal_force, k, "max_normal_force")
         models = [self.model] * k if isinstance(self.model, str) else list(self.model)
         if len(models) != k:
             raise ValueError(f"model must be one string or {k} strings")
+        if self.torsional_friction is None:
+            if "soft" in models:
+                raise ValueError("torsional_friction is required for soft fingers "
+                                 "(a length under Coulomb's convention)")
+            torsion = np.zeros(k)
+        else:
+            torsion = _per_contact(self.torsional_friction, k, "torsional_friction")
+        fmax = _per_contact(self.max_normal_force, k, "max_normal_force")
         grasp = pb.Grasp(id=self.id)
         for i in range(k):
             if models[i] not in _MODELS:
@@ -118,9 +130,24 @@ def _margins(forces) -> np.ndarray:
     return np.array([f.margin for f in forces], dtype=float)
 
 
+def _xyz(vectors) -> np.ndarray:
+    return np.array([[v.x, v.y, v.z] for v in vectors], dtype=float).reshape(-1, 3)
+
+
+_SAFE = ("OPTIMAL", "ITERATION_LIMIT")
+
+
 @dataclasses.dataclass
 class Solution:
-    """A SolveResponse as numpy arrays (forces: k x 4, [t, tau, n, torsion])."""
+    """A SolveResponse as numpy arrays.
+
+    forces: k x 4, [t, tau, n, torsion] in each contact's frame; object_forces
+    and object_moments: k x 3 in the object frame; frames: k x 3 x 3 (rows
+    tangent, bitangent, normal). safe is False for every status but OPTIMAL
+    and ITERATION_LIMIT (CONE_VIOLATED returns forces that must not be
+    applied). warnings: likely mistakes in the request (outward normals) or a
+    lowered default margin floor.
+    """
 
     status: str
     message: str
@@ -135,11 +162,22 @@ class Solution:
     equilibrium_residual: float
     warm_started: bool
     violations: List[Dict[str, int]]
+    warnings: List[str]
+    object_forces: np.ndarray
+    object_moments: np.ndarray
+    frames: np.ndarray
+    friction_convention: str
+    margin_floor: Optional[float]
     raw: "pb.SolveResponse"
 
     @property
     def normal_forces(self) -> np.ndarray:
         return self.forces[:, 2]
+
+    @property
+    def safe(self) -> bool:
+        """Balanced and inside every friction cone: safe to apply."""
+        return self.status in _SAFE
 
     @classmethod
     def from_proto(cls, r: "pb.SolveResponse") -> "Solution":
@@ -157,6 +195,13 @@ class Solution:
             equilibrium_residual=r.equilibrium_residual,
             warm_started=r.warm_started,
             violations=[json_format.MessageToDict(v) for v in r.violations],
+            warnings=list(r.warnings),
+            object_forces=_xyz([f.force for f in r.forces]),
+            object_moments=_xyz([f.moment for f in r.forces]),
+            frames=np.array([[[a.x, a.y, a.z] for a in (f.tangent, f.bitangent, f.normal)]
+                             for f in r.frames], dtype=float).reshape(-1, 3, 3),
+            friction_convention=pb.FrictionConvention.Name(r.friction_convention),
+            margin_floor=r.margin_floor if r.HasField("margin_floor") else None,
             raw=r,
         )
 

@@ -50,9 +50,9 @@ def test_paper_cases_match_the_cpp_client(graspd, graspctl, case):
 
 
 def test_paper_initial_values_count(graspd):
-    grasp, force, torque, _ = load_case("paper_gravity_margin0.json")
+    grasp, force, torque, options = load_case("paper_gravity_margin0.json")
     with GraspClient(graspd) as client:
-        s = client.solve(grasp, force, torque, options={"method": "initial_only"})
+        s = client.solve(grasp, force, torque, options=dict(options, method="initial_only"))
     assert s.initial_iterations == 65
     assert s.initializer == "PAPER_ITERATION"
 
@@ -78,17 +78,17 @@ def test_errors_are_exceptions_with_code_and_message(graspd):
 
 def test_bad_arrays_are_caught_before_sending():
     with pytest.raises(ValueError, match="normals"):
-        Grasp(positions=np.zeros((3, 3)), normals=np.zeros((2, 3))).to_proto()
+        Grasp(positions=np.zeros((3, 3)), normals=np.zeros((2, 3)), friction=0.5).to_proto()
     with pytest.raises(ValueError, match="model"):
-        Grasp(positions=np.ones((2, 3)), normals=np.ones((2, 3)), model="sticky").to_proto()
+        Grasp(positions=np.ones((2, 3)), normals=np.ones((2, 3)), friction=0.5, model="sticky").to_proto()
 
 
 def test_stream_iterations(graspd):
-    grasp, force, torque, _ = load_case("paper_gravity_margin0.json")
+    grasp, force, torque, options = load_case("paper_gravity_margin0.json")
     with GraspClient(graspd) as client:
         events = list(client.stream_iterations(
-            grasp, force, torque, options={"method": "gradient_flow", "coldStart": True,
-                                           "traceEvery": 5}))
+            grasp, force, torque, options=dict(options, method="gradient_flow", coldStart=True,
+                                               traceEvery=5)))
     iterations = [e for e in events if isinstance(e, Iteration)]
     assert isinstance(events[-1], Solution)
     assert [e.phase for e in iterations].count("INITIAL") == 13  # 5, 10, ..., 65
@@ -117,3 +117,41 @@ def test_planner_trajectory_is_warm_started(graspd):
     cold = results[0].iterations
     assert np.mean([r.iterations for r in results[1:]]) < cold
     assert len(out.getvalue().splitlines()) == 12
+
+
+def test_no_physical_defaults_are_invented():
+    with pytest.raises(TypeError):
+        Grasp(positions=np.ones((3, 3)), normals=np.ones((3, 3)))  # no friction
+    with pytest.raises(ValueError, match="torsional_friction is required"):
+        Grasp(positions=np.ones((3, 3)), normals=np.ones((3, 3)), friction=0.5).to_proto()
+    hard = Grasp(positions=np.ones((3, 3)), normals=np.ones((3, 3)), friction=0.5, model="hard")
+    assert hard.to_proto().contacts[0].torsional_friction == 0.0
+
+
+def test_an_unsafe_ending_is_not_safe(graspd):
+    grasp, force, torque, options = load_case("paper_gravity_margin0.json")
+    with GraspClient(graspd) as client:
+        s = client.solve(grasp, force, torque,
+                         options=dict(options, method="gradient_flow", coldStart=True))
+    assert s.status == "CONE_VIOLATED"
+    assert not s.safe
+    assert s.forces.shape == (4, 4)  # the paper's experiment is still returned
+    assert s.friction_convention == "PAPER"
+
+
+def test_object_frame_forces_and_warnings(graspd):
+    grasp, force, torque, options = load_case("paper_gravity_margin0.json")
+    with GraspClient(graspd) as client:
+        s = client.solve(grasp, force, torque, options={"coldStart": True})
+        assert s.safe and s.friction_convention == "COULOMB" and s.margin_floor == 0.1
+        assert np.allclose(s.object_forces.sum(axis=0) + force, 0.0, atol=1e-9)
+        assert s.frames.shape == (4, 3, 3)
+        assert s.warnings == []
+        outward = Grasp(positions=grasp.positions, normals=-np.asarray(grasp.normals),
+                        friction=grasp.friction, torsional_friction=grasp.torsional_friction)
+        try:
+            w = client.solve(outward, force, torque).warnings
+        except GraspError as e:  # outward normals rarely hold anything
+            w = [e.message]
+        assert any("point away" in x for x in w), w
+
