@@ -27,6 +27,13 @@ class GraspError extends Error {
   }
 }
 
+// Only OPTIMAL and ITERATION_LIMIT are forces a robot may apply; every other
+// status (CONE_VIOLATED returns forces too) is marked unsafe.
+function markSafety(response) {
+  response.safe = response.status === 'OPTIMAL' || response.status === 'ITERATION_LIMIT';
+  return response;
+}
+
 class GraspClient {
   constructor(address = '127.0.0.1:50051', { timeoutMs = 10000, token } = {}) {
     this.stub = new grasp.GraspForceOptimizer(address, grpc.credentials.createInsecure());
@@ -49,7 +56,7 @@ class GraspClient {
   solve(request) {
     return new Promise((resolve, reject) => {
       this.stub.Solve(request, this.metadata(request), { deadline: this.deadline() },
-        (err, response) => (err ? reject(new GraspError(err)) : resolve(response)));
+        (err, response) => (err ? reject(new GraspError(err)) : resolve(markSafety(response))));
     });
   }
 
@@ -65,7 +72,7 @@ class GraspClient {
         else result = event.result;
       });
       call.on('error', (err) => reject(new GraspError(err)));
-      call.on('end', () => (result ? resolve(result) : reject(new Error('stream ended without a result'))));
+      call.on('end', () => (result ? resolve(markSafety(result)) : reject(new Error('stream ended without a result'))));
     });
   }
 
@@ -74,4 +81,4 @@ class GraspClient {
   }
 }
 
-module.exports = { GraspClient, GraspError, grpc };
+module.exports = { GraspClient, GraspError, grpc, markSafety };

@@ -23,13 +23,17 @@ async function main() {
     console.log(`status ${answer.status}, ${answer.initial.iterations} initial iterations, ` +
       `${answer.iterations} Newton iterations, min margin ${answer.minMargin.toFixed(4)}`);
     console.log('normal forces', answer.forces.map((f) => f.normal.toFixed(4)).join(' '));
+    for (const w of answer.warnings) console.error(`solve.js: warning: ${w}`);
+    if (!answer.safe) process.exitCode = 3;
 
     request.options = { ...request.options, method: 'GRADIENT_FLOW', coldStart: true, traceEvery: 50 };
     const result = await client.streamIterations(request, (it) => {
       console.log(`${it.phase.padEnd(8)} ${String(it.index).padStart(4)}  f3=[${
         it.forces.map((f) => f.normal.toFixed(3)).join(' ')}]  cost=${it.cost.toFixed(3)}`);
     });
-    console.log(`flow: ${result.status}, cost ${result.cost.toFixed(4)}`);
+    // The paper's literal flow from this start leaves a cone: shown as unsafe.
+    console.log(`flow: ${result.status}${result.safe ? '' : ' (UNSAFE: ' + result.message + ')'}, ` +
+      `cost ${result.cost.toFixed(4)}`);
   } finally {
     client.close();
   }

@@ -45,6 +45,8 @@ test('solves the paper case like the C++ core', { skip: !binary }, async () => {
   request.options.coldStart = true;
   const answer = await client.solve(request);
   assert.equal(answer.status, 'OPTIMAL');
+  assert.equal(answer.safe, true);
+  assert.equal(answer.frictionConvention, 'PAPER');
   assert.equal(answer.initial.iterations, 65);
   assert.equal(answer.initial.initializer, 'PAPER_ITERATION');
   assert.equal(answer.forces.length, 4);
@@ -61,6 +63,9 @@ test('streams the 65 initial iterations, then the flow, then the result', { skip
   const result = await client.streamIterations(request, (it) => { phases[it.phase] += 1; });
   assert.deepEqual(phases, { INITIAL: 65, OPTIMIZE: 300 });
   assert.equal(result.iterations, 300);
+  // The literal flow from the 0-margin start leaves a cone: not an answer.
+  assert.equal(result.status, 'CONE_VIOLATED');
+  assert.equal(result.safe, false);
   client.close();
 });
 
