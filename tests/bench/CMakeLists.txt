@@ -1,2 +1,4 @@
 add_executable(core_benchmark core_benchmark.cc)
 target_link_libraries(core_benchmark PRIVATE grasp_test_support benchmark::benchmark)
+# BM_MaxMargin measures an internal step of the core.
+target_include_directories(core_benchmark PRIVATE ${CMAKE_SOURCE_DIR}/core/src)

@@ -9,6 +9,7 @@
 
 #include "grasp/core/grasp_model.h"
 #include "grasp/core/solver.h"
+#include "max_margin.h"
 #include "support/dense_flow.h"
 #include "support/grasps.h"
 
@@ -59,6 +60,27 @@ void BM_NaiveFlow(benchmark::State& state) {
   state.counters["contacts"] = static_cast<double>(state.range(0));
 }
 
+// The max-margin start alone (the internal search graspd runs where the
+// paper's iteration cannot reach the margin), in the paper's convention, on
+// the same grasps and load as BM_Newton, with the solve's load scale.
+void BM_MaxMargin(benchmark::State& state) {
+  const Grasp g = GraspFor(static_cast<int>(state.range(0)));
+  GraspModel m;
+  std::string error;
+  GraspModel::Build(g, FrictionConvention::kPaper, &m, &error);
+  const Vector6d fe = testing::PaperGravity().AsVector() / 5.0;
+  int steps = 0;
+  for (auto _ : state) {
+    const internal::MaxMarginResult r = internal::FindMaxMarginStart(m, fe, 0.1, 10000);
+    if (!r.found) state.SkipWithError("no max-margin start");
+    steps = r.iterations;
+    benchmark::DoNotOptimize(r.forces.data());
+  }
+  state.counters["steps"] = steps;
+  state.counters["contacts"] = static_cast<double>(state.range(0));
+}
+
+BENCHMARK(BM_MaxMargin)->Arg(4)->Arg(16)->Arg(64)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Initial)->Arg(4)->Arg(16)->Arg(64)->Arg(256)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Newton)->Arg(4)->Arg(16)->Arg(64)->Arg(256)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Flow)->Arg(4)->Arg(16)->Arg(64)->Arg(256)->Unit(benchmark::kMicrosecond);
