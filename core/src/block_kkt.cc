@@ -98,8 +98,13 @@ class Eliminated {
       r3->noalias() -= a * d;
     }
     if constexpr (M > 0) {
-      r1->noalias() -= *p.coupling * dg;
-      r2->noalias() -= p.coupling->transpose() * dh;
+      // Contact by contact with fixed-size blocks: a dynamic (4k x M)
+      // product would go through a general matrix product for any k.
+      for (int i = 0; i < k_; ++i) {
+        const Eigen::Matrix<double, 4, M> ci = p.coupling->template middleRows<4>(4 * i);
+        r1->template segment<4>(4 * i).noalias() -= ci * dg;
+        r2->noalias() -= ci.transpose() * dh.template segment<4>(4 * i);
+      }
       r2->noalias() -= *p.global_hessian * dg;
       if (p.global_rows) {
         r2->noalias() -= p.global_rows->transpose() * nu;
@@ -141,7 +146,11 @@ class Eliminated {
       dec += d.dot((*p.blocks)[i] * d);
     }
     if constexpr (M > 0) {
-      dec += 2.0 * dh_.dot(*p.coupling * dg) + dg.dot(*p.global_hessian * dg);
+      for (int i = 0; i < k_; ++i) {
+        const Eigen::Matrix<double, 4, M> ci = p.coupling->template middleRows<4>(4 * i);
+        dec += 2.0 * dh_.template segment<4>(4 * i).dot(ci * dg);
+      }
+      dec += dg.dot(*p.global_hessian * dg);
     }
     step->decrement_squared = dec;
     return step->dh.allFinite() && step->dg.allFinite();

@@ -228,7 +228,7 @@ double Sigma(double t) { return 1.0 / (1.0 - t); }
 
 MaxMarginResult FindMaxMarginStart(const GraspModel& model,
                                    const Vector6d& external_wrench,
-                                   double target, int max_steps) {
+                                   double target, int max_steps, bool exact_best) {
   MaxMarginResult result;
   const int n = model.size();
   const Vector6d rhs = -external_wrench;
@@ -287,7 +287,19 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model,
   };
 
   PhaseOneResult last;
-  std::optional<double> best = climb(target, &last);
+  std::optional<double> best;
+  if (!exact_best) {
+    // A start needs a force above the target, not the largest margin: stop
+    // at the first iterate strictly inside the cones tightened to it.
+    PhaseOneResult r = phase_one.Run(h0, s0, Sigma(target), true);
+    result.iterations += r.steps;
+    if (r.feasible && margin_of(r) > target) {
+      last = r;
+      best = margin_of(r);
+      result.best_is_exact = false;
+    }
+  }
+  if (!best) best = climb(target, &last);
   if (!best) {
     // Unreachable: say how far one can get.
     std::optional<double> from_zero = target > 0.0 ? climb(0.0, &last)

@@ -23,7 +23,10 @@ namespace grasp::internal {
 struct MaxMarginResult {
   bool found = false;        // forces has every margin > target
   bool limit_reached = false;  // stopped at max_steps Newton steps
-  double best_margin = 0.0;  // the largest reachable smallest margin
+  // The largest reachable smallest margin; when not best_is_exact (a start
+  // was found without the full search), only a lower bound.
+  double best_margin = 0.0;
+  bool best_is_exact = true;
   // Every margin of forces is above this (> target), a quarter of the way
   // from the target to the best.
   double start_margin = 0.0;
@@ -39,6 +42,7 @@ struct MaxMarginResult {
 // homogenised search's scale.
 MaxMarginResult FindMaxMarginStart(const GraspModel& model,
                                    const Vector6d& external_wrench,
-                                   double target, int max_steps);
+                                   double target, int max_steps,
+                                   bool exact_best = false);
 
 }  // namespace grasp::internal
