@@ -7,8 +7,10 @@
 # (deploy/install-deps.sh installs them).
 #
 # Usage: bash deploy/build-image.sh [--with-prometheus]
-#   -> localhost/graspd:latest (and localhost/graspd-prometheus:latest, for
-#      deploy/compose.yaml, from Debian's prometheus package)
+#   -> localhost/graspd:latest and localhost/graspd-haproxy:latest (the
+#      affinity proxy of deploy/compose.yaml and deploy/k8s, from Debian's
+#      haproxy package); with --with-prometheus also
+#      localhost/graspd-prometheus:latest (Debian's prometheus package)
 # Environment: GRASPD_IMAGE (tag), GRASPD_BASE_IMAGE (tag of the base),
 #   DEBIAN_MIRROR (default http://deb.debian.org/debian),
 #   GRASPD_IMAGE_WORK (default /var/tmp/graspd-image: the rootfs tarball).
@@ -76,6 +78,10 @@ echo "== building $IMAGE from deploy/Containerfile"
 # Docker format keeps the HEALTHCHECK (OCI image config has no such field).
 buildah build --pull=never --format docker --layers \
   --build-arg BASE_IMAGE="$BASE" -f deploy/Containerfile -t "$IMAGE" .
+echo "== building localhost/graspd-haproxy:latest from deploy/haproxy/Containerfile"
+buildah build --pull=never --format docker --layers \
+  --build-arg BASE_IMAGE="$BASE" -f deploy/haproxy/Containerfile \
+  -t localhost/graspd-haproxy:latest deploy/haproxy
 if [ "$WITH_PROMETHEUS" = 1 ]; then
   echo "== building localhost/graspd-prometheus:latest from deploy/prometheus/Containerfile"
   buildah build --pull=never --format docker --layers \

@@ -11,7 +11,7 @@ PACKAGES=(
   libspdlog-dev prometheus-cpp-dev
   libgtest-dev libbenchmark-dev
   clang libclang-rt-14-dev
-  prometheus
+  prometheus haproxy
   curl openssl
   gnuplot-nox chromium
   python3 python3-grpcio python3-protobuf python3-numpy python3-pytest

@@ -1,4 +1,4 @@
-# kubectl apply -k deploy/k8s   (build the image first: deploy/build-image.sh)
+# kubectl apply -k deploy/k8s   (build the images first: deploy/build-image.sh)
 # With the Prometheus Operator, add podmonitor.yaml to resources.
 apiVersion: kustomize.config.k8s.io/v1beta1
 kind: Kustomization
@@ -7,7 +7,7 @@ resources:
   - service.yaml
   - hpa.yaml
   - pdb.yaml
-  - envoy/deployment.yaml
+  - haproxy/deployment.yaml
 configMapGenerator:
-  - name: graspd-envoy
-    files: [envoy.yaml=envoy/envoy.yaml]
+  - name: graspd-haproxy
+    files: [haproxy.cfg=haproxy/haproxy.cfg]

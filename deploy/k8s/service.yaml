@@ -10,7 +10,7 @@ spec:
     - {name: grpc, port: 50051, targetPort: grpc, appProtocol: kubernetes.io/h2c}
     - {name: metrics, port: 9464, targetPort: metrics}
 ---
-# graspd-replicas: headless, so that Envoy (envoy.yaml) and client-side
+# graspd-replicas: headless, so that HAProxy (haproxy/haproxy.cfg) and client-side
 # routers see each pod's address and hash grasp ids onto them.
 apiVersion: v1
 kind: Service

@@ -58,7 +58,7 @@ def _env(container):
 
 def test_every_file_is_in_the_kustomization_or_documented():
     kustomization = yaml.safe_load(open(os.path.join(K8S, "kustomization.yaml")))
-    listed = set(kustomization["resources"]) | {"kustomization.yaml", "envoy/envoy.yaml"}
+    listed = set(kustomization["resources"]) | {"kustomization.yaml", "haproxy/haproxy.cfg"}
     # podmonitor.yaml needs the Prometheus Operator's CRD: opt-in.
     listed.add("podmonitor.yaml")
     for folder, _, files in os.walk(K8S):
@@ -140,32 +140,96 @@ def test_hpa_and_pdb_target_graspd(objects):
         pdb["spec"]["minAvailable"] < hpa["spec"]["minReplicas"]
 
 
-def test_envoy_hashes_the_grasp_id_onto_the_replicas(objects):
-    configmaps = [c for n, c in objects["ConfigMap"].items() if n.startswith("graspd-envoy")]
-    (cm,) = configmaps
-    config = yaml.safe_load(cm["data"]["envoy.yaml"])
-    (cluster,) = config["static_resources"]["clusters"]
-    assert cluster["lb_policy"] == "RING_HASH"
-    assert cluster["type"] == "STRICT_DNS"
-    address = cluster["load_assignment"]["endpoints"][0]["lb_endpoints"][0]["endpoint"][
-        "address"]["socket_address"]
-    assert address["address"] == "graspd-replicas" and address["port_value"] == 50051
-    assert "grpc_health_check" in cluster["health_checks"][0]
-    assert "http2_protocol_options" in cluster["typed_extension_protocol_options"][
-        "envoy.extensions.upstreams.http.v3.HttpProtocolOptions"]["explicit_http_config"]
-    (listener,) = config["static_resources"]["listeners"]
-    hcm = listener["filter_chains"][0]["filters"][0]["typed_config"]
-    routes = hcm["route_config"]["virtual_hosts"][0]["routes"]
-    grasp_route = next(r for r in routes if r["match"].get("prefix") == "/grasp.v1.GraspForceOptimizer/")
-    assert grasp_route["route"]["hash_policy"] == [{"header": {"header_name": "x-grasp-id"}}]
-    assert grasp_route["route"]["cluster"] == cluster["name"]
-    # The Envoy pods mount the generated ConfigMap (name with kustomize's hash).
-    envoy = objects["Deployment"]["graspd-envoy"]["spec"]["template"]["spec"]
-    assert envoy["volumes"][0]["configMap"]["name"] == cm["metadata"]["name"]
-    assert envoy["containers"][0]["args"] == ["-c", "/etc/envoy/envoy.yaml"]
+def _routing(config):
+    """The directives between the lines `# @routing-begin` and `# @routing-end`
+    of a HAProxy config (comments left out)."""
+    lines = [line.strip() for line in config.splitlines()]
+    begin = next(n for n, line in enumerate(lines) if line.startswith("# @routing-begin"))
+    end = lines.index("# @routing-end")
+    return [line for line in lines[begin + 1:end] if line and not line.startswith("#")]
+
+
+def _haproxy_config(objects):
+    (cm,) = [c for n, c in objects["ConfigMap"].items() if n.startswith("graspd-haproxy")]
+    return cm, cm["data"]["haproxy.cfg"]
+
+
+def test_haproxy_routes_like_the_tested_config(objects):
+    """The Kubernetes proxy has the routing rules tests/proxy runs with real
+    replicas (deploy/haproxy/haproxy.cfg), line for line."""
+    _, config = _haproxy_config(objects)
+    tested = open(os.path.join(ROOT, "deploy", "haproxy", "haproxy.cfg")).read()
+    assert _routing(config) == _routing(tested)
+    rules = _routing(config)
+    assert "balance hdr(x-grasp-id)" in rules and "hash-type consistent" in rules
+    default_server = next(r.split() for r in rules if r.startswith("default-server "))
+    assert default_server[default_server.index("proto") + 1] == "h2"  # HTTP/2 to graspd
+    assert "check" in default_server and "resolvers" in default_server
+    # The health check asks grpc.health.v1.Health/Check and wants SERVING.
+    sent = bytes.fromhex("".join(r.split()[-1] for r in rules
+                                 if r.startswith("tcp-check send-binary")))
+    assert sent.startswith(b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n")
+    assert b"/grpc.health.v1.Health/Check" in sent and b"application/grpc" in sent
+    assert sent.endswith(bytes.fromhex("000005" "00" "01" "00000001" "0000000000"))
+    expect = next(r for r in rules if r.startswith("tcp-check expect binary")).split()[-1]
+    assert expect.endswith("0801")  # HealthCheckResponse{status: SERVING}
+
+
+def test_haproxy_finds_the_replicas_through_the_headless_service(objects):
+    cm, config = _haproxy_config(objects)
+    (template,) = [line.split() for line in config.splitlines()
+                   if line.strip().startswith("server-template ")]
+    host, port = template[3].strip('"').rsplit(":", 1)
+    assert host.startswith("graspd-replicas.${POD_NAMESPACE}.svc.")
+    replicas = objects["Service"]["graspd-replicas"]
+    assert replicas["spec"]["clusterIP"] == "None"
+    assert int(port) == replicas["spec"]["ports"][0]["port"] == 50051
+    # As many slots as the autoscaler may make replicas.
+    assert int(template[2]) >= objects["HorizontalPodAutoscaler"]["graspd"]["spec"]["maxReplicas"]
+
+    dep = objects["Deployment"]["graspd-haproxy"]
+    pod = dep["spec"]["template"]
+    (c,) = pod["spec"]["containers"]
+    assert c["args"] == ["-f", "/etc/haproxy/haproxy.cfg"]
+    volumes = {v["name"]: v for v in pod["spec"]["volumes"]}
+    mounts = {m["mountPath"]: m["name"] for m in c["volumeMounts"]}
+    # The generated ConfigMap (name with kustomize's hash) holds haproxy.cfg.
+    assert volumes[mounts["/etc/haproxy"]]["configMap"]["name"] == cm["metadata"]["name"]
+    assert "emptyDir" in volumes[mounts["/tmp"]]  # the runtime socket, read-only root
+    env = {e["name"]: e for e in c["env"]}
+    assert env["POD_NAMESPACE"]["valueFrom"]["fieldRef"]["fieldPath"] == "metadata.namespace"
+    ports = {p["name"]: p["containerPort"] for p in c["ports"]}
+    assert f"bind :{ports['grpc']} proto h2" in config
+    assert f"bind :{ports['stats']}" in config
+    assert c["readinessProbe"]["httpGet"]["port"] == "stats"
+    assert f"monitor-uri {c['readinessProbe']['httpGet']['path']}" in config
+    assert pod["metadata"]["annotations"]["prometheus.io/port"] == str(ports["stats"])
+    assert pod["spec"]["securityContext"]["runAsNonRoot"] is True
+    # hard-stop-after bounds the proxy's drain; the grace period covers it.
+    hard_stop = next(int(line.split()[1].rstrip("s")) for line in config.splitlines()
+                     if line.strip().startswith("hard-stop-after"))
+    pre_stop = float(c["lifecycle"]["preStop"]["exec"]["command"][1])
+    assert pod["spec"]["terminationGracePeriodSeconds"] >= pre_stop + hard_stop
+
     svc = objects["Service"]["graspd-affinity"]
-    assert _matches(svc["spec"]["selector"],
-                    objects["Deployment"]["graspd-envoy"]["spec"]["template"]["metadata"]["labels"])
+    assert _matches(svc["spec"]["selector"], pod["metadata"]["labels"])
+    assert svc["spec"]["ports"][0]["targetPort"] in ports
+
+
+def test_haproxy_accepts_both_configs(objects, tmp_path):
+    """haproxy -c on the rendered Kubernetes config and on deploy/haproxy's."""
+    haproxy = shutil.which("haproxy") or "/usr/sbin/haproxy"
+    if not os.path.exists(haproxy):
+        pytest.skip("haproxy is not installed")
+    _, config = _haproxy_config(objects)
+    rendered = tmp_path / "haproxy.cfg"
+    rendered.write_text(config)
+    env = dict(os.environ, POD_NAMESPACE="default",
+               HAPROXY_STATS_SOCKET=str(tmp_path / "haproxy.sock"))
+    for path in (str(rendered), os.path.join(ROOT, "deploy", "haproxy", "haproxy.cfg")):
+        out = subprocess.run([haproxy, "-c", "-f", path], env=env, capture_output=True,
+                             text=True)
+        assert out.returncode == 0, out.stdout + out.stderr
 
 
 def test_graspd_understands_every_variable_the_manifests_set():
