@@ -74,6 +74,16 @@ endif()
 # deploy/k8s: rendered with kubectl kustomize (offline) and cross-checked.
 graspd_pytest(k8s_manifests tests/manifests 120)
 
+# HAProxy (deploy/haproxy/haproxy.cfg) in front of three graspd processes:
+# affinity on the grasp id, a replica killed, the health check.
+find_program(HAPROXY haproxy PATHS /usr/sbin)
+if(HAPROXY AND TARGET graspclient)
+  graspd_pytest(proxy_affinity tests/proxy 600)
+  set_property(TEST proxy_affinity APPEND PROPERTY ENVIRONMENT "HAPROXY_BINARY=${HAPROXY}")
+else()
+  message(STATUS "haproxy not found (deploy/install-deps.sh installs it): no proxy_affinity test")
+endif()
+
 # The container image (built from a debootstrapped base, no registry), run
 # with --cpus 2 --memory 256m, drained by SIGTERM; then deploy/compose.yaml
 # with Prometheus. Needs root and podman; minutes on a fresh machine.
@@ -89,4 +99,17 @@ if(PODMAN AND BUILDAH AND DEBOOTSTRAP AND PODMAN_COMPOSE AND USER_ID STREQUAL "0
 else()
   message(STATUS "podman, buildah, debootstrap or podman-compose missing (or not root): "
                  "no container_smoke test")
+endif()
+
+# deploy/k8s's graspd Deployment run by `podman kube play` (image from
+# deploy/build-image.sh): non-root pods, gRPC probes, a solve through the
+# pod's port, drained by `podman kube down`. Root, podman and kubectl.
+find_program(KUBECTL kubectl)
+if(PODMAN AND BUILDAH AND DEBOOTSTRAP AND KUBECTL AND USER_ID STREQUAL "0")
+  add_test(NAME kube_play
+    COMMAND bash ${CMAKE_SOURCE_DIR}/tests/k8s/kube_play_test.sh ${CMAKE_BINARY_DIR})
+  set_tests_properties(kube_play PROPERTIES TIMEOUT 2400 RUN_SERIAL TRUE)
+else()
+  message(STATUS "podman, buildah, debootstrap or kubectl missing (or not root): "
+                 "no kube_play test")
 endif()
