@@ -171,8 +171,9 @@ def test_haproxy_routes_like_the_tested_config(objects):
     assert sent.startswith(b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n")
     assert b"/grpc.health.v1.Health/Check" in sent and b"application/grpc" in sent
     assert sent.endswith(bytes.fromhex("000005" "00" "01" "00000001" "0000000000"))
-    expect = next(r for r in rules if r.startswith("tcp-check expect binary")).split()[-1]
-    assert expect.endswith("0801")  # HealthCheckResponse{status: SERVING}
+    # The last rule decides: the answer's DATA frame, HealthCheckResponse{status: SERVING}.
+    last = [r for r in rules if r.startswith("tcp-check expect")][-1].split()
+    assert last[-2] == "binary" and last[-1] == "000007" "00" "00" "00000001" "0000000002" "0801"
 
 
 def test_haproxy_finds_the_replicas_through_the_headless_service(objects):
