@@ -19,10 +19,12 @@ PACKAGES=(
 
 # Container image build and smoke test (deploy/build-image.sh,
 # tests/container/smoke_test.sh): buildah/podman with runc (crun fails on
-# these VMs' hybrid cgroups), debootstrap for the base image, podman-compose.
+# these VMs' hybrid cgroups), debootstrap for the base image, podman-compose;
+# catatonit for the pods of `podman kube play` (tests/k8s: their infra
+# container's init, built locally instead of pulled).
 CONTAINER_PACKAGES=(
   buildah podman runc debootstrap podman-compose netavark aardvark-dns
-  containernetworking-plugins slirp4netns fuse-overlayfs uidmap
+  containernetworking-plugins slirp4netns fuse-overlayfs uidmap catatonit
 )
 # deploy/k8s is rendered with `kubectl kustomize` (tests/manifests); Debian's
 # kubernetes-client only where no other kubectl is installed (it conflicts).
