@@ -9,8 +9,9 @@ warm start changes the path to the optimum, not the optimum), so a call that
 finds its replica UNAVAILABLE is retried on the next one.
 
 Use it where planners see the replicas' addresses (e.g. the headless Service
-graspd-replicas in deploy/k8s); behind Envoy (deploy/k8s/envoy/envoy.yaml)
-plain GraspClient is enough: Envoy hashes the x-grasp-id header itself.
+graspd-replicas in deploy/k8s) and no proxy is wanted; behind HAProxy
+(deploy/haproxy/haproxy.cfg, the default in deploy/) plain GraspClient is
+enough: HAProxy hashes the x-grasp-id header itself (docs/deploy.md).
 """
 
 from __future__ import annotations
