@@ -16,8 +16,6 @@ import collections
 import contextlib
 import csv
 import io
-import json
-import math
 import os
 import re
 import shutil
@@ -31,7 +29,6 @@ import time
 import urllib.request
 
 import grpc
-import numpy as np
 import pytest
 from google.protobuf import json_format
 
@@ -39,10 +36,10 @@ ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
 sys.path.insert(0, os.path.join(ROOT, "tests", "support"))
 from graspd_process import running_graspd  # noqa: E402
 
-from graspclient._proto import health_pb2, health_pb2_grpc, pb, pb_grpc  # noqa: E402
+from graspclient._proto import pb, pb_grpc  # noqa: E402
+from planner import CASE, request, same_as_cold, solve_via_proxy  # noqa: E402
 
 CONFIG = os.path.join(ROOT, "deploy", "haproxy", "haproxy.cfg")
-CASE = os.path.join(ROOT, "tests", "data", "paper_gravity_margin20.json")
 IDS = [f"planner-{i:03d}" for i in range(60)]
 STEPS_BEFORE = 3  # step 0 cold, then warm
 STEPS_AFTER = 3   # the first right after the kill
@@ -59,25 +56,6 @@ def free_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def wrench(step, i):
-    """Gravity on the paper's object plus a small side force turning with the step."""
-    angle = 0.15 * step + 0.4 * i
-    return (0.8 * math.cos(angle), 0.8 * math.sin(angle), -10.0)
-
-
-def request(grasp_id, step, i, cold=False):
-    with open(CASE) as f:
-        r = json_format.Parse(f.read(), pb.SolveRequest())
-    r.grasp.id = grasp_id
-    r.wrench.force.x, r.wrench.force.y, r.wrench.force.z = wrench(step, i)
-    r.options.cold_start = cold
-    return r
-
-
-def forces(response):
-    return np.array([[f.tangent, f.bitangent, f.normal, f.torsion] for f in response.forces])
 
 
 class HAProxy:
@@ -212,13 +190,9 @@ class Planner:
     def step(self, step):
         out = {}
         for i, grasp_id in enumerate(IDS):
-            r = request(grasp_id, step, i)
             started = time.perf_counter()
-            response, call = self.stub.Solve.with_call(
-                r, metadata=[("x-grasp-id", grasp_id)], timeout=60)
+            replica, response = solve_via_proxy(self.stub, grasp_id, step, i)
             self.latencies.append(time.perf_counter() - started)
-            replica = dict(call.initial_metadata()).get("x-graspd-replica")
-            assert replica, f"{grasp_id}: no x-graspd-replica header from the proxy"
             self.calls.append((step, grasp_id, replica, response.warm_started))
             out[grasp_id] = (replica, response)
         return out
@@ -228,13 +202,7 @@ class Planner:
         for i, grasp_id in enumerate(IDS):
             cold = self.ref.Solve(request(grasp_id, step, i, cold=True), timeout=60)
             _, ours = answers[grasp_id]
-            assert not cold.warm_started
-            assert ours.status == pb.OPTIMAL == cold.status, (grasp_id, step, ours.message)
-            expected = forces(cold)
-            np.testing.assert_allclose(forces(ours), expected, rtol=0,
-                                       atol=1e-6 * np.abs(expected).max(),
-                                       err_msg=f"{grasp_id} at step {step}")
-            assert ours.cost == pytest.approx(cold.cost, rel=1e-8, abs=1e-12)
+            same_as_cold(ours, cold, f"{grasp_id} at step {step}")
 
     def counts(self, replica, since_step=0):
         mine = [c for c in self.calls if c[2] == replica and c[0] >= since_step]
