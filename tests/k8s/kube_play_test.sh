@@ -6,7 +6,10 @@
 # privileges, seccomp), that the manifest's gRPC startup and readiness probes
 # pass (run from the host the way the kubelet runs them), that graspctl solves
 # the paper's case through the pod's port, and that `podman kube down` drains:
-# a long StreamIterations call in flight completes.
+# a long StreamIterations call in flight completes. Then the proxy's
+# Kubernetes config (the rendered ConfigMap graspd-haproxy) in its image over
+# three graspd containers it finds by DNS, as behind the headless Service
+# (tests/k8s/proxy_over_dns.py): affinity, and a replica lost.
 #
 # Usage (root, Debian 12): bash tests/k8s/kube_play_test.sh [build-dir]
 #   build-dir holds the host's graspctl (default: build; built if missing).
@@ -21,8 +24,12 @@ KUBE="$WORK/graspd-deployment.yaml"
 passed=0
 failed=0
 
+NET="graspd-kube-dns-$$"
+DNS_CONTAINERS=()
 cleanup() {
   if [ -s "$KUBE" ]; then podman kube down "$KUBE" > /dev/null 2>&1 || true; fi
+  for c in "${DNS_CONTAINERS[@]}"; do podman rm -f "$c" > /dev/null 2>&1 || true; done
+  podman network rm "$NET" > /dev/null 2>&1 || true
   if [ -n "${logs_pid:-}" ]; then kill "$logs_pid" 2> /dev/null || true; fi
   rm -rf "$WORK"
 }
@@ -44,9 +51,9 @@ if [ "${GRASPD_SKIP_IMAGE_BUILD:-0}" != 1 ]; then
   bash deploy/build-image.sh
 fi
 GRASPCTL="$BUILD/client/graspctl/graspctl"
-if [ ! -x "$GRASPCTL" ]; then
+if [ ! -x "$GRASPCTL" ] || [ ! -d "$BUILD/python/graspclient" ]; then
   cmake -S . -B "$BUILD" -DCMAKE_BUILD_TYPE=Release > /dev/null
-  cmake --build "$BUILD" -j2 --target graspctl
+  cmake --build "$BUILD" -j2 --target graspctl graspclient
 fi
 
 free_port() { $PY -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])'; }
@@ -193,6 +200,52 @@ logs_pid=""
 check "graspd logged the drain with the call in flight" grep -q 'draining (1 in flight' "$WORK/graspd.log"
 check "graspd logged 'drained; exiting'" grep -q 'drained; exiting' "$WORK/graspd.log"
 check "kube down removed the pod" test -z "$(podman pod ps --filter "name=^$POD\$" --format '{{.Name}}')"
+
+# The proxy's Kubernetes config over replicas found by DNS. podman's DNS
+# answers a network alias with the address of every container holding it,
+# as the cluster DNS answers a headless Service's name with its ready pods.
+$PY - "$WORK/rendered.yaml" "$WORK/haproxy.cfg" "$WORK/proxy.env" <<'PYEOF'
+import sys, yaml
+docs = [d for d in yaml.safe_load_all(open(sys.argv[1])) if d]
+(cm,) = [d for d in docs if d["kind"] == "ConfigMap" and d["metadata"]["name"].startswith("graspd-haproxy")]
+open(sys.argv[2], "w").write(cm["data"]["haproxy.cfg"])
+(dep,) = [d for d in docs if d["kind"] == "Deployment" and d["metadata"]["name"] == "graspd-haproxy"]
+(c,) = dep["spec"]["template"]["spec"]["containers"]
+(template,) = [l.split() for l in cm["data"]["haproxy.cfg"].splitlines()
+               if l.strip().startswith("server-template ")]
+host = template[3].strip('"').rsplit(":", 1)[0]
+ports = {p["name"]: p["containerPort"] for p in c["ports"]}
+with open(sys.argv[3], "w") as out:
+    out.write(f"proxy_image={c['image']}\nreplicas_name={host.replace('${POD_NAMESPACE}', 'default').replace('${CLUSTER_DOMAIN-cluster.local}', 'cluster.local')}\n"
+              f"proxy_grpc_port={ports['grpc']}\nproxy_stats_port={ports['stats']}\n"
+              f"proxy_user={dep['spec']['template']['spec']['securityContext']['runAsUser']}\n")
+PYEOF
+# shellcheck disable=SC1091
+. "$WORK/proxy.env"
+echo "replicas found as $replicas_name"
+podman network create "$NET" > /dev/null
+for n in 1 2 3; do
+  DNS_CONTAINERS+=("graspd-kube-dns-$$-$n")
+  podman run -d --name "graspd-kube-dns-$$-$n" --network "$NET" --network-alias "$replicas_name" \
+    localhost/graspd:latest > /dev/null
+done
+PROXY_PORT="$(free_port)"
+STATS_PORT="$(free_port)"
+DNS_CONTAINERS+=("graspd-kube-dns-$$-proxy")
+podman run -d --name "graspd-kube-dns-$$-proxy" --network "$NET" -e POD_NAMESPACE=default \
+  --user "$proxy_user:$proxy_user" --read-only --tmpfs /tmp --cap-drop all \
+  -v "$WORK/haproxy.cfg:/etc/haproxy/haproxy.cfg:ro" \
+  -p "127.0.0.1:$PROXY_PORT:$proxy_grpc_port" -p "127.0.0.1:$STATS_PORT:$proxy_stats_port" \
+  "$proxy_image" > /dev/null
+chmod a+r "$WORK/haproxy.cfg"
+over_dns() {
+  PYTHONPATH="$BUILD/python" $PY tests/k8s/proxy_over_dns.py "127.0.0.1:$PROXY_PORT" \
+    "http://127.0.0.1:$STATS_PORT/stats" "${DNS_CONTAINERS[@]:0:3}" | tee "$WORK/over-dns.txt"
+  test "${PIPESTATUS[0]}" = 0
+}
+check "the proxy's Kubernetes config over three replicas found by DNS (details above)" over_dns
+podman logs "graspd-kube-dns-$$-proxy" > "$WORK/proxy.log" 2>&1 || true
+grep -q 'FAIL' "$WORK/over-dns.txt" && tail -n 20 "$WORK/proxy.log"
 
 echo "$passed passed, $failed failed"
 test "$failed" = 0
