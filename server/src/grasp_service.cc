@@ -290,11 +290,22 @@ grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveReq
       break;
     case grasp::Status::kInvalidInput:
       return finish(outcome, grpc::Status(grpc::INVALID_ARGUMENT, summary.message));
+    case grasp::Status::kConeViolated:
+      // The literal flow's experiment: forces and trace come back, marked
+      // unsafe by the status (and never cached as a warm start).
+      break;
+    case grasp::Status::kInternalError:
+      return finish(outcome, grpc::Status(grpc::INTERNAL, summary.message));
     case grasp::Status::kInfeasibleWrench:
     case grasp::Status::kMarginUnreachable:
-      return finish(outcome, grpc::Status(grpc::FAILED_PRECONDITION,
-                                          std::string(grasp::StatusName(summary.status)) + ": " +
-                                              summary.message));
+    case grasp::Status::kInitialLimit:
+    {
+      // The status carries no response: warnings travel in the message.
+      std::string message = std::string(grasp::StatusName(summary.status)) + ": " +
+                            summary.message;
+      for (const std::string& w : summary.warnings) message += "; warning: " + w;
+      return finish(outcome, grpc::Status(grpc::FAILED_PRECONDITION, message));
+    }
     case grasp::Status::kCancelled:
       if (call.stalled && call.stalled()) return finish("stalled", Stalled());
       if (deadline_passed()) return finish(outcome, stopped("during the solve"));
@@ -303,7 +314,9 @@ grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveReq
                                                        : "cancelled by the client"));
   }
 
-  if (cacheable) cache_->Put(id, fingerprint, summary.forces);
+  if (cacheable && summary.status != grasp::Status::kConeViolated) {
+    cache_->Put(id, fingerprint, summary.forces);
+  }
   metrics_->ObserveIterations("initial", summary.initial.iterations);
   metrics_->ObserveIterations("optimize", summary.iterations);
   metrics_->ObserveMinMargin(summary.min_margin);

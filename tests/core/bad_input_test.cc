@@ -57,12 +57,12 @@ TEST(BadInput, ContactFieldsAreNamed) {
 TEST(BadInput, TinyForceLimitsGiveAConsistentMessage) {
   Grasp g = testing::PaperGrasp();
   for (Contact& c : g.contacts) c.max_normal_force = 1e-6;
-  SolverOptions o;
+  SolverOptions o = testing::PaperOptions();
   o.initial_margin = 0.2;
   const SolveSummary s = Solve(g, testing::PaperGravity(), o);
   EXPECT_EQ(s.status, Status::kMarginUnreachable);
   EXPECT_NE(s.message.find("max_normal_force"), std::string::npos) << s.message;
-  EXPECT_EQ(s.message.find("largest reachable smallest margin is 1"), std::string::npos)
+  EXPECT_EQ(s.message.find("largest reachable smallest margin"), std::string::npos)
       << s.message;
 }
 
@@ -99,14 +99,14 @@ TEST(BadInput, OptionsOutOfRange) {
       {[](SolverOptions& o) { o.method = static_cast<Method>(9); }, "options.method"},
   };
   for (const Case& c : cases) {
-    SolverOptions o;
+    SolverOptions o = testing::PaperOptions();
     c.spoil(o);
     ExpectInvalid(testing::PaperGrasp(), testing::PaperGravity(), o, c.needle);
   }
 }
 
 TEST(BadInput, CostOfInvalidInputIsNaN) {
-  EXPECT_TRUE(std::isnan(Cost(Grasp(), ForceMatrix(), SolverOptions())));
+  EXPECT_TRUE(std::isnan(Cost(Grasp(), Wrench(), ForceMatrix(), SolverOptions())));
 }
 
 }  // namespace
