@@ -342,4 +342,39 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model,
   return result;
 }
 
+// Certified to 1e-4: after the climb, a force with every margin 1e-4 above
+// the best is looked for, and the climb goes on from it while one exists.
+LargestMarginResult FindLargestMargin(const GraspModel& model,
+                                      const Vector6d& external_wrench, int max_steps) {
+  LargestMarginResult r;
+  MaxMarginResult climb = FindMaxMarginStart(model, external_wrench, 0.0, max_steps, true);
+  r.iterations += climb.iterations;
+  double best = climb.best_margin;
+  if (climb.best_is_negative) {
+    // Below zero: the same search over cones widened to a margin of -1.
+    climb = FindMaxMarginStart(model, external_wrench, -1.0, max_steps, true);
+    r.iterations += climb.iterations;
+    if (climb.best_is_negative || !climb.found) {
+      r.margin = -1.0;
+      return r;
+    }
+    best = climb.best_margin;
+  }
+  constexpr double kResolution = 1e-4;
+  for (int round = 0; round < 20 && best + kResolution < 1.0; ++round) {
+    const MaxMarginResult above =
+        FindMaxMarginStart(model, external_wrench, best + kResolution, max_steps, false);
+    r.iterations += above.iterations;
+    if (!above.found) break;
+    const MaxMarginResult again =
+        FindMaxMarginStart(model, external_wrench, above.best_margin, max_steps, true);
+    r.iterations += again.iterations;
+    best = std::max({best, above.best_margin, again.best_margin});
+  }
+  r.margin = best;
+  r.limit_reached = r.iterations > max_steps;
+  return r;
+}
+
 }  // namespace grasp::internal
+

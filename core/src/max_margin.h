@@ -45,4 +45,16 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model,
                                    double target, int max_steps,
                                    bool exact_best = false);
 
+// The largest reachable smallest margin (max over equilibrium forces of
+// min_i rho_i), certified to within 1e-4: no force has every margin above
+// the value + 1e-4. Where no force inside every cone balances the wrench,
+// the same over cones widened (negative margins) down to -1, and -1 below.
+struct LargestMarginResult {
+  double margin = -1.0;
+  int iterations = 0;
+  bool limit_reached = false;
+};
+LargestMarginResult FindLargestMargin(const GraspModel& model,
+                                      const Vector6d& external_wrench, int max_steps);
+
 }  // namespace grasp::internal

@@ -43,6 +43,35 @@ bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w,
 
 }  // namespace
 
+void ProjectOntoEquilibrium(const OptimizeContext& c, Eigen::VectorXd* x);
+
+namespace {
+
+// The longest of a few steps along the Newton direction at x that stays
+// inside and lowers the Newton decrement below `decrement`.
+bool DecrementStep(const OptimizeContext& c, NewtonWorkspace* w, const Eigen::VectorXd& x,
+                   double decrement, Eigen::VectorXd* trial, double* alpha) {
+  double cost;
+  Eigen::VectorXd g;
+  BlockKktStep step;
+  if (!NewtonStep(c, w, x, &cost, &g, &step)) return false;
+  const Eigen::VectorXd dh = step.dh;
+  BlockKktStep trial_step;
+  for (double a = 1.0; a >= 1.0 / 256; a *= 0.25) {
+    *trial = x + a * dh;
+    ProjectOntoEquilibrium(c, trial);
+    if (!c.cones->StrictlyInside(*trial)) continue;
+    if (!NewtonStep(c, w, *trial, &cost, &g, &trial_step)) continue;
+    if (std::sqrt(std::max(0.0, trial_step.decrement_squared)) < decrement) {
+      *alpha = a;
+      return true;
+    }
+  }
+  return false;
+}
+
+}  // namespace
+
 void ProjectOntoEquilibrium(const OptimizeContext& c, Eigen::VectorXd* x) {
   c.model->SubtractPseudoInverse(c.model->Apply(*x) - c.rhs, x);
 }
@@ -166,6 +195,14 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
         accepted = true;
         break;
       }
+    }
+    if (!accepted &&
+        step.decrement_squared <= 1e-4 * std::max(1.0, std::abs(cost))) {
+      // Close to a cone's edge psi's rounding (its barrier terms carry a
+      // relative error ~ eps / margin^2) can exceed the decrease a step
+      // makes: then the decrement itself is the merit, as in polishing. In
+      // this region Newton's full steps shrink it quadratically.
+      accepted = DecrementStep(c, &w, x, r.decrement, &trial, &alpha);
     }
     if (!accepted) {
       if (!r.converged) {

@@ -520,6 +520,10 @@ void Summarize(const Run& run, const Eigen::VectorXd& x, SolveSummary* s) {
   }
 }
 
+SolveSummary SolveProblem(const Problem& problem, const SolverOptions& options,
+                          const ForceMatrix* warm_start, const SolveHooks& hooks,
+                          Clock::time_point t0, SolveSummary s);
+
 SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
                        const SolverOptions& options,
                        const ForceMatrix* warm_start,
@@ -539,6 +543,20 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
     f.warnings = s.warnings;
     return f;
   }
+  std::optional<double> quality;
+  if (options.report_quality) {
+    quality = internal::FindLargestMargin(problem.model, problem.fe,
+                                          problem.options.ResolvedMaxInitialIterations())
+                  .margin;
+  }
+  SolveSummary solved = SolveProblem(problem, options, warm_start, hooks, t0, std::move(s));
+  solved.max_margin = quality;
+  return solved;
+}
+
+SolveSummary SolveProblem(const Problem& problem, const SolverOptions& options,
+                          const ForceMatrix* warm_start, const SolveHooks& hooks,
+                          Clock::time_point t0, SolveSummary s) {
   Run run;
   InitRun(problem, hooks, &run);
   const bool optimizing = options.method != Method::kInitialOnly;
@@ -553,6 +571,7 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
     const Clock::time_point ti = Clock::now();
     if (std::optional<SolveSummary> failed = FindStart(&run, &x, &s)) {
       failed->warnings.insert(failed->warnings.begin(), s.warnings.begin(), s.warnings.end());
+      failed->total_seconds = Seconds(t0, Clock::now());
       return *failed;
     }
     BlendWarmStart(run, rejected_warm, clearance, &x, &s);
@@ -568,7 +587,9 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
     if (s.warm_started && (r.stalled || s.status == Status::kIterationLimit)) {
       // Never worse than cold: solve again from the safe initial values
       // (a stream then shows the initial phase again).
-      SolveSummary cold = SolveImpl(grasp, wrench, options, nullptr, hooks);
+      SolveSummary warnings_only;
+      warnings_only.warnings = s.warnings;
+      SolveSummary cold = SolveProblem(problem, options, nullptr, hooks, t0, std::move(warnings_only));
       std::ostringstream note;
       note << "warm start abandoned (" << s.message << " after " << r.iterations
            << " steps from it); solved from the safe initial values";
@@ -588,6 +609,21 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
 }
 
 }  // namespace
+
+double MaxMargin(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
+                 std::string* error) {
+  Problem p;
+  if (std::optional<SolveSummary> failed = Prepare(grasp, wrench, options, &p)) {
+    if (error) *error = failed->message;
+    return std::numeric_limits<double>::quiet_NaN();
+  }
+  if (p.model.rank() < 6) {
+    if (error) *error = RankMessage(p);
+    return std::numeric_limits<double>::quiet_NaN();
+  }
+  return internal::FindLargestMargin(p.model, p.fe, p.options.ResolvedMaxInitialIterations())
+      .margin;
+}
 
 double Cost(const Grasp& grasp, const Wrench& wrench, const ForceMatrix& forces,
             const SolverOptions& options) {

@@ -72,6 +72,7 @@ bool FromProto(const v1::SolveRequest& request, CoreRequest* out,
   if (o.barrier_weight() != 0.0) s.barrier_weight = o.barrier_weight();
   s.max_iterations = o.max_iterations();
   s.max_initial_iterations = o.max_initial_iterations();
+  s.report_quality = o.report_quality();
   s.force_weight = OrDefault(o.force_weight(), s.force_weight);
   if (o.has_margin_floor()) s.margin_floor = o.margin_floor();
   s.tolerance = OrDefault(o.tolerance(), s.tolerance);
@@ -174,6 +175,11 @@ void ToProto(const SolveSummary& s, v1::SolveResponse* r) {
     r->set_margin_floor(*s.margin_floor);
   } else {
     r->clear_margin_floor();
+  }
+  if (s.max_margin) {
+    r->mutable_quality()->set_max_margin(*s.max_margin);
+  } else {
+    r->clear_quality();
   }
   AddForces(s.initial.forces, s.initial.margins,
             r->mutable_initial()->mutable_forces());

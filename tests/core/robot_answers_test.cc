@@ -6,6 +6,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <random>
 #include <stdexcept>
 #include <vector>
@@ -110,7 +112,7 @@ TEST(RobotAnswers, AnswersDoNotDependOnUnits) {
       milli.force *= s;
       milli.torque *= s;
       const SolveSummary f = Solve(c.grasp, milli, o);
-      ASSERT_EQ(f.status, Status::kOptimal) << f.message;
+      ASSERT_EQ(f.status, Status::kOptimal) << f.message << " base iterations " << base.iterations << " " << InitializerName(base.initial.initializer) << " k " << c.grasp.contacts.size() << " " << ContactModelName(c.grasp.contacts[0].model) << " min margin " << base.min_margin;
       EXPECT_LT((f.forces - s * base.forces).norm(), 1e-6 * s * base.forces.norm());
       EXPECT_LT((f.margins - base.margins).cwiseAbs().maxCoeff(), 1e-6);
       // Lengths in mm: positions, torques and the torsional coefficient.
@@ -148,6 +150,11 @@ TEST(RobotAnswers, EveryReachableFloorIsSolvedToTheCertificate) {
       const SolveSummary s = Solve(c.grasp, c.wrench, o);
       if (s.status == Status::kIterationLimit) {
         ++stalled;  // see the bound below
+        if (std::getenv("SHOW_STALLS"))
+          std::fprintf(stderr, "stall: %s k %zu %s fraction %g best %g iterations %d init %s\n",
+                       s.message.c_str(), c.grasp.contacts.size(),
+                       ContactModelName(c.grasp.contacts[0].model), fraction, best, s.iterations,
+                       InitializerName(s.initial.initializer));
         continue;
       }
       ASSERT_EQ(s.status, Status::kOptimal)
@@ -177,6 +184,37 @@ TEST(RobotAnswers, EveryReachableFloorIsSolvedToTheCertificate) {
   // hard-finger grasps): 16 of 801 here; bounded at 3 %.
   EXPECT_LE(100 * stalled, 3 * (solved + stalled)) << stalled << " of " << solved + stalled;
   RecordProperty("stalled", stalled);
+}
+
+// The quality against an independent bisection: whether the initial values
+// alone (phase-I feasibility) reach a margin.
+TEST(RobotAnswers, QualityIsTheLargestMarginToOneInTenThousand) {
+  int compared = 0;
+  for (const Case& c : RandomCases(60, 71)) {
+    SolverOptions o;
+    o.report_quality = true;
+    const SolveSummary s = Solve(c.grasp, c.wrench, o);
+    if (s.status == Status::kInfeasibleWrench) continue;
+    ASSERT_TRUE(s.max_margin.has_value()) << StatusName(s.status);
+    EXPECT_NEAR(*s.max_margin, MaxMargin(c.grasp, c.wrench, o), 1e-12);
+    if (*s.max_margin <= 0.0) {
+      EXPECT_NE(s.status, Status::kOptimal);
+      continue;
+    }
+    double lo = 0.0, hi = 1.0;
+    SolverOptions start;
+    start.method = Method::kInitialOnly;
+    while (hi - lo > 2e-5) {
+      start.initial_margin = 0.5 * (lo + hi);
+      (Solve(c.grasp, c.wrench, start).status == Status::kOptimal ? lo : hi) = *start.initial_margin;
+    }
+    // Near 1 (frictionless contacts) both searches run out of digits: the
+    // cones tightened by 1 / (1 - rho) become needles.
+    const double resolution = *s.max_margin < 0.99 ? 1e-4 : 2e-3;
+    EXPECT_NEAR(*s.max_margin, 0.5 * (lo + hi), resolution) << "k " << c.grasp.contacts.size();
+    ++compared;
+  }
+  EXPECT_GE(compared, 20);
 }
 
 TEST(RobotAnswers, TheMaxMarginStartIsSizedToTheLoad) {

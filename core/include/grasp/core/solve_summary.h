@@ -107,6 +107,10 @@ struct SolveSummary {
   InitialValues initial;
   // The margin floor the solve kept (nullopt: none, the unguarded flow).
   std::optional<double> margin_floor;
+  // With SolverOptions::report_quality: the largest reachable smallest
+  // margin for this wrench, to 1e-4 (negative: no force inside every cone;
+  // -1 stands for -1 and below). Set on MARGIN_UNREACHABLE too.
+  std::optional<double> max_margin;
 
   double cost = 0.0;  // psi of the problem solved (cones tightened by the floor)
   int iterations = 0; // optimisation iterations

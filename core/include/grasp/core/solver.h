@@ -4,6 +4,8 @@
 // Status with a message.
 #pragma once
 
+#include <string>
+
 #include "grasp/core/solve_summary.h"
 #include "grasp/core/solver_options.h"
 #include "grasp/core/types.h"
@@ -23,6 +25,13 @@ SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
 SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
                    const SolverOptions& options, const ForceMatrix* warm_start,
                    const SolveHooks& hooks);
+
+// The grasp's quality for a wrench: max over equilibrium forces of min_i
+// rho_i, in options.friction_convention, to 1e-4 (see
+// SolveSummary::max_margin). NaN with *error set on invalid input or a
+// rank-deficient grasp.
+double MaxMargin(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
+                 std::string* error = nullptr);
 
 // psi = tr(W_p P + W_i P^-1) of eq. (21) at the given forces, with the weights
 // (defaults resolved for this wrench) and, when set, the margin floor's

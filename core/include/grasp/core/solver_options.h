@@ -81,6 +81,10 @@ struct SolverOptions {
   // tolerance * max(1, |psi|); then up to two polishing steps.
   double tolerance = 1e-9;
 
+  // Also compute SolveSummary::max_margin, the grasp's quality for this
+  // wrench (up to a second solve's cost).
+  bool report_quality = false;
+
   int ResolvedMaxIterations() const {
     if (max_iterations > 0) return max_iterations;
     return method == Method::kGradientFlow ? 300 : 100;
