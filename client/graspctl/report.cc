@@ -41,7 +41,7 @@ int ContactCount(const Trace& t) {
   return t.request.grasp().contacts_size();
 }
 
-// [[index...], [finger 1...], ...] for one phase and one quantity.
+// [[index...], [contact 0...], ...] for one phase and one quantity.
 std::string Series(const Trace& t, grasp::v1::Phase phase, bool margin) {
   const int k = ContactCount(t);
   std::vector<std::string> rows(k + 1);
@@ -80,11 +80,11 @@ std::string Subtitle(const Trace& t) {
 
 std::string ForcesTable(const google::protobuf::RepeatedPtrField<grasp::v1::ContactForce>& f) {
   std::ostringstream s;
-  s << "<table><thead><tr><th>finger</th><th>f1 (t)</th><th>f2 (&tau;)</th><th>f3 (n)</th>"
+  s << "<table><thead><tr><th>contact</th><th>f1 (t)</th><th>f2 (&tau;)</th><th>f3 (n)</th>"
        "<th>f4 (torsion)</th><th>margin &rho;</th></tr></thead><tbody>";
   char buf[64];
   for (int i = 0; i < f.size(); ++i) {
-    s << "<tr><td>" << i + 1 << "</td>";
+    s << "<tr><td>" << i << "</td>";
     for (const double v :
          {f[i].tangent(), f[i].bitangent(), f[i].normal(), f[i].torsion(), f[i].margin()}) {
       std::snprintf(buf, sizeof buf, "%.4f", v);
@@ -121,7 +121,7 @@ const trace = @DATA@;
 const colors = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2"];
 function fingers(n) {
   const s = [{ label: "iteration" }];
-  for (let i = 0; i < n; i++) s.push({ label: "finger " + (i + 1), stroke: colors[i % colors.length], width: 2 });
+  for (let i = 0; i < n; i++) s.push({ label: "contact " + i, stroke: colors[i % colors.length], width: 2 });
   return s;
 }
 function draw(id, data, ylabel, extra, yrange) {
@@ -231,15 +231,15 @@ bool WriteSvgReport(const Trace& t, const std::string& path, std::string* error)
     << "k = " << k << "\n"
     << "set title 'Safe initial values: normal forces'\nset ylabel 'f3'\n"
     << "plot for [i=1:k] '" << dir << "/initial.dat' using 1:(column(i+1)) with lines lw 2 "
-       "title sprintf('finger %d', i)\n"
+       "title sprintf('contact %d', i - 1)\n"
     << "set title 'Optimisation: normal forces'\n"
     << "plot for [i=1:k] '" << dir << "/optimize.dat' using 1:(column(i+1)) with lines lw 2 "
-       "title sprintf('finger %d', i)\n"
+       "title sprintf('contact %d', i - 1)\n"
     << "set title 'Optimisation: safety margins (axis clipped to [-1, 1])'\n"
     << "set ylabel 'rho'\nset yrange [-1:1]\n";
   const std::string data = "'" + dir + "/optimize.dat'";
   g << "plot for [i=1:k] " << data
-    << " using 1:(column(k+i+1)) with lines lw 2 title sprintf('finger %d', i), " << data
+    << " using 1:(column(k+i+1)) with lines lw 2 title sprintf('contact %d', i - 1), " << data
     << " using 1:(column(2*k+2)) with lines dt 2 lc 'black' title 'rho = 0'";
   if (t.request.options().has_margin_floor()) {
     g << ", " << data << " using 1:(column(2*k+3)) with lines dt 3 lw 2 lc rgb '#b03030' title 'margin floor'";

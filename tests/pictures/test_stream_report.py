@@ -42,7 +42,7 @@ def test_html_plots_draw_in_chromium(reports, chromium):
     assert 'data-plots-drawn="3"' in dom, dom[-2000:]
     assert dom.count("<canvas") >= 3
     # A legend entry per finger and the reference lines.
-    for label in ["finger 1", "finger 2", "finger 3", "finger 4", "rho = 0", "margin floor"]:
+    for label in ["contact 0", "contact 1", "contact 2", "contact 3", "rho = 0", "margin floor"]:
         assert label in dom, label
     # The final forces table: 4 fingers.
     assert dom.count("<tr><td>") >= 8
