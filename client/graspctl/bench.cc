@@ -95,7 +95,7 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
                              std::chrono::duration_cast<std::chrono::system_clock::duration>(
                                  std::chrono::duration<double>(o.remote.timeout_seconds)));
         if (!o.remote.token.empty()) context.AddMetadata("authorization", "Bearer " + o.remote.token);
-        // For affinity-aware proxies (Envoy's ring hash on the grasp id).
+        // For affinity-aware proxies (HAProxy hashes the grasp id).
         if (!r.grasp().id().empty()) context.AddMetadata("x-grasp-id", r.grasp().id());
         grpc::Status status;
         if (o.rpc == "check") {
