@@ -20,6 +20,14 @@ struct NewtonWorkspace {
   bool damped = false;  // the last system needed damping
 };
 
+// One per thread, reused by every solve on it: a solver's buffers keep
+// their size from one solve to the next, so repeated solves of a grasp
+// allocate nothing here (and never make glibc trim and regrow its heap).
+NewtonWorkspace& ThreadWorkspace() {
+  thread_local NewtonWorkspace workspace;
+  return workspace;
+}
+
 bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w,
                 const Eigen::VectorXd& x, double* cost,
                 Eigen::VectorXd* gradient, BlockKktStep* step) {
@@ -106,7 +114,7 @@ bool MeetsCertificate(const OptimizeContext& c, double decrement, double cost) {
 
 double NewtonDecrement(const OptimizeContext& c, const Eigen::VectorXd& x) {
   if (!c.cones->StrictlyInside(x)) return std::numeric_limits<double>::quiet_NaN();
-  NewtonWorkspace w;
+  NewtonWorkspace& w = ThreadWorkspace();
   w.rows = c.model->scaled_matrix();
   double cost;
   Eigen::VectorXd g;
@@ -119,7 +127,7 @@ double NewtonDecrement(const OptimizeContext& c, const Eigen::VectorXd& x) {
 
 OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
   OptimizeResult r;
-  NewtonWorkspace w;
+  NewtonWorkspace& w = ThreadWorkspace();
   w.rows = c.model->scaled_matrix();
   const int max_iterations = c.options->ResolvedMaxIterations();
   Eigen::VectorXd g, trial;

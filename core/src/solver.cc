@@ -177,6 +177,8 @@ std::optional<SolveSummary> Prepare(const Grasp& grasp, const Wrench& wrench,
   o.step = options.step ? *options.step / scale : kDefaultRelativeStep;
   for (ContactWeights& w : o.contact_weights) w.barrier /= scale2;
   p->target = options.initial_margin.value_or(0.0);
+  p->floor.reset();  // a reused problem keeps only its buffers
+  p->floor_is_default = false;
   if (options.margin_floor) {
     p->floor = *options.margin_floor;
   } else if (options.method == Method::kNewton) {
@@ -529,7 +531,18 @@ SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
                        const ForceMatrix* warm_start,
                        const SolveHooks& hooks) {
   const Clock::time_point t0 = Clock::now();
-  Problem problem;
+  // The problem's buffers (grasp matrix, factors, frames) are reused by the
+  // next solve on this thread; a solve started from a callback of another
+  // gets its own.
+  thread_local Problem reused;
+  thread_local int depth = 0;
+  Problem own;
+  Problem& problem = depth == 0 ? reused : own;
+  struct Depth {
+    int& d;
+    explicit Depth(int& v) : d(v) { ++d; }
+    ~Depth() { --d; }
+  } in_solve(depth);
   if (std::optional<SolveSummary> failed = Prepare(grasp, wrench, options, &problem)) {
     return *failed;
   }
