@@ -14,7 +14,7 @@ PACKAGES=(
   prometheus haproxy
   curl openssl
   gnuplot-nox chromium
-  python3 python3-grpcio python3-protobuf python3-numpy python3-pytest
+  python3 python3-grpcio python3-protobuf python3-numpy python3-pytest python3-setuptools python3-wheel python3-venv python3-pip
 )
 
 # Container image build and smoke test (deploy/build-image.sh,

@@ -1,23 +1,15 @@
-"""Loads the stubs generated from proto/grasp/v1/grasp.proto at build time.
+"""The stubs generated from proto/grasp/v1/grasp.proto and the gRPC health
+proto, in the private package graspclient._pb (stubgen.py writes it at build
+time: pip install, or the CMake target 'graspclient' for build/python)."""
 
-The build writes them to graspclient/_generated/ (protoc with Debian's
-grpc_python_plugin); the generated modules import each other as the
-top-level package ``grasp.v1``, so that folder goes on sys.path here.
-"""
-
-import os
-import sys
-
-_GENERATED = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_generated")
-if not os.path.isdir(os.path.join(_GENERATED, "grasp", "v1")):
+try:
+    from graspclient._pb.grasp.v1 import grasp_pb2 as pb
+    from graspclient._pb.grasp.v1 import grasp_pb2_grpc as pb_grpc
+    from graspclient._pb.grpc.health.v1 import health_pb2, health_pb2_grpc
+except ImportError as e:  # a source checkout used without building
     raise ImportError(
-        "graspclient's generated stubs are missing: build the 'graspclient' target "
-        "(cmake --build build --target graspclient) and use build/python on PYTHONPATH")
-if _GENERATED not in sys.path:
-    sys.path.insert(0, _GENERATED)
-
-from grasp.v1 import grasp_pb2 as pb  # noqa: E402
-from grasp.v1 import grasp_pb2_grpc as pb_grpc  # noqa: E402
-from grpc_health.v1 import health_pb2, health_pb2_grpc  # noqa: E402
+        "graspclient's generated stubs are missing: pip install ./client/python, or build "
+        "the 'graspclient' target (cmake --build build --target graspclient) and use "
+        "build/python on PYTHONPATH") from e
 
 __all__ = ["pb", "pb_grpc", "health_pb2", "health_pb2_grpc"]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Dict, Iterator, List, Optional, Sequence, Union
+from typing import Dict, Iterator, List, Optional, Sequence, Tuple, Union
 
 import grpc
 import numpy as np
@@ -136,6 +136,25 @@ def _xyz(vectors) -> np.ndarray:
 
 _SAFE = ("OPTIMAL", "ITERATION_LIMIT")
 
+# graspd's item limit per SolveBatch call (graspd --help); solve_many splits
+# longer lists into calls of at most this many items, and of at most
+# DEFAULT_BATCH_BYTES serialized bytes (graspd's --max-message-bytes is
+# 4 MiB by default).
+DEFAULT_BATCH_LIMIT = 1000
+DEFAULT_BATCH_BYTES = 4_000_000
+# Answers can be larger than requests (forces, frames): no client-side cap.
+CHANNEL_OPTIONS = [("grpc.max_receive_message_length", -1)]
+
+
+@dataclasses.dataclass(frozen=True)
+class Quality:
+    """SolveResponse.quality (options report_quality): max_margin is the
+    largest achievable smallest safety margin for the wrench, in the
+    request's friction convention; negative when no force inside the cones
+    balances it."""
+
+    max_margin: float
+
 
 @dataclasses.dataclass
 class Solution:
@@ -145,8 +164,11 @@ class Solution:
     and object_moments: k x 3 in the object frame; frames: k x 3 x 3 (rows
     tangent, bitangent, normal). safe is False for every status but OPTIMAL
     and ITERATION_LIMIT (CONE_VIOLATED returns forces that must not be
-    applied). warnings: likely mistakes in the request (outward normals) or a
-    lowered default margin floor.
+    applied); refusals (INVALID_INPUT, INFEASIBLE_WRENCH, MARGIN_UNREACHABLE,
+    ...) from solve_many carry no forces: empty arrays. warnings: likely
+    mistakes in the request (outward normals) or a lowered default margin
+    floor. quality: a Quality when the options asked for report_quality
+    (MARGIN_UNREACHABLE items too), else None.
     """
 
     status: str
@@ -168,6 +190,8 @@ class Solution:
     frames: np.ndarray
     friction_convention: str
     margin_floor: Optional[float]
+    quality: Optional[Quality]
+    grasp_id: str
     raw: "pb.SolveResponse"
 
     @property
@@ -202,6 +226,8 @@ class Solution:
                              for f in r.frames], dtype=float).reshape(-1, 3, 3),
             friction_convention=pb.FrictionConvention.Name(r.friction_convention),
             margin_floor=r.margin_floor if r.HasField("margin_floor") else None,
+            quality=Quality(r.quality.max_margin) if r.HasField("quality") else None,
+            grasp_id=r.grasp_id,
             raw=r,
         )
 
@@ -234,21 +260,159 @@ def _options(options: Union[None, dict, "pb.SolveOptions"]) -> "pb.SolveOptions"
     return message
 
 
-class GraspClient:
-    """A connection to graspd. Thread-safe; use as a context manager."""
+Options = Union[None, dict, "pb.SolveOptions"]
+# solve_many: one Options for every item, or one per item.
+ManyOptions = Union[Options, Sequence[Options]]
 
-    def __init__(self, address: str = "127.0.0.1:50051", *, timeout: float = 10.0,
-                 token: Optional[str] = None, tls: bool = False,
-                 root_certificates: Optional[bytes] = None):
-        if tls or root_certificates is not None:
-            credentials = grpc.ssl_channel_credentials(root_certificates=root_certificates)
-            self._channel = grpc.secure_channel(address, credentials)
+
+def solve_request(grasp: Grasp, force, torque, options: Options) -> "pb.SolveRequest":
+    """The SolveRequest for one grasp and external wrench (force, torque)."""
+    return pb.SolveRequest(
+        grasp=grasp.to_proto(),
+        wrench=pb.Wrench(force=_vec3(force), torque=_vec3(torque)),
+        options=_options(options),
+    )
+
+
+def _per_item_vectors(value, n: int, name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape == (3,):
+        return np.broadcast_to(arr, (n, 3))
+    if arr.shape != (n, 3):
+        raise ValueError(f"{name} must have shape ({n}, 3) (or (3,) for all), got {arr.shape}")
+    return arr
+
+
+def batch_requests(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
+                   torques: Optional[ArrayLike], options: ManyOptions,
+                   batch_limit: int, batch_bytes: int = DEFAULT_BATCH_BYTES
+                   ) -> List["pb.SolveBatchRequest"]:
+    """The SolveBatchRequests for solve_many: item i is grasps[i] under
+    (forces[i], torques[i]), in chunks of at most batch_limit items and
+    batch_bytes serialized bytes (an item larger than that goes alone).
+
+    grasps: a sequence of Grasp, or one Grasp for every wrench. forces,
+    torques: (n, 3) arrays or lists, or one 3-vector for every grasp;
+    torques None: zero. options: one (dict or SolveOptions) for every item,
+    or a list of n.
+    """
+    if isinstance(grasps, Grasp):
+        n = np.asarray(forces, dtype=float).reshape(-1, 3).shape[0]
+        grasps = [grasps] * n
+    else:
+        grasps = list(grasps)
+        n = len(grasps)
+        for i, g in enumerate(grasps):
+            if not isinstance(g, Grasp):
+                raise TypeError(f"grasps[{i}] is a {type(g).__name__}, not a Grasp")
+    forces = _per_item_vectors(forces, n, "forces")
+    torques = _per_item_vectors((0.0, 0.0, 0.0) if torques is None else torques, n, "torques")
+    if isinstance(options, (list, tuple)):
+        if len(options) != n:
+            raise ValueError(f"options must be one for all items or a list of {n}, "
+                             f"got a list of {len(options)}")
+        opts = [_options(o) for o in options]
+    else:
+        opts = [_options(options)] * n
+    check_batch_limit(batch_limit)
+    batches: List["pb.SolveBatchRequest"] = []
+    size = 0
+    for i in range(n):
+        request = solve_request(grasps[i], forces[i], torques[i], opts[i])
+        item = request.ByteSize() + 6  # the field's tag and length
+        if not batches or len(batches[-1].requests) >= batch_limit or size + item > batch_bytes:
+            batches.append(pb.SolveBatchRequest())
+            size = 0
+        batches[-1].requests.append(request)
+        size += item
+    return batches
+
+
+def batch_solutions(request: "pb.SolveBatchRequest",
+                    response: "pb.SolveBatchResponse") -> List[Solution]:
+    if len(response.responses) != len(request.requests):
+        raise GraspError(grpc.StatusCode.INTERNAL,
+                         f"SolveBatch answered {len(response.responses)} items "
+                         f"for {len(request.requests)} requests")
+    return [Solution.from_proto(r) for r in response.responses]
+
+
+def iteration_or_solution(event: "pb.SolveEvent") -> Union[Iteration, Solution]:
+    """A StreamIterations event as an Iteration, or the final Solution."""
+    if event.HasField("iteration"):
+        it = event.iteration
+        return Iteration(phase=pb.Phase.Name(it.phase), index=it.index,
+                         forces=_forces(it.forces), margins=_margins(it.forces),
+                         cost=it.cost, step=it.step)
+    return Solution.from_proto(event.result)
+
+
+def health_request(service: str) -> "health_pb2.HealthCheckRequest":
+    return health_pb2.HealthCheckRequest(service=service)
+
+
+def health_name(response: "health_pb2.HealthCheckResponse") -> str:
+    return health_pb2.HealthCheckResponse.ServingStatus.Name(response.status)
+
+
+def channel_credentials(tls: bool, root_certificates: Optional[bytes]):
+    """TLS credentials, or None for a plaintext channel."""
+    if tls or root_certificates is not None:
+        return grpc.ssl_channel_credentials(root_certificates=root_certificates)
+    return None
+
+
+def call_metadata(token: Optional[str], grasp_id: str = "") -> List[Tuple[str, str]]:
+    md = [("authorization", f"Bearer {token}")] if token else []
+    if grasp_id:
+        md.append(("x-grasp-id", grasp_id))  # for affinity-aware proxies
+    return md
+
+
+def check_batch_limit(value: int, name: str = "batch_limit") -> int:
+    if not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return value
+
+
+class ClientBase:
+    """What the blocking and the asyncio clients share: the channel (from
+    grpc or grpc.aio), the stubs, the deadline, the token, the batch limits."""
+
+    def _connect(self, channels, address: str, timeout: float, token: Optional[str], tls: bool,
+                 root_certificates: Optional[bytes], batch_limit: int, batch_bytes: int) -> None:
+        credentials = channel_credentials(tls, root_certificates)
+        if credentials is not None:
+            self._channel = channels.secure_channel(address, credentials, options=CHANNEL_OPTIONS)
         else:
-            self._channel = grpc.insecure_channel(address)
+            self._channel = channels.insecure_channel(address, options=CHANNEL_OPTIONS)
         self._stub = pb_grpc.GraspForceOptimizerStub(self._channel)
         self._health = health_pb2_grpc.HealthStub(self._channel)
         self._timeout = timeout
-        self._metadata = [("authorization", f"Bearer {token}")] if token else []
+        self._token = token
+        self.batch_limit = check_batch_limit(batch_limit)
+        self.batch_bytes = check_batch_limit(batch_bytes, "batch_bytes")
+
+    def _batches(self, grasps, forces, torques, options) -> List["pb.SolveBatchRequest"]:
+        return batch_requests(grasps, forces, torques, options, self.batch_limit,
+                              self.batch_bytes)
+
+
+class GraspClient(ClientBase):
+    """A connection to graspd. Thread-safe; use as a context manager.
+
+    batch_limit, batch_bytes: the most items and serialized bytes that
+    solve_many sends in one SolveBatch call (graspd's limits per batch;
+    defaults 1000 and 4 000 000).
+    """
+
+    def __init__(self, address: str = "127.0.0.1:50051", *, timeout: float = 10.0,
+                 token: Optional[str] = None, tls: bool = False,
+                 root_certificates: Optional[bytes] = None,
+                 batch_limit: int = DEFAULT_BATCH_LIMIT,
+                 batch_bytes: int = DEFAULT_BATCH_BYTES):
+        self._connect(grpc, address, timeout, token, tls, root_certificates, batch_limit,
+                      batch_bytes)
 
     def __enter__(self) -> "GraspClient":
         return self
@@ -259,52 +423,53 @@ class GraspClient:
     def close(self) -> None:
         self._channel.close()
 
-    def _request(self, grasp: Grasp, force, torque, options) -> "pb.SolveRequest":
-        return pb.SolveRequest(
-            grasp=grasp.to_proto(),
-            wrench=pb.Wrench(force=_vec3(force), torque=_vec3(torque)),
-            options=_options(options),
-        )
-
-    def _call_metadata(self, grasp: Grasp):
-        md = list(self._metadata)
-        if grasp.id:
-            md.append(("x-grasp-id", grasp.id))  # for affinity-aware proxies
-        return md
-
     def solve(self, grasp: Grasp, force: ArrayLike = (0, 0, 0), torque: ArrayLike = (0, 0, 0), *,
-              options: Union[None, dict, "pb.SolveOptions"] = None,
-              timeout: Optional[float] = None) -> Solution:
+              options: Options = None, timeout: Optional[float] = None) -> Solution:
         """Solves for the external wrench (force, torque): G f + f_e = 0.
 
         Raises GraspError (with .code and .message) when graspd rejects the
         request or cannot be reached.
         """
-        request = self._request(grasp, force, torque, options)
+        request = solve_request(grasp, force, torque, options)
         try:
             response = self._stub.Solve(request, timeout=timeout or self._timeout,
-                                        metadata=self._call_metadata(grasp))
+                                        metadata=call_metadata(self._token, grasp.id))
         except grpc.RpcError as e:
             raise GraspError(e.code(), e.details()) from None
         return Solution.from_proto(response)
 
+    def solve_many(self, grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
+                   torques: Optional[ArrayLike] = None, *, options: ManyOptions = None,
+                   timeout: Optional[float] = None) -> List[Solution]:
+        """Solves many candidates, one SolveBatch call per batch_limit items.
+
+        Item i is grasps[i] under (forces[i], torques[i]); see batch_requests
+        for the shapes. Returns a Solution per item, in order; a refused item
+        (INFEASIBLE_WRENCH, MARGIN_UNREACHABLE, INVALID_INPUT, ...) is a
+        Solution with that status and message, never an exception. Raises
+        GraspError only when a call fails (unreachable, authentication,
+        draining, graspd's size limits, the deadline: timeout per call).
+        """
+        solutions: List[Solution] = []
+        for batch in self._batches(grasps, forces, torques, options):
+            try:
+                response = self._stub.SolveBatch(batch, timeout=timeout or self._timeout,
+                                                 metadata=call_metadata(self._token))
+            except grpc.RpcError as e:
+                raise GraspError(e.code(), e.details()) from None
+            solutions.extend(batch_solutions(batch, response))
+        return solutions
+
     def stream_iterations(self, grasp: Grasp, force: ArrayLike = (0, 0, 0),
-                          torque: ArrayLike = (0, 0, 0), *,
-                          options: Union[None, dict, "pb.SolveOptions"] = None,
+                          torque: ArrayLike = (0, 0, 0), *, options: Options = None,
                           timeout: Optional[float] = None) -> Iterator[Union[Iteration, Solution]]:
         """Yields an Iteration per traced iterate, then the final Solution."""
-        request = self._request(grasp, force, torque, options)
+        request = solve_request(grasp, force, torque, options)
         call = self._stub.StreamIterations(request, timeout=timeout or self._timeout,
-                                           metadata=self._call_metadata(grasp))
+                                           metadata=call_metadata(self._token, grasp.id))
         try:
             for event in call:
-                if event.HasField("iteration"):
-                    it = event.iteration
-                    yield Iteration(phase=pb.Phase.Name(it.phase), index=it.index,
-                                    forces=_forces(it.forces), margins=_margins(it.forces),
-                                    cost=it.cost, step=it.step)
-                else:
-                    yield Solution.from_proto(event.result)
+                yield iteration_or_solution(event)
         except grpc.RpcError as e:
             raise GraspError(e.code(), e.details()) from None
         finally:
@@ -313,8 +478,7 @@ class GraspClient:
     def health(self, service: str = "") -> str:
         """grpc.health.v1 status name, e.g. "SERVING"."""
         try:
-            r = self._health.Check(health_pb2.HealthCheckRequest(service=service),
-                                   timeout=self._timeout)
+            r = self._health.Check(health_request(service), timeout=self._timeout)
         except grpc.RpcError as e:
             raise GraspError(e.code(), e.details()) from None
-        return health_pb2.HealthCheckResponse.ServingStatus.Name(r.status)
+        return health_name(r)
