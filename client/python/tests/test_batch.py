@@ -2,6 +2,11 @@
 graspd. The tests that need graspd's SolveBatch skip only while it answers
 UNIMPLEMENTED."""
 
+import os
+import re
+import subprocess
+import sys
+
 import grpc
 import numpy as np
 import pytest
@@ -199,3 +204,43 @@ def test_lists_longer_than_the_limit_go_in_several_calls_in_order(graspd):
             small.close()
         assert [s.grasp_id for s in again] == [g.id for g in grasps[:30]]
         assert [s.status for s in again] == [s.status for s in batch[:30]]
+
+
+def test_box_candidates_touch_the_faces_with_inward_normals():
+    grasps = box_grasps(200, seed=2, contacts=5)
+    half = rank_candidates.HALF
+    for g in grasps:
+        p, n = np.asarray(g.positions), np.asarray(g.normals)
+        assert p.shape == n.shape == (5, 3)
+        assert np.all(np.abs(p) <= half + 1e-12)
+        on_face = np.isclose(np.abs(p), half)  # one coordinate on its face
+        assert np.all(on_face.sum(axis=1) >= 1)
+        np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0)
+        assert np.all(np.einsum("ij,ij->i", n, -p) > 0)  # towards the centre
+        assert g.friction == 0.5 and g.torsional_friction == 1.0
+    faces = {tuple(n) for g in grasps for n in np.asarray(g.normals)}
+    assert len(faces) == 6
+
+
+def test_rank_candidates_example(graspd):
+    script = os.path.join(os.path.dirname(rank_candidates.__file__), "rank_candidates.py")
+    out = subprocess.run([sys.executable, script, "--server", graspd, "--candidates", "1000"],
+                         capture_output=True, text=True)
+    if out.returncode != 0 and "UNIMPLEMENTED" in out.stderr:
+        pytest.skip("this graspd answers SolveBatch with UNIMPLEMENTED: " + out.stderr.strip())
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert lines[0].startswith("1000 candidates: 4 soft fingers"), lines
+    assert re.fullmatch(r"solve_many: 1000 candidates in [0-9.]+ s, [0-9]+ candidates/s",
+                        lines[-1]), lines[-1]
+    # The same candidates (same seed) evaluated here: the printed best is the
+    # safe candidate of the largest quality.
+    grasps, solutions, _ = rank_candidates.rank(graspd, candidates=1000)
+    assert len(solutions) == 1000 and all(s.quality is not None for s in solutions)
+    best = rank_candidates.best_candidate(solutions)
+    assert best >= 0
+    margins = [s.quality.max_margin for s in solutions if s.safe]
+    assert solutions[best].quality.max_margin == max(margins)
+    assert f"best: candidate {best}, max margin {max(margins):.4f}" in out.stdout
+    assert sum(1 for s in solutions if s.quality.max_margin < 0) > 0  # some cannot hold it
+    assert f"OPTIMAL {sum(s.status == 'OPTIMAL' for s in solutions)}" in out.stdout
