@@ -62,13 +62,22 @@ graspd_pytest(grafana_dashboard_queries tests/deploy 300)
 # Chromium, the SVG report from gnuplot.
 graspd_pytest(pictures_in_chromium tests/pictures 600 RUN_SERIAL TRUE)
 
-# The Node.js example client (node --test); tests/run.sh installs its
-# locked npm dependencies first.
+# The Node.js client (node --test); tests/run.sh installs its locked npm
+# dependencies first.
 find_program(NODE node)
+find_program(NPM npm)
 if(NODE AND EXISTS ${CMAKE_SOURCE_DIR}/client/node/node_modules/@grpc/grpc-js)
   add_test(NAME node_client COMMAND ${NODE} --test ${CMAKE_SOURCE_DIR}/client/node/test/)
   set_tests_properties(node_client PROPERTIES
     ENVIRONMENT "GRASPD_BINARY=$<TARGET_FILE:graspd>" TIMEOUT 120)
+endif()
+# The npm package: `npm pack`, the tarball installed into a temporary project
+# (dependencies from the npm registry), used from there against graspd.
+if(NODE AND NPM)
+  add_test(NAME node_client_package
+    COMMAND ${NODE} --test ${CMAKE_SOURCE_DIR}/client/node/pack-test/)
+  set_tests_properties(node_client_package PROPERTIES
+    ENVIRONMENT "GRASPD_BINARY=$<TARGET_FILE:graspd>;NPM=${NPM}" TIMEOUT 600)
 endif()
 
 

@@ -1,12 +1,18 @@
-// A small Node.js client for graspd. It loads proto/grasp/v1/grasp.proto at
-// run time (@grpc/proto-loader) and talks gRPC with @grpc/grpc-js.
+// A Node.js client for graspd. It loads grasp/v1/grasp.proto at run time
+// (@grpc/proto-loader) and talks gRPC with @grpc/grpc-js. The installed
+// package carries its own copy of the proto (proto/, written by the
+// "prepack" script); in the graspd checkout it reads ../../proto.
 'use strict';
 
+const fs = require('node:fs');
 const path = require('node:path');
 const grpc = require('@grpc/grpc-js');
 const protoLoader = require('@grpc/proto-loader');
 
-const PROTO = path.join(__dirname, '..', '..', 'proto', 'grasp', 'v1', 'grasp.proto');
+const PROTO_RELATIVE = path.join('grasp', 'v1', 'grasp.proto');
+const PACKAGED_PROTO = path.join(__dirname, 'proto', PROTO_RELATIVE);
+const CHECKOUT_PROTO = path.join(__dirname, '..', '..', 'proto', PROTO_RELATIVE);
+const PROTO = fs.existsSync(PACKAGED_PROTO) ? PACKAGED_PROTO : CHECKOUT_PROTO;
 
 const definition = protoLoader.loadSync(PROTO, {
   keepCase: false, // lowerCamelCase, as in the proto3 JSON request files
@@ -16,6 +22,10 @@ const definition = protoLoader.loadSync(PROTO, {
   oneofs: true,
 });
 const grasp = grpc.loadPackageDefinition(definition).grasp.v1;
+
+// graspd's item limit per SolveBatch call (graspd --help): solveMany sends
+// longer lists in several calls.
+const DEFAULT_BATCH_LIMIT = 1000;
 
 // Errors carry the gRPC code (number and name) and the server's message.
 class GraspError extends Error {
@@ -34,17 +44,35 @@ function markSafety(response) {
   return response;
 }
 
+// Plaintext, or TLS ({ tls: true }, with rootCerts: a PEM Buffer or string
+// of the roots to trust; the system's roots when absent).
+function credentials({ tls = false, rootCerts } = {}) {
+  if (!tls && rootCerts === undefined) return grpc.credentials.createInsecure();
+  const roots = rootCerts === undefined || rootCerts === null ? null : Buffer.from(rootCerts);
+  return grpc.credentials.createSsl(roots);
+}
+
 class GraspClient {
-  constructor(address = '127.0.0.1:50051', { timeoutMs = 10000, token } = {}) {
-    this.stub = new grasp.GraspForceOptimizer(address, grpc.credentials.createInsecure());
+  // options: timeoutMs (deadline of each call, default 10000), token (bearer),
+  // tls, rootCerts, batchLimit (items per SolveBatch call, default 1000),
+  // channelOptions (extra @grpc/grpc-js channel options).
+  constructor(address = '127.0.0.1:50051', options = {}) {
+    const { timeoutMs = 10000, token, batchLimit = DEFAULT_BATCH_LIMIT, channelOptions = {} } = options;
+    if (!Number.isInteger(batchLimit) || batchLimit < 1) {
+      throw new RangeError(`batchLimit must be a positive integer, got ${batchLimit}`);
+    }
+    // Answers can be larger than requests (forces, frames): no client cap.
+    this.stub = new grasp.GraspForceOptimizer(address, credentials(options),
+      { 'grpc.max_receive_message_length': -1, ...channelOptions });
     this.timeoutMs = timeoutMs;
     this.token = token;
+    this.batchLimit = batchLimit;
   }
 
   metadata(request) {
     const md = new grpc.Metadata();
     if (this.token) md.set('authorization', `Bearer ${this.token}`);
-    if (request.grasp && request.grasp.id) md.set('x-grasp-id', request.grasp.id);
+    if (request && request.grasp && request.grasp.id) md.set('x-grasp-id', request.grasp.id);
     return md;
   }
 
@@ -52,12 +80,35 @@ class GraspClient {
     return new Date(Date.now() + this.timeoutMs);
   }
 
-  // Resolves with the SolveResponse (plain object), rejects with GraspError.
-  solve(request) {
+  unary(method, request, metadataFor) {
     return new Promise((resolve, reject) => {
-      this.stub.Solve(request, this.metadata(request), { deadline: this.deadline() },
-        (err, response) => (err ? reject(new GraspError(err)) : resolve(markSafety(response))));
+      this.stub[method](request, this.metadata(metadataFor), { deadline: this.deadline() },
+        (err, response) => (err ? reject(new GraspError(err)) : resolve(response)));
     });
+  }
+
+  // Resolves with the SolveResponse (plain object), rejects with GraspError.
+  async solve(request) {
+    return markSafety(await this.unary('Solve', request, request));
+  }
+
+  // Many SolveRequests, one SolveBatch call per batchLimit of them. Resolves
+  // with a SolveResponse per request, in order, each with its own status
+  // and message (refusals are data: INVALID_INPUT, INFEASIBLE_WRENCH,
+  // MARGIN_UNREACHABLE carry no forces) and `safe`. Rejects with GraspError
+  // only when a call fails (unreachable, authentication, draining, limits).
+  async solveMany(requests) {
+    if (!Array.isArray(requests)) throw new TypeError('solveMany takes an array of SolveRequests');
+    const answers = [];
+    for (let start = 0; start < requests.length; start += this.batchLimit) {
+      const chunk = requests.slice(start, start + this.batchLimit);
+      const { responses } = await this.unary('SolveBatch', { requests: chunk }, null);
+      if (responses.length !== chunk.length) {
+        throw new Error(`SolveBatch answered ${responses.length} items for ${chunk.length} requests`);
+      }
+      for (const r of responses) answers.push(markSafety(r));
+    }
+    return answers;
   }
 
   // Calls onIteration(iteration) per streamed iterate; resolves with the
@@ -81,4 +132,4 @@ class GraspClient {
   }
 }
 
-module.exports = { GraspClient, GraspError, grpc, markSafety };
+module.exports = { GraspClient, GraspError, grpc, markSafety, DEFAULT_BATCH_LIMIT, PROTO };

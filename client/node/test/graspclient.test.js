@@ -2,15 +2,16 @@
 'use strict';
 
 const assert = require('node:assert/strict');
-const { spawn } = require('node:child_process');
+const { execFileSync } = require('node:child_process');
 const fs = require('node:fs');
 const os = require('node:os');
 const path = require('node:path');
 const { test, before, after } = require('node:test');
 const { GraspClient, grpc } = require('../graspclient');
+const { available, startGraspd, skipIfUnimplemented } = require('../support/graspd');
 
 const DATA = path.join(__dirname, '..', '..', '..', 'tests', 'data');
-const binary = process.env.GRASPD_BINARY;
+const binary = available;
 let server = null;
 let address = null;
 
@@ -19,24 +20,13 @@ function load(name) {
 }
 
 before(async () => {
-  if (!binary || !fs.existsSync(binary)) return;
-  const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'graspd-node-'));
-  const ready = path.join(dir, 'ready.json');
-  server = spawn(binary, ['--listen=127.0.0.1:0', '--metrics-listen=off', `--ready-file=${ready}`],
-    { stdio: 'ignore' });
-  const deadline = Date.now() + 20000;
-  while (!fs.existsSync(ready)) {
-    if (Date.now() > deadline) throw new Error('graspd did not start');
-    await new Promise((r) => setTimeout(r, 20));
-  }
-  address = `127.0.0.1:${JSON.parse(fs.readFileSync(ready, 'utf8')).grpc_port}`;
+  if (!available) return;
+  server = await startGraspd();
+  address = server.address;
 });
 
 after(async () => {
-  if (!server) return;
-  const exited = new Promise((r) => server.on('exit', (code) => r(code)));
-  server.kill('SIGTERM');
-  assert.equal(await exited, 0);
+  if (server) await server.stop();
 });
 
 test('solves the paper case like the C++ core', { skip: !binary }, async () => {
@@ -79,4 +69,93 @@ test('errors carry the gRPC code and the message', { skip: !binary }, async () =
     return true;
   });
   client.close();
+});
+
+// A box grasp: k soft fingers on its faces (inward normals), Coulomb friction.
+function boxRequest(positions, normals, force, options = {}) {
+  const v = ([x, y, z]) => ({ x, y, z });
+  return {
+    grasp: {
+      contacts: positions.map((p, i) => ({
+        position: v(p), normal: v(normals[i]), model: 'SOFT_FINGER', friction: 0.5, torsionalFriction: 1,
+      })),
+    },
+    wrench: { force: v(force), torque: v([0, 0, 0]) },
+    options,
+  };
+}
+
+test('solveMany: statuses are data, in order, like Solve one by one', { skip: !binary }, async (t) => {
+  const client = new GraspClient(address, { batchLimit: 2 });
+  const options = { marginFloor: 0.3, coldStart: true, reportQuality: true };
+  const paper = load('paper_gravity_margin0.json');
+  paper.options = { ...options, frictionConvention: 'PAPER' };
+  const bad = load('paper_gravity_margin0.json');
+  bad.grasp.contacts[2].friction = -1;
+  bad.options = options;
+  // Three fingers under the box cannot hold a load pulling it upwards.
+  const below = boxRequest([[10, 0, -20], [-10, 10, -20], [-10, -10, -20]],
+    [[0, 0, 1], [0, 0, 1], [0, 0, 1]], [0, 0, 5], options);
+  // A side grasp: whatever its status, it must be Solve's.
+  const side = boxRequest([[40, 0, 0], [-40, 0, 0], [0, 30, 0]],
+    [[-1, 0, 0], [1, 0, 0], [0, -1, 0]], [0, 0, -5], options);
+  const requests = [paper, bad, below, side, paper];
+  const answers = await skipIfUnimplemented(t, 'SolveBatch', () => client.solveMany(requests));
+  if (answers === undefined) return client.close();
+  assert.equal(answers.length, requests.length);
+  assert.equal(answers[0].status, 'OPTIMAL');
+  assert.equal(answers[0].safe, true);
+  assert.equal(answers[1].status, 'INVALID_INPUT');
+  assert.match(answers[1].message, /contact 2: friction/);
+  assert.equal(answers[2].safe, false);
+  assert.ok(answers[2].quality.maxMargin < 0);
+  for (const [i, request] of requests.entries()) {
+    let one = null;
+    try {
+      one = await client.solve(request);
+    } catch (err) {
+      assert.ok(err.details.includes(answers[i].message), `${i}: ${err.details}`);
+      assert.equal(answers[i].safe, false);
+      assert.equal(answers[i].forces.length, 0);
+      continue;
+    }
+    assert.equal(answers[i].status, one.status);
+    assert.deepEqual(answers[i].forces.map((f) => f.normal), one.forces.map((f) => f.normal));
+  }
+  client.close();
+});
+
+test('solveMany validates its arguments and its batch limit', async () => {
+  assert.throws(() => new GraspClient('127.0.0.1:1', { batchLimit: 0 }), /batchLimit/);
+  assert.throws(() => new GraspClient('127.0.0.1:1', { batchLimit: 2.5 }), /batchLimit/);
+  const client = new GraspClient('127.0.0.1:1', { timeoutMs: 2000 });
+  await assert.rejects(client.solveMany({ requests: [] }), TypeError);
+  assert.deepEqual(await client.solveMany([]), []); // no call for nothing
+  await assert.rejects(client.solveMany([load('paper_gravity_margin0.json')]),
+    (err) => err.code === grpc.status.UNAVAILABLE);
+  client.close();
+});
+
+test('TLS: rootCerts trusts graspd\'s certificate; plaintext does not get through', { skip: !binary }, async () => {
+  const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'graspd-tls-'));
+  const key = path.join(dir, 'tls.key');
+  const cert = path.join(dir, 'tls.crt');
+  execFileSync('openssl', ['req', '-x509', '-newkey', 'rsa:2048', '-nodes', '-days', '1',
+    '-subj', '/CN=localhost', '-addext', 'subjectAltName=DNS:localhost',
+    '-keyout', key, '-out', cert], { stdio: 'ignore' });
+  const tls = await startGraspd([`--tls-cert=${cert}`, `--tls-key=${key}`]);
+  const request = load('paper_gravity_margin0.json');
+  try {
+    const secure = new GraspClient(`localhost:${tls.port}`,
+      { tls: true, rootCerts: fs.readFileSync(cert) });
+    const answer = await secure.solve(request);
+    assert.equal(answer.status, 'OPTIMAL');
+    assert.equal(answer.safe, true);
+    secure.close();
+    const plain = new GraspClient(`localhost:${tls.port}`, { timeoutMs: 3000 });
+    await assert.rejects(plain.solve(request), (err) => err.code === grpc.status.UNAVAILABLE);
+    plain.close();
+  } finally {
+    await tls.stop();
+  }
 });
