@@ -1,10 +1,13 @@
 // graspctl: solve grasp force requests offline (--local) or against graspd.
+#include <algorithm>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "convert/conversion.h"
 #include "grasp/core/solver.h"
@@ -24,27 +27,51 @@ constexpr int kExitTransport = 4;   // unreachable server, deadline, auth, ...
 constexpr int kExitUnsafe = 5;      // CONE_VIOLATED: forces shown, not safe to apply
 constexpr int kExitInternal = 6;    // INTERNAL_ERROR: a failure inside graspd or the core
 
-const char kUsage[] =
-    "usage: graspctl COMMAND [flags]\n"
+// Each command's synopsis; `graspctl COMMAND --help` prints one of them
+// with the flags shared by every command.
+struct Command {
+  const char* name;
+  const char* usage;
+};
+const Command kCommands[] = {
+    {"solve",
+     "  solve   --request FILE.json (--local | --server ADDR) [--json] [--cold-start]\n"
+     "          solve one SolveRequest (proto3 JSON; '-' reads stdin) and print\n"
+     "          a table, or the SolveResponse as JSON with --json\n"
+     "  solve   --requests FILE.jsonl (--local | --server ADDR) [--batch-size N]\n"
+     "          [--cold-start]\n"
+     "          one SolveRequest per line ('-' reads stdin), sent in SolveBatch\n"
+     "          calls of at most N items (default 1000, graspd's limit); prints\n"
+     "          one SolveResponse per line, in order, and a count of statuses\n"
+     "          on stderr. Exit: 0 when every item is safe (OPTIMAL,\n"
+     "          ITERATION_LIMIT), else 6 if any INTERNAL_ERROR, else 5 if any\n"
+     "          CONE_VIOLATED, else 3 (some request refused)\n"},
+    {"stream",
+     "  stream  --request FILE.json (--local | --server ADDR) [--jsonl]\n"
+     "          [--html FILE.html] [--svg FILE.svg] [--cold-start]\n"
+     "          a line per iteration (phase, index, normal forces, margins, cost),\n"
+     "          then the answer; --jsonl prints every SolveEvent as one JSON line;\n"
+     "          --html writes a self-contained page with the paper's Fig. 2 plots\n"
+     "          and the final forces, --svg the same plots drawn by gnuplot.\n"
+     "          graspd warm-starts a grasp id it has solved before (no initial\n"
+     "          iterations then): --cold-start shows the whole run\n"},
+    {"health",
+     "  health  --server ADDR [--service NAME]\n"
+     "          grpc.health.v1 Check; exit 0 when SERVING\n"},
+    {"bench",
+     "  bench   --server ADDR --request FILE.json [--rpc solve|stream|check]\n"
+     "          [--concurrency N] [--duration SECONDS] [--warmup SECONDS] [--rate REQ_PER_S]\n"
+     "          [--ids N] [--json] [--cold-start]\n"
+     "          load: closed loop over N connections, or open loop at a fixed rate;\n"
+     "          --ids cycles N distinct grasp ids (0: the file's own); a progress\n"
+     "          line per second, then req/s, latency p50/p90/p99/p99.9, errors\n"},
+};
+
+const char kCommonUsage[] =
     "\n"
-    "commands:\n"
-    "  solve   --request FILE.json (--local | --server ADDR) [--json]\n"
-    "          solve one SolveRequest (proto3 JSON; '-' reads stdin) and print\n"
-    "          a table, or the SolveResponse as JSON with --json\n"
-    "  stream  --request FILE.json (--local | --server ADDR) [--jsonl]\n"
-    "          [--html FILE.html] [--svg FILE.svg]\n"
-    "          a line per iteration (phase, index, normal forces, margins, cost),\n"
-    "          then the answer; --jsonl prints every SolveEvent as one JSON line;\n"
-    "          --html writes a self-contained page with the paper's Fig. 2 plots\n"
-    "          and the final forces, --svg the same plots drawn by gnuplot\n"
-    "  health  --server ADDR [--service NAME]\n"
-    "          grpc.health.v1 Check; exit 0 when SERVING\n"
-    "  bench   --server ADDR --request FILE.json [--rpc solve|stream|check]\n"
-    "          [--concurrency N] [--duration SECONDS] [--warmup SECONDS] [--rate REQ_PER_S]\n"
-    "          [--ids N] [--json]\n"
-    "          load: closed loop over N connections, or open loop at a fixed rate;\n"
-    "          --ids cycles N distinct grasp ids (0: the file's own); a progress\n"
-    "          line per second, then req/s, latency p50/p90/p99/p99.9, errors\n"
+    "flags:\n"
+    "  --cold-start        set options.coldStart: no warm start from graspd's cache\n"
+    "  --help              this command's usage\n"
     "\n"
     "remote flags:\n"
     "  --server ADDR       graspd address, e.g. 127.0.0.1:50051\n"
@@ -55,11 +82,32 @@ const char kUsage[] =
     "\n"
     "exit status: 0 success, 1 not serving, 2 usage or unreadable request,\n"
     "3 request rejected (invalid, infeasible, margin unreachable), 4 transport\n"
-    "error (unreachable, deadline, authentication, capacity).\n";
+    "error (unreachable, deadline, authentication, capacity), 5 unsafe answer\n"
+    "(CONE_VIOLATED: forces shown, not safe to apply), 6 internal error.\n";
+
+std::string Usage(const std::string& only = "") {
+  std::string text = only.empty() ? "usage: graspctl COMMAND [flags]\n\ncommands:\n"
+                                  : "usage: graspctl " + only + " [flags]\n\n";
+  for (const Command& c : kCommands) {
+    if (only.empty() || only == c.name) text += c.usage;
+  }
+  return text + kCommonUsage;
+}
+
+bool KnownCommand(const std::string& name) {
+  for (const Command& c : kCommands) {
+    if (name == c.name) return true;
+  }
+  return false;
+}
 
 struct Args {
   std::string command;
   std::string request;
+  std::string requests;  // solve --requests FILE.jsonl
+  int batch_size = 1000;
+  bool cold_start = false;
+  bool help = false;
   std::string service;
   bool local = false;
   graspctl::BenchOptions bench;
@@ -98,7 +146,23 @@ bool Parse(int argc, char** argv, Args* a, std::string* error) {
       *out = argv[++i];
       return true;
     };
-    if (arg == "--local") {
+    if (arg == "--help" || arg == "-h") {
+      a->help = true;
+    } else if (arg == "--cold-start") {
+      a->cold_start = true;
+    } else if (arg == "--requests") {
+      if (!take(&a->requests)) return false;
+    } else if (arg == "--batch-size") {
+      std::string v;
+      if (!take(&v)) return false;
+      char* end = nullptr;
+      const long n = std::strtol(v.c_str(), &end, 10);
+      if (end == v.c_str() || *end != '\0' || n < 1) {
+        *error = "--batch-size needs a whole number >= 1";
+        return false;
+      }
+      a->batch_size = static_cast<int>(n);
+    } else if (arg == "--local") {
       a->local = true;
     } else if (arg == "--json") {
       a->json = true;
@@ -298,19 +362,123 @@ int HealthCommand(const Args& args) {
   return serving == "SERVING" ? kExitOk : kExitNotServing;
 }
 
+// --request FILE.json, with --cold-start applied. False: reported, usage.
+bool ReadRequestFile(const Args& args, grasp::v1::SolveRequest* request) {
+  std::string error;
+  if (!graspctl::ReadRequest(args.request, request, &error)) {
+    std::cerr << "graspctl: " << error << "\n";
+    return false;
+  }
+  if (args.cold_start) request->mutable_options()->set_cold_start(true);
+  return true;
+}
+
+// --requests FILE.jsonl: one SolveRequest (proto3 JSON) per line, blank lines
+// skipped, '-' for stdin; --cold-start applied. False: reported, usage.
+bool ReadRequestLines(const Args& args, std::vector<grasp::v1::SolveRequest>* requests) {
+  std::ifstream file;
+  std::istream* in = &std::cin;
+  if (args.requests != "-") {
+    file.open(args.requests);
+    if (!file) {
+      std::cerr << "graspctl: cannot read requests file '" << args.requests << "'\n";
+      return false;
+    }
+    in = &file;
+  }
+  std::string line;
+  for (int number = 1; std::getline(*in, line); ++number) {
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    grasp::v1::SolveRequest request;
+    std::string error;
+    if (!grasp::convert::ParseJson(line, &request, &error)) {
+      std::cerr << "graspctl: " << args.requests << " line " << number
+                << " is not a SolveRequest: " << error << "\n";
+      return false;
+    }
+    if (args.cold_start) request.mutable_options()->set_cold_start(true);
+    requests->push_back(std::move(request));
+  }
+  return true;
+}
+
+// solve --requests: SolveBatch calls of at most --batch-size items (or the
+// core, with --local); a SolveResponse per line on stdout, in order.
+int SolveManyCommand(const Args& args, const std::vector<grasp::v1::SolveRequest>& requests) {
+  std::map<std::string, int> counts;
+  bool refused = false, unsafe = false, internal = false;
+  const auto emit = [&](size_t item, const grasp::v1::SolveResponse& r) {
+    std::cout << grasp::convert::ToJson(r, false) << "\n";
+    for (const std::string& w : r.warnings()) {
+      std::cerr << "graspctl: item " << item << ": warning: " << w << "\n";
+    }
+    ++counts[grasp::v1::SolveStatus_Name(r.status())];
+    if (Succeeded(r)) return;
+    if (r.status() == grasp::v1::CONE_VIOLATED) {
+      unsafe = true;
+    } else if (r.status() == grasp::v1::INTERNAL_ERROR) {
+      internal = true;
+    } else {
+      refused = true;
+    }
+  };
+  if (args.local) {
+    for (size_t i = 0; i < requests.size(); ++i) emit(i, SolveLocally(requests[i], {}));
+  } else {
+    graspctl::Remote remote(args.remote);
+    const size_t size = static_cast<size_t>(args.batch_size);
+    for (size_t start = 0; start < requests.size(); start += size) {
+      grasp::v1::SolveBatchRequest batch;
+      for (size_t i = start; i < std::min(requests.size(), start + size); ++i) {
+        *batch.add_requests() = requests[i];
+      }
+      grasp::v1::SolveBatchResponse response;
+      const grpc::Status status = remote.SolveBatch(batch, &response);
+      std::cout.flush();
+      if (!status.ok()) return ReportRpcError(args, status);
+      if (response.responses_size() != batch.requests_size()) {
+        std::cerr << "graspctl: SolveBatch answered " << response.responses_size()
+                  << " items for " << batch.requests_size() << " requests\n";
+        return kExitTransport;
+      }
+      for (int j = 0; j < response.responses_size(); ++j) emit(start + j, response.responses(j));
+    }
+  }
+  std::cout.flush();
+  std::cerr << "graspctl: " << requests.size() << " items:";
+  const char* separator = " ";
+  for (const auto& [status, n] : counts) {
+    std::cerr << separator << status << " " << n;
+    separator = ", ";
+  }
+  std::cerr << "\n";
+  if (internal) return kExitInternal;
+  if (unsafe) return kExitUnsafe;
+  return refused ? kExitRejected : kExitOk;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   if (argc >= 2 && (std::strcmp(argv[1], "--help") == 0 || std::strcmp(argv[1], "-h") == 0 ||
                     std::strcmp(argv[1], "help") == 0)) {
-    std::cout << kUsage;
+    std::cout << Usage();
     return kExitOk;
   }
   Args args;
   std::string error;
   if (!Parse(argc, argv, &args, &error)) {
-    std::cerr << "graspctl: " << error << "\n\n" << kUsage;
+    const std::string command = KnownCommand(args.command) ? args.command : "";
+    std::cerr << "graspctl: " << error << "\n\n" << Usage(command);
     return kExitUsage;
+  }
+  if (!KnownCommand(args.command)) {
+    std::cerr << "graspctl: unknown command '" << args.command << "'\n\n" << Usage();
+    return kExitUsage;
+  }
+  if (args.help) {
+    std::cout << Usage(args.command);
+    return kExitOk;
   }
   if (args.command == "health") {
     if (args.remote.server.empty()) {
@@ -319,37 +487,38 @@ int main(int argc, char** argv) {
     }
     return HealthCommand(args);
   }
+  if (!args.requests.empty() && args.command != "solve") {
+    std::cerr << "graspctl: --requests FILE.jsonl is for solve\n";
+    return kExitUsage;
+  }
   if (args.command == "bench") {
     if (args.remote.server.empty() || args.request.empty()) {
       std::cerr << "graspctl: bench needs --server ADDR and --request FILE.json\n";
       return kExitUsage;
     }
     grasp::v1::SolveRequest request;
-    if (!graspctl::ReadRequest(args.request, &request, &error)) {
-      std::cerr << "graspctl: " << error << "\n";
-      return kExitUsage;
-    }
+    if (!ReadRequestFile(args, &request)) return kExitUsage;
     graspctl::BenchOptions b = args.bench;
     b.remote = args.remote;
     b.json = args.json;
     return graspctl::RunBench(b, request);
   }
-  if (args.command != "solve" && args.command != "stream") {
-    std::cerr << "graspctl: unknown command '" << args.command << "'\n\n" << kUsage;
-    return kExitUsage;
-  }
-  if (args.request.empty()) {
-    std::cerr << "graspctl: " << args.command << " needs --request FILE.json\n";
+  if (args.request.empty() == args.requests.empty()) {
+    std::cerr << "graspctl: " << args.command
+              << (args.command == "solve" ? " needs one of --request FILE.json and --requests FILE.jsonl\n"
+                                          : " needs --request FILE.json\n");
     return kExitUsage;
   }
   if (args.local == !args.remote.server.empty()) {
     std::cerr << "graspctl: give exactly one of --local and --server ADDR\n";
     return kExitUsage;
   }
-  grasp::v1::SolveRequest request;
-  if (!graspctl::ReadRequest(args.request, &request, &error)) {
-    std::cerr << "graspctl: " << error << "\n";
-    return kExitUsage;
+  if (!args.requests.empty()) {
+    std::vector<grasp::v1::SolveRequest> requests;
+    if (!ReadRequestLines(args, &requests)) return kExitUsage;
+    return SolveManyCommand(args, requests);
   }
+  grasp::v1::SolveRequest request;
+  if (!ReadRequestFile(args, &request)) return kExitUsage;
   return args.command == "solve" ? SolveCommand(args, request) : StreamCommand(args, request);
 }

@@ -43,6 +43,13 @@ grpc::Status Remote::Solve(const grasp::v1::SolveRequest& request,
   return grasp::v1::GraspForceOptimizer::NewStub(channel_)->Solve(&context, request, response);
 }
 
+grpc::Status Remote::SolveBatch(const grasp::v1::SolveBatchRequest& request,
+                                grasp::v1::SolveBatchResponse* response) {
+  grpc::ClientContext context;
+  Prepare(&context);
+  return grasp::v1::GraspForceOptimizer::NewStub(channel_)->SolveBatch(&context, request, response);
+}
+
 grpc::Status Remote::Stream(
     const grasp::v1::SolveRequest& request,
     const std::function<bool(const grasp::v1::SolveEvent&)>& on_event) {

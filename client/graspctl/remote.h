@@ -1,5 +1,5 @@
 // graspctl against a running graspd: channel set-up (TLS, bearer token,
-// deadline) and the three remote commands.
+// deadline) and the remote calls.
 #pragma once
 
 #include <memory>
@@ -30,6 +30,9 @@ class Remote {
   // Calls on_event for every SolveEvent; stops early if it returns false.
   grpc::Status Stream(const grasp::v1::SolveRequest& request,
                       const std::function<bool(const grasp::v1::SolveEvent&)>& on_event);
+  // One SolveBatch call: a SolveResponse per request, in order.
+  grpc::Status SolveBatch(const grasp::v1::SolveBatchRequest& request,
+                          grasp::v1::SolveBatchResponse* response);
   grpc::Status Health(const std::string& service, std::string* serving_status);
 
  private:
