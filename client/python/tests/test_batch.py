@@ -20,6 +20,13 @@ from test_client import load_case
 
 rank_candidates = example("rank_candidates")
 
+# How Solve reports as an RPC error what SolveBatch reports as an item status.
+REFUSALS = {
+    grpc.StatusCode.INVALID_ARGUMENT: ("INVALID_INPUT",),
+    grpc.StatusCode.FAILED_PRECONDITION: ("INFEASIBLE_WRENCH", "MARGIN_UNREACHABLE", "INITIAL_LIMIT"),
+    grpc.StatusCode.INTERNAL: ("INTERNAL_ERROR",),
+}
+
 
 def box_grasps(n, seed=3, contacts=4):
     return rank_candidates.box_candidates(n, contacts, np.random.default_rng(seed), friction=0.5,
@@ -136,8 +143,9 @@ def test_mixed_items_in_one_batch_match_solve_one_by_one(graspd):
         for g, f, t, b in zip(grasps, forces, torques, batch):
             try:
                 one = client.solve(g, f, t, options=options)
-            except GraspError as e:
-                assert b.status in e.message and b.message in e.message
+            except GraspError as e:  # the same refusal, as an RPC error
+                assert b.message in e.message, (b.message, e.message)
+                assert b.status in REFUSALS[e.code], (b.status, e.code)
                 assert b.forces.shape == (0, 4) and not b.safe
                 continue
             assert (b.status, b.safe) == (one.status, one.safe)
