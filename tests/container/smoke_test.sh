@@ -99,8 +99,9 @@ check "/metrics has the solve-latency histogram" grep -q '^graspd_solve_duration
 $PY - "$REQUEST" "$WORK/long.json" <<'PYEOF'
 import json, sys
 r = json.load(open(sys.argv[1]))
+# A floor keeps the flow inside the cones: its ending is an answer.
 r["options"] = {"method": "GRADIENT_FLOW", "maxIterations": 1000000, "coldStart": True,
-                "traceEvery": 3}
+                "traceEvery": 3, "marginFloor": 0.0}
 json.dump(r, open(sys.argv[2], "w"))
 PYEOF
 "$GRASPCTL" stream --server "$ADDR" --request "$WORK/long.json" --timeout 60 \

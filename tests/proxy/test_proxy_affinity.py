@@ -326,6 +326,7 @@ def test_the_health_check_is_the_grpc_health_protocol(stack):
     long.options.max_iterations = 1000000
     long.options.trace_every = 5
     long.options.cold_start = True
+    long.options.margin_floor = 0.0  # kept inside the cones: its ending is an answer
     with grpc.insecure_channel(server.address) as channel:
         stream = pb_grpc.GraspForceOptimizerStub(channel).StreamIterations(long, timeout=300)
         first = next(stream)  # admitted and running
