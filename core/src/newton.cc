@@ -20,6 +20,14 @@ struct NewtonWorkspace {
   bool damped = false;  // the last system needed damping
 };
 
+// One per thread, reused by every solve on it: a solver's buffers keep
+// their size from one solve to the next, so repeated solves of a grasp
+// allocate nothing here (and never make glibc trim and regrow its heap).
+NewtonWorkspace& ThreadWorkspace() {
+  thread_local NewtonWorkspace workspace;
+  return workspace;
+}
+
 bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w,
                 const Eigen::VectorXd& x, double* cost,
                 Eigen::VectorXd* gradient, BlockKktStep* step) {
@@ -39,6 +47,35 @@ bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w,
   for (Eigen::Matrix4d& h : w->blocks) h += 1e-9 * h.diagonal().maxCoeff() * Eigen::Matrix4d::Identity();
   w->damped = true;
   return w->solver.Solve(p, step);
+}
+
+}  // namespace
+
+void ProjectOntoEquilibrium(const OptimizeContext& c, Eigen::VectorXd* x);
+
+namespace {
+
+// The longest of a few steps along the Newton direction at x that stays
+// inside and lowers the Newton decrement below `decrement`.
+bool DecrementStep(const OptimizeContext& c, NewtonWorkspace* w, const Eigen::VectorXd& x,
+                   double decrement, Eigen::VectorXd* trial, double* alpha) {
+  double cost;
+  Eigen::VectorXd g;
+  BlockKktStep step;
+  if (!NewtonStep(c, w, x, &cost, &g, &step)) return false;
+  const Eigen::VectorXd dh = step.dh;
+  BlockKktStep trial_step;
+  for (double a = 1.0; a >= 1.0 / 256; a *= 0.25) {
+    *trial = x + a * dh;
+    ProjectOntoEquilibrium(c, trial);
+    if (!c.cones->StrictlyInside(*trial)) continue;
+    if (!NewtonStep(c, w, *trial, &cost, &g, &trial_step)) continue;
+    if (std::sqrt(std::max(0.0, trial_step.decrement_squared)) < decrement) {
+      *alpha = a;
+      return true;
+    }
+  }
+  return false;
 }
 
 }  // namespace
@@ -77,7 +114,7 @@ bool MeetsCertificate(const OptimizeContext& c, double decrement, double cost) {
 
 double NewtonDecrement(const OptimizeContext& c, const Eigen::VectorXd& x) {
   if (!c.cones->StrictlyInside(x)) return std::numeric_limits<double>::quiet_NaN();
-  NewtonWorkspace w;
+  NewtonWorkspace& w = ThreadWorkspace();
   w.rows = c.model->scaled_matrix();
   double cost;
   Eigen::VectorXd g;
@@ -90,7 +127,7 @@ double NewtonDecrement(const OptimizeContext& c, const Eigen::VectorXd& x) {
 
 OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
   OptimizeResult r;
-  NewtonWorkspace w;
+  NewtonWorkspace& w = ThreadWorkspace();
   w.rows = c.model->scaled_matrix();
   const int max_iterations = c.options->ResolvedMaxIterations();
   Eigen::VectorXd g, trial;
@@ -166,6 +203,14 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
         accepted = true;
         break;
       }
+    }
+    if (!accepted &&
+        step.decrement_squared <= 1e-4 * std::max(1.0, std::abs(cost))) {
+      // Close to a cone's edge psi's rounding (its barrier terms carry a
+      // relative error ~ eps / margin^2) can exceed the decrease a step
+      // makes: then the decrement itself is the merit, as in polishing. In
+      // this region Newton's full steps shrink it quadratically.
+      accepted = DecrementStep(c, &w, x, r.decrement, &trial, &alpha);
     }
     if (!accepted) {
       if (!r.converged) {
