@@ -9,7 +9,12 @@ if(NOT GRPC_PYTHON_PLUGIN)
 endif()
 find_program(GRASP_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(NOT GRASP_PYTHON3)
-  find_program(GRASP_PYTHON3 NAMES python3 REQUIRED)
+  find_program(GRASP_PYTHON3 NAMES python3)
+endif()
+if(NOT GRASP_PYTHON3)
+  # The container image's build stage has the compilers but no Python.
+  message(STATUS "python3 not found: the Python client is not built")
+  return()
 endif()
 
 set(PY_OUT ${CMAKE_BINARY_DIR}/python)
