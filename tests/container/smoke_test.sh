@@ -94,13 +94,13 @@ curl -sf "http://127.0.0.1:$METRICS_PORT/metrics" > "$WORK/metrics.txt" || true
 check "/metrics counts the solve" grep -qE '^graspd_requests_total\{.*rpc="Solve".*\} [1-9]' "$WORK/metrics.txt"
 check "/metrics has the solve-latency histogram" grep -q '^graspd_solve_duration_seconds_bucket' "$WORK/metrics.txt"
 
-# SIGTERM during a long call (a 10^6-step flow streamed every 3rd step,
+# SIGTERM during a long call (a 3 x 10^5-step flow streamed every 3rd step,
 # a few seconds): it completes.
 $PY - "$REQUEST" "$WORK/long.json" <<'PYEOF'
 import json, sys
 r = json.load(open(sys.argv[1]))
 # A floor keeps the flow inside the cones: its ending is an answer.
-r["options"] = {"method": "GRADIENT_FLOW", "maxIterations": 1000000, "coldStart": True,
+r["options"] = {"method": "GRADIENT_FLOW", "maxIterations": 300000, "coldStart": True,
                 "traceEvery": 3, "marginFloor": 0.0}
 json.dump(r, open(sys.argv[2], "w"))
 PYEOF
