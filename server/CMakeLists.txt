@@ -12,6 +12,7 @@ add_library(graspd_lib
   src/live_view_policy.cc
   src/logging.cc
   src/metrics.cc
+  src/solve_service.cc
   src/solver_slots.cc
   src/stall_watchdog.cc
   src/warm_start_cache.cc)

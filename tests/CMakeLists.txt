@@ -44,6 +44,12 @@ target_link_libraries(graspd_tests PRIVATE graspd_test_support grasp_reflection_
 gtest_discover_tests(graspd_tests TEST_PREFIX "graspd." DISCOVERY_TIMEOUT 60
   PROPERTIES TIMEOUT 120)
 
+# SolveBatch and SolveStream end to end.
+add_executable(graspd_batch_tests server/batch_stream_test.cc)
+target_link_libraries(graspd_batch_tests PRIVATE graspd_test_support GTest::gtest_main)
+gtest_discover_tests(graspd_batch_tests TEST_PREFIX "graspd." DISCOVERY_TIMEOUT 60
+  PROPERTIES TIMEOUT 180)
+
 # What a public-facing graspd must survive: slow and stalled readers, many
 # streams, hostile HTTP, undecodable bodies, drain under refused traffic,
 # warm starts across callers, log injection.
@@ -149,8 +155,12 @@ add_executable(server_unit_tests
   server/bearer_auth_test.cc
   server/live_view_policy_test.cc
   server/log_text_test.cc
+  server/solve_service_test.cc
   server/stall_watchdog_test.cc
+  server/status_table_test.cc
   server/warm_start_cache_test.cc)
 target_link_libraries(server_unit_tests PRIVATE graspd_lib grasp_test_support GTest::gtest_main)
+target_compile_definitions(server_unit_tests PRIVATE
+  TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
 gtest_discover_tests(server_unit_tests TEST_PREFIX "server." DISCOVERY_TIMEOUT 60
   PROPERTIES TIMEOUT 60)

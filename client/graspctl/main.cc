@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "convert/conversion.h"
+#include "convert/status_table.h"
 #include "grasp/core/solver.h"
 #include "bench.h"
 #include "output.h"
@@ -19,13 +20,13 @@
 
 namespace {
 
-constexpr int kExitOk = 0;
-constexpr int kExitNotServing = 1;
-constexpr int kExitUsage = 2;
-constexpr int kExitRejected = 3;    // invalid, infeasible or unreachable request
-constexpr int kExitTransport = 4;   // unreachable server, deadline, auth, ...
-constexpr int kExitUnsafe = 5;      // CONE_VIOLATED: forces shown, not safe to apply
-constexpr int kExitInternal = 6;    // INTERNAL_ERROR: a failure inside graspd or the core
+using grasp::convert::kExitInternal;
+using grasp::convert::kExitNotServing;
+using grasp::convert::kExitOk;
+using grasp::convert::kExitRejected;
+using grasp::convert::kExitTransport;
+using grasp::convert::kExitUnsafe;
+using grasp::convert::kExitUsage;
 
 // Each command's synopsis; `graspctl COMMAND --help` prints one of them
 // with the flags shared by every command.
@@ -276,21 +277,14 @@ int Report(const grasp::v1::SolveResponse& response, bool json) {
   if (!Succeeded(response)) {
     std::cerr << "graspctl: " << grasp::v1::SolveStatus_Name(response.status()) << ": "
               << response.message() << "\n";
-    if (unsafe) return kExitUnsafe;
-    if (response.status() == grasp::v1::INTERNAL_ERROR) return kExitInternal;
-    return kExitRejected;
+    return grasp::convert::RowOf(response.status()).exit_code;
   }
   return kExitOk;
 }
 
 int ReportRpcError(const Args& args, const grpc::Status& status) {
   std::cerr << "graspctl: " << graspctl::DescribeError(args.remote.server, status) << "\n";
-  switch (status.error_code()) {
-    case grpc::INVALID_ARGUMENT:
-    case grpc::FAILED_PRECONDITION: return kExitRejected;
-    case grpc::INTERNAL: return kExitInternal;
-    default: return kExitTransport;
-  }
+  return grasp::convert::ExitCodeOfRpcError(status.error_code());
 }
 
 int SolveCommand(const Args& args, const grasp::v1::SolveRequest& request) {

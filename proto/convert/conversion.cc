@@ -4,6 +4,8 @@
 
 #include <google/protobuf/util/json_util.h>
 
+#include "convert/status_table.h"
+
 namespace grasp::convert {
 namespace {
 
@@ -99,20 +101,7 @@ bool FromProto(const v1::SolveRequest& request, CoreRequest* out,
   return true;
 }
 
-v1::SolveStatus ToProto(Status status) {
-  switch (status) {
-    case Status::kOptimal: return v1::OPTIMAL;
-    case Status::kIterationLimit: return v1::ITERATION_LIMIT;
-    case Status::kInfeasibleWrench: return v1::INFEASIBLE_WRENCH;
-    case Status::kMarginUnreachable: return v1::MARGIN_UNREACHABLE;
-    case Status::kInvalidInput: return v1::INVALID_INPUT;
-    case Status::kCancelled: return v1::CANCELLED;
-    case Status::kConeViolated: return v1::CONE_VIOLATED;
-    case Status::kInitialLimit: return v1::INITIAL_LIMIT;
-    case Status::kInternalError: return v1::INTERNAL_ERROR;
-  }
-  return v1::SOLVE_STATUS_UNSPECIFIED;
-}
+v1::SolveStatus ToProto(Status status) { return RowOf(status).proto; }
 
 v1::ContactForce ToProto(const Eigen::Vector4d& f, double margin) {
   v1::ContactForce c;

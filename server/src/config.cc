@@ -106,6 +106,12 @@ const std::map<std::string, Flag>& Flags() {
         [](const std::string& v, Config* c) {
           return ToInt(v, 1024, 1 << 30, &c->max_message_bytes);
         }}},
+      {"max-batch-items",
+       {"GRASPD_MAX_BATCH_ITEMS",
+        "requests one SolveBatch may carry; more get RESOURCE_EXHAUSTED",
+        [](const std::string& v, Config* c) {
+          return ToInt(v, 1, 1000000, &c->max_batch_items);
+        }}},
       {"drain-timeout",
        {"GRASPD_DRAIN_TIMEOUT", "seconds in-flight calls get to finish on SIGTERM",
         [](const std::string& v, Config* c) {
@@ -169,7 +175,8 @@ int Config::ResolvedGrpcThreadCap() const {
 std::string Usage() {
   std::string u =
       "usage: graspd [flags]\n\n"
-      "graspd serves grasp.v1.GraspForceOptimizer (Solve, StreamIterations) over gRPC,\n"
+      "graspd serves grasp.v1.GraspForceOptimizer (Solve, StreamIterations,\n"
+      "SolveBatch, SolveStream) over gRPC,\n"
       "with grpc.health.v1.Health, server reflection and Prometheus metrics.\n\n"
       "Flags (each also read from the environment variable shown):\n";
   const Config defaults;
@@ -181,7 +188,7 @@ std::string Usage() {
   u += "  --help                    this text\n\n"
        "Defaults: --listen=127.0.0.1:50051 --metrics-listen=127.0.0.1:9464 --cache-capacity=10000\n"
        "--cache-ttl=600 --cache-max-bytes=67108864 --max-contacts=1024\n"
-       "--max-message-bytes=4194304 --drain-timeout=10 --stall-timeout=10 --http-threads=128\n"
+       "--max-message-bytes=4194304 --max-batch-items=1000 --drain-timeout=10 --stall-timeout=10 --http-threads=128\n"
        "--log-level=info. SIGTERM or SIGINT: health turns NOT_SERVING, new calls are refused,\n"
        "calls in flight finish within --drain-timeout, then graspd exits 0.\n";
   return u;

@@ -20,6 +20,7 @@ struct Config {
   long cache_max_bytes = 64L << 20;  // GRASPD_CACHE_MAX_BYTES
   int max_contacts = 1024;    // GRASPD_MAX_CONTACTS
   int max_message_bytes = 4 << 20;  // GRASPD_MAX_MESSAGE_BYTES
+  int max_batch_items = 1000;  // GRASPD_MAX_BATCH_ITEMS
   double drain_timeout_seconds = 10;  // GRASPD_DRAIN_TIMEOUT
   double stall_timeout_seconds = 10;  // GRASPD_STALL_TIMEOUT
   int http_threads = 128;     // GRASPD_HTTP_THREADS

@@ -1,17 +1,13 @@
 #include "grasp_service.h"
 
-#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <memory>
+#include <mutex>
+#include <thread>
 #include <vector>
 
-#include <spdlog/fmt/fmt.h>
-#include <spdlog/spdlog.h>
-
-#include "convert/conversion.h"
-#include "convert/grpc_status.h"
-#include "grasp/core/solver.h"
-#include "logging.h"
+#include "convert/status_table.h"
 
 namespace graspd {
 namespace {
@@ -19,32 +15,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using grasp::v1::GraspForceOptimizer;
 
-// Counts a request being served, admitted or not, for its lifetime (the
-// inflight gauge).
-class InflightGuard {
- public:
-  explicit InflightGuard(Metrics* metrics) : metrics_(metrics) { metrics_->inflight().Increment(); }
-  ~InflightGuard() { metrics_->inflight().Decrement(); }
-
- private:
-  Metrics* metrics_;
-};
-
-const char* MethodLabel(grasp::Method m) {
-  switch (m) {
-    case grasp::Method::kNewton: return "newton";
-    case grasp::Method::kGradientFlow: return "gradient_flow";
-    case grasp::Method::kInitialOnly: return "initial_only";
-  }
-  return "unknown";
-}
-
-// Only Newton's answer is defined by the problem alone: a gradient flow's
-// (bounded number of steps) and the initial values are defined by their
-// start, so another caller's forces must never be their start.
-bool WarmStartable(grasp::Method m) { return m == grasp::Method::kNewton; }
-
-bool ParseRequest(const grpc::ByteBuffer& bytes, grasp::v1::SolveRequest* request) {
+bool ParseBytes(const grpc::ByteBuffer& bytes, google::protobuf::Message* message) {
   std::vector<grpc::Slice> slices;
   if (!bytes.Dump(&slices).ok()) return false;
   std::string data;
@@ -52,14 +23,32 @@ bool ParseRequest(const grpc::ByteBuffer& bytes, grasp::v1::SolveRequest* reques
   for (const grpc::Slice& s : slices) {
     data.append(reinterpret_cast<const char*>(s.begin()), s.size());
   }
-  return request->ParseFromString(data);
+  return message->ParseFromString(data);
 }
 
-grpc::Status Unparsable() {
-  return grpc::Status(grpc::INVALID_ARGUMENT,
-                      "request does not parse as " +
-                          grasp::v1::SolveRequest::descriptor()->full_name());
+std::string Unparsable(const google::protobuf::Message& message) {
+  return "request does not parse as " + message.GetDescriptor()->full_name();
 }
+
+// The cancellation state of a call, polled once per iteration (from every
+// thread of a batch), so kept cheap: IsCancelled (microseconds in the sync
+// API) is asked at most every 200 us.
+struct CancelPoll {
+  explicit CancelPoll(grpc::ServerContext* c) : context(c) {}
+  bool operator()() {
+    if (cancelled.load(std::memory_order_relaxed)) return true;
+    const int64_t now = Clock::now().time_since_epoch().count();
+    int64_t last = last_check.load(std::memory_order_relaxed);
+    if (now - last > std::chrono::nanoseconds(std::chrono::microseconds(200)).count() &&
+        last_check.compare_exchange_strong(last, now)) {
+      if (context->IsCancelled()) cancelled = true;
+    }
+    return cancelled.load(std::memory_order_relaxed);
+  }
+  grpc::ServerContext* context;
+  std::atomic<int64_t> last_check{Clock::now().time_since_epoch().count()};
+  std::atomic<bool> cancelled{false};
+};
 
 CallInfo FromContext(const char* rpc, grpc::ServerContext* context) {
   CallInfo call;
@@ -69,76 +58,99 @@ CallInfo FromContext(const char* rpc, grpc::ServerContext* context) {
   if (auto it = md.find("authorization"); it != md.end()) {
     call.authorization.assign(it->second.data(), it->second.size());
   }
-  // Polled once per iteration, so kept cheap: the deadline is read once, and
-  // IsCancelled (microseconds in the sync API) is asked at most every 200 us.
   const auto deadline = context->deadline();
   call.deadline_passed = [deadline] { return std::chrono::system_clock::now() > deadline; };
-  auto last_check = std::make_shared<Clock::time_point>(Clock::now());
-  auto cancelled = std::make_shared<bool>(false);
-  call.cancelled = [context, last_check, cancelled] {
-    const Clock::time_point now = Clock::now();
-    if (!*cancelled && now - *last_check > std::chrono::microseconds(200)) {
-      *last_check = now;
-      *cancelled = context->IsCancelled();
-    }
-    return *cancelled;
-  };
+  auto poll = std::make_shared<CancelPoll>(context);
+  call.cancelled = [poll] { return (*poll)(); };
   return call;
+}
+
+grpc::Status ToGrpc(const CallEnd& end) {
+  return end.code == grpc::OK ? grpc::Status::OK : grpc::Status(end.code, end.message);
+}
+
+Outcome Undecodable(const google::protobuf::Message& message) {
+  Outcome out;
+  out.refusal = Refusal::kUndecodable;
+  out.label = "error";
+  out.message = Unparsable(message);
+  return out;
 }
 
 }  // namespace
 
-GraspService::GraspService(const Config& config, Metrics* metrics,
-                           WarmStartCache* cache, std::string token)
-    : config_(config),
-      metrics_(metrics),
-      cache_(cache),
-      auth_(std::move(token)),
-      solve_method_("/" + std::string(GraspForceOptimizer::service_full_name()) + "/Solve"),
-      stream_method_("/" + std::string(GraspForceOptimizer::service_full_name()) +
-                     "/StreamIterations"),
-      admission_(config.ResolvedMaxInflight(), config.ResolvedMaxStreams()),
-      slots_(config.ResolvedWorkers()),
+GraspService::GraspService(SolveService* service)
+    : service_(service),
       watchdog_(std::chrono::duration_cast<Clock::duration>(
-          std::chrono::duration<double>(config.stall_timeout_seconds))) {
+          std::chrono::duration<double>(service->config().stall_timeout_seconds))) {
+  const std::string prefix = "/" + std::string(GraspForceOptimizer::service_full_name()) + "/";
+  for (const char* name : {"Solve", "StreamIterations", "SolveBatch", "SolveStream"}) {
+    method_names_.push_back(prefix + name);
+  }
   AddMethod(new grpc::internal::RpcServiceMethod(
-      solve_method_.c_str(), grpc::internal::RpcMethod::NORMAL_RPC,
+      method_names_[0].c_str(), grpc::internal::RpcMethod::NORMAL_RPC,
       new grpc::internal::RpcMethodHandler<GraspService, grpc::ByteBuffer,
                                            grasp::v1::SolveResponse>(
-          [](GraspService* service, grpc::ServerContext* context,
-             const grpc::ByteBuffer* request, grasp::v1::SolveResponse* response) {
-            return service->Solve(context, request, response);
+          [](GraspService* s, grpc::ServerContext* context, const grpc::ByteBuffer* request,
+             grasp::v1::SolveResponse* response) { return s->Solve(context, request, response); },
+          this)));
+  AddMethod(new grpc::internal::RpcServiceMethod(
+      method_names_[1].c_str(), grpc::internal::RpcMethod::SERVER_STREAMING,
+      new grpc::internal::ServerStreamingHandler<GraspService, grpc::ByteBuffer,
+                                                 grasp::v1::SolveEvent>(
+          [](GraspService* s, grpc::ServerContext* context, const grpc::ByteBuffer* request,
+             grpc::ServerWriter<grasp::v1::SolveEvent>* writer) {
+            return s->StreamIterations(context, request, writer);
           },
           this)));
   AddMethod(new grpc::internal::RpcServiceMethod(
-      stream_method_.c_str(), grpc::internal::RpcMethod::SERVER_STREAMING,
-      new grpc::internal::ServerStreamingHandler<GraspService, grpc::ByteBuffer,
-                                                 grasp::v1::SolveEvent>(
-          [](GraspService* service, grpc::ServerContext* context,
-             const grpc::ByteBuffer* request, grpc::ServerWriter<grasp::v1::SolveEvent>* writer) {
-            return service->StreamIterations(context, request, writer);
+      method_names_[2].c_str(), grpc::internal::RpcMethod::NORMAL_RPC,
+      new grpc::internal::RpcMethodHandler<GraspService, grpc::ByteBuffer,
+                                           grasp::v1::SolveBatchResponse>(
+          [](GraspService* s, grpc::ServerContext* context, const grpc::ByteBuffer* request,
+             grasp::v1::SolveBatchResponse* response) {
+            return s->SolveBatch(context, request, response);
+          },
+          this)));
+  AddMethod(new grpc::internal::RpcServiceMethod(
+      method_names_[3].c_str(), grpc::internal::RpcMethod::BIDI_STREAMING,
+      new grpc::internal::BidiStreamingHandler<GraspService, grpc::ByteBuffer,
+                                               grasp::v1::SolveResponse>(
+          [](GraspService* s, grpc::ServerContext* context,
+             grpc::ServerReaderWriter<grasp::v1::SolveResponse, grpc::ByteBuffer>* stream) {
+            return s->SolveStream(context, stream);
           },
           this)));
 }
 
+grpc::Status GraspService::Finish(const CallInfo& call, Clock::time_point start,
+                                  const Outcome& outcome) {
+  const CallEnd end = SolveService::EndOf(outcome);
+  service_->Record(call, start, outcome, end);
+  return ToGrpc(end);
+}
+
 grpc::Status GraspService::Solve(grpc::ServerContext* context, const grpc::ByteBuffer* bytes,
                                  grasp::v1::SolveResponse* response) {
+  const Clock::time_point start = Clock::now();
+  InflightScope inflight(service_->metrics());
   const CallInfo call = FromContext("Solve", context);
   grasp::v1::SolveRequest request;
-  if (!ParseRequest(*bytes, &request)) {
-    return Finish(call, "", Clock::now(), "unknown", "error", Unparsable());
-  }
-  return Serve(call, request, response, nullptr);
+  if (!ParseBytes(*bytes, &request)) return Finish(call, start, Undecodable(request));
+  Outcome out = service_->Serve(call, request, nullptr);
+  const grpc::Status status = Finish(call, start, out);
+  if (status.ok()) *response = std::move(out.response);
+  return status;
 }
 
 grpc::Status GraspService::StreamIterations(grpc::ServerContext* context,
                                             const grpc::ByteBuffer* bytes,
                                             grpc::ServerWriter<grasp::v1::SolveEvent>* writer) {
+  const Clock::time_point start = Clock::now();
+  InflightScope inflight(service_->metrics());
   CallInfo call = FromContext("StreamIterations", context);
   grasp::v1::SolveRequest request;
-  if (!ParseRequest(*bytes, &request)) {
-    return Finish(call, "", Clock::now(), "unknown", "error", Unparsable());
-  }
+  if (!ParseBytes(*bytes, &request)) return Finish(call, start, Undecodable(request));
   // Write blocks while the client's flow-control window is full; a reader
   // that takes nothing for --stall-timeout gets its call cancelled.
   StallWatchdog::Watch watch(&watchdog_, [context] { context->TryCancel(); });
@@ -149,194 +161,143 @@ grpc::Status GraspService::StreamIterations(grpc::ServerContext* context,
     watch.WriteDone();
     return ok;
   };
-  grasp::v1::SolveResponse response;
-  return Serve(call, request, &response, &sink);
-}
-
-grpc::Status GraspService::Finish(const CallInfo& call, const std::string& grasp_id,
-                                  Clock::time_point start, const std::string& method,
-                                  const std::string& outcome, grpc::Status status) {
-  metrics_->CountRequest(call.rpc, grasp::convert::GrpcCodeName(status.error_code()));
-  metrics_->ObserveSolve(call.rpc, method, outcome,
-                         std::chrono::duration<double>(Clock::now() - start).count());
-  if (!status.ok()) {
-    spdlog::warn("{} failed: code={} grasp_id={} peer={} message={}", call.rpc,
-                 grasp::convert::GrpcCodeName(status.error_code()), ForLog(grasp_id),
-                 ForLog(call.peer), ForLog(status.error_message(), 512));
-  }
-  return status;
-}
-
-grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveRequest& request,
-                                 grasp::v1::SolveResponse* response, const EventSink* sink) {
-  const Clock::time_point start = Clock::now();
-  InflightGuard guard(metrics_);
-  const std::string& id = request.grasp().id();
-  std::string method = "unknown";
-  const auto finish = [&](const std::string& outcome, grpc::Status status) {
-    return Finish(call, id, start, method, outcome, std::move(status));
-  };
-  const auto deadline_passed = [&call] { return call.deadline_passed && call.deadline_passed(); };
-  const auto should_stop = [&call, &deadline_passed] {
-    return (call.cancelled && call.cancelled()) || deadline_passed();
-  };
-  const auto stopped = [&](const char* when) {
-    return deadline_passed()
-               ? grpc::Status(grpc::DEADLINE_EXCEEDED, std::string("deadline passed ") + when)
-               : grpc::Status(grpc::CANCELLED, std::string("cancelled ") + when);
-  };
-
-  if (admission_.draining()) {
-    return finish("rejected", grpc::Status(grpc::UNAVAILABLE, "graspd is draining; retry elsewhere"));
-  }
-  // Authentication, then admission: never queue beyond the bound.
-  if (!auth_.Allows(call.authorization)) {
-    return finish("error", grpc::Status(grpc::UNAUTHENTICATED,
-                                        "missing or wrong 'authorization: Bearer <token>'"));
-  }
-  const Admission::Pool pool = sink != nullptr ? Admission::Pool::kStream : Admission::Pool::kUnary;
-  const Admission::Ticket ticket = admission_.Admit(pool);
-  if (!ticket) {
-    if (admission_.draining()) {
-      return finish("rejected",
-                    grpc::Status(grpc::UNAVAILABLE, "graspd is draining; retry elsewhere"));
-    }
-    const std::string bound = std::to_string(admission_.limit(pool));
-    return finish("rejected",
-                  grpc::Status(grpc::RESOURCE_EXHAUSTED,
-                               pool == Admission::Pool::kUnary
-                                   ? "server at capacity (" + bound +
-                                         " unary calls in flight, --max-inflight)"
-                                   : "server at capacity (" + bound +
-                                         " streams open, --max-streams)"));
-  }
-  if (id.size() > kMaxGraspIdBytes) {
-    return finish("error", grpc::Status(grpc::INVALID_ARGUMENT,
-                                        "grasp.id is " + std::to_string(id.size()) +
-                                            " bytes; this server accepts at most " +
-                                            std::to_string(kMaxGraspIdBytes)));
-  }
-  if (request.grasp().contacts_size() > config_.max_contacts) {
-    return finish("error",
-                  grpc::Status(grpc::INVALID_ARGUMENT,
-                               "grasp has " + std::to_string(request.grasp().contacts_size()) +
-                                   " contacts; this server accepts at most " +
-                                   std::to_string(config_.max_contacts) + " (--max-contacts)"));
-  }
-  grasp::convert::CoreRequest core;
-  std::string error;
-  if (!grasp::convert::FromProto(request, &core, &error)) {
-    return finish("error", grpc::Status(grpc::INVALID_ARGUMENT, error));
-  }
-  method = MethodLabel(core.options.method);
-
-  // Warm start from the cache (keyed by id and geometry fingerprint).
-  const bool cacheable = !id.empty() && config_.cache_capacity > 0 && !call.read_only;
-  const uint64_t fingerprint = cacheable ? Fingerprint(core.grasp) : 0;
-  grasp::ForceMatrix warm;
-  bool have_warm = false;
-  if (cacheable && !request.options().cold_start() && WarmStartable(core.options.method)) {
-    switch (cache_->Get(id, fingerprint, &warm)) {
-      case WarmStartCache::Lookup::kHit: have_warm = true; break;
-      case WarmStartCache::Lookup::kMiss:
-      case WarmStartCache::Lookup::kStale: metrics_->CountWarmStart("miss"); break;
-    }
-  }
-
-  SolverSlots::Hold slot(&slots_);
-  grasp::SolveHooks hooks;
-  hooks.should_stop = should_stop;
-  bool write_failed = false;
-  if (sink != nullptr) {
-    hooks.trace_every = std::max(1, request.options().trace_every());
-    hooks.on_iteration = [&](const grasp::IterationEvent& e) {
-      grasp::v1::SolveEvent event;
-      grasp::convert::ToProto(e, event.mutable_iteration());
-      // No slot is held while the write may block on the reader.
-      slot.Release();
-      if (!(*sink)(event)) {
-        write_failed = true;
-        return false;
-      }
-      metrics_->CountStreamEvent();
-      return slot.Acquire(should_stop);
-    };
-  }
-
-  // Wait for a solver slot (bounded: at most max_inflight callers wait).
-  if (!slot.Acquire(should_stop)) return finish("cancelled", stopped("while queued"));
-  grasp::SolveSummary summary =
-      grasp::Solve(core.grasp, core.wrench, core.options, have_warm ? &warm : nullptr, hooks);
-  bool warm_start_used = summary.warm_started;
-  // A warm start must never make an answer worse: a warm-started Newton
-  // that ran out of iterations is solved again from the safe initial values
-  // (a stream then shows the cold solve's iterations after the first ones).
-  if (summary.warm_started && summary.status == grasp::Status::kIterationLimit &&
-      slot.Acquire(should_stop)) {
-    summary = grasp::Solve(core.grasp, core.wrench, core.options, nullptr, hooks);
-    warm_start_used = false;
-  }
-  slot.Release();
-  if (have_warm) metrics_->CountWarmStart(warm_start_used ? "hit" : "rejected");
-
-  grasp::convert::ToProto(summary, response);
-  response->set_grasp_id(id);
-  std::string outcome = grasp::StatusName(summary.status);
-  for (char& ch : outcome) ch = static_cast<char>(std::tolower(ch));
-
-  switch (summary.status) {
-    case grasp::Status::kOptimal:
-    case grasp::Status::kIterationLimit:
-      break;
-    case grasp::Status::kInvalidInput:
-      return finish(outcome, grpc::Status(grpc::INVALID_ARGUMENT, summary.message));
-    case grasp::Status::kConeViolated:
-      // The literal flow's experiment: forces and trace come back, marked
-      // unsafe by the status (and never cached as a warm start).
-      break;
-    case grasp::Status::kInternalError:
-      return finish(outcome, grpc::Status(grpc::INTERNAL, summary.message));
-    case grasp::Status::kInfeasibleWrench:
-    case grasp::Status::kMarginUnreachable:
-    case grasp::Status::kInitialLimit:
-    {
-      // The status carries no response: warnings travel in the message.
-      std::string message = std::string(grasp::StatusName(summary.status)) + ": " +
-                            summary.message;
-      for (const std::string& w : summary.warnings) message += "; warning: " + w;
-      return finish(outcome, grpc::Status(grpc::FAILED_PRECONDITION, message));
-    }
-    case grasp::Status::kCancelled:
-      if (call.stalled && call.stalled()) return finish("stalled", Stalled());
-      if (deadline_passed()) return finish(outcome, stopped("during the solve"));
-      return finish(outcome, grpc::Status(grpc::CANCELLED,
-                                          write_failed ? "client stopped reading the stream"
-                                                       : "cancelled by the client"));
-  }
-
-  if (cacheable && summary.status != grasp::Status::kConeViolated) {
-    cache_->Put(id, fingerprint, summary.forces);
-  }
-  metrics_->ObserveIterations("initial", summary.initial.iterations);
-  metrics_->ObserveIterations("optimize", summary.iterations);
-  metrics_->ObserveMinMargin(summary.min_margin);
-
-  if (sink != nullptr) {
+  Outcome out = service_->Serve(call, request, &sink);
+  if (out.refusal == Refusal::kNone &&
+      grasp::convert::RowOf(out.response.status()).grpc_code == grpc::OK) {
     grasp::v1::SolveEvent last;
-    *last.mutable_result() = *response;
-    if (!(*sink)(last)) {
-      if (call.stalled && call.stalled()) return finish("stalled", Stalled());
-      return finish("cancelled", grpc::Status(grpc::CANCELLED, "client stopped reading the stream"));
+    *last.mutable_result() = out.response;
+    if (sink(last)) {
+      service_->metrics()->CountStreamEvent();
+    } else {
+      out.refusal = call.stalled() ? Refusal::kStalled : Refusal::kCancelled;
+      out.message = call.stalled() ? service_->StalledMessage()
+                                   : "client stopped reading the stream";
+      out.label = call.stalled() ? "stalled" : "cancelled";
     }
-    metrics_->CountStreamEvent();
   }
-  return finish(outcome, grpc::Status::OK);
+  return Finish(call, start, out);
 }
 
-grpc::Status GraspService::Stalled() const {
-  return grpc::Status(grpc::CANCELLED, "client took no data for " +
-                                           fmt::format("{:g} s", config_.stall_timeout_seconds) +
-                                           " (--stall-timeout); stream ended");
+bool GraspService::SolveItems(const CallInfo& call, const grasp::v1::SolveBatchRequest& batch,
+                              grasp::v1::SolveBatchResponse* response, Outcome* stop) {
+  const int n = batch.requests_size();
+  std::vector<Outcome> outcomes(n);
+  std::atomic<int> next{0};
+  std::atomic<bool> stopped{false};
+  std::mutex stop_mutex;
+  // Each thread takes the next unanswered item; a slot is held per item,
+  // so batches share the workers with every other call.
+  const auto work = [&] {
+    for (int i = next++; i < n && !stopped; i = next++) {
+      outcomes[i] = service_->Answer(call, batch.requests(i), nullptr);
+      if (outcomes[i].refusal != Refusal::kNone) {
+        std::lock_guard<std::mutex> lock(stop_mutex);
+        if (!stopped.exchange(true)) *stop = outcomes[i];
+      }
+    }
+  };
+  std::vector<std::thread> helpers;
+  const int threads = std::min(service_->workers(), n);
+  for (int t = 1; t < threads; ++t) helpers.emplace_back(work);
+  work();
+  for (std::thread& h : helpers) h.join();
+  if (stopped) return false;
+  Metrics* metrics = service_->metrics();
+  metrics->ObserveBatch(call.rpc, n);
+  for (Outcome& o : outcomes) {
+    metrics->CountItem(call.rpc, grasp::v1::SolveStatus_Name(o.response.status()));
+    *response->add_responses() = std::move(o.response);
+  }
+  return true;
+}
+
+grpc::Status GraspService::SolveBatch(grpc::ServerContext* context, const grpc::ByteBuffer* bytes,
+                                      grasp::v1::SolveBatchResponse* response) {
+  const Clock::time_point start = Clock::now();
+  InflightScope inflight(service_->metrics());
+  const CallInfo call = FromContext("SolveBatch", context);
+  grasp::v1::SolveBatchRequest batch;
+  if (!ParseBytes(*bytes, &batch)) return Finish(call, start, Undecodable(batch));
+  Outcome out;
+  out.method = "batch";
+  const Admission::Ticket ticket = service_->Admit(call, Admission::Pool::kUnary, &out);
+  if (!ticket) return Finish(call, start, out);
+  const int limit = service_->config().max_batch_items;
+  if (batch.requests_size() > limit) {
+    out.refusal = Refusal::kTooLarge;
+    out.label = "error";
+    out.message = "batch has " + std::to_string(batch.requests_size()) +
+                  " requests; this server accepts at most " + std::to_string(limit) +
+                  " (--max-batch-items)";
+    return Finish(call, start, out);
+  }
+  if (!SolveItems(call, batch, response, &out)) {
+    response->Clear();
+    out.method = "batch";
+    out.message += " (batch ended before every item was answered)";
+    return Finish(call, start, out);
+  }
+  out.label = "ok";
+  out.response.set_status(grasp::v1::OPTIMAL);  // the call's own end: OK
+  return Finish(call, start, out);
+}
+
+grpc::Status GraspService::SolveStream(
+    grpc::ServerContext* context,
+    grpc::ServerReaderWriter<grasp::v1::SolveResponse, grpc::ByteBuffer>* stream) {
+  const Clock::time_point start = Clock::now();
+  InflightScope inflight(service_->metrics());
+  CallInfo call = FromContext("SolveStream", context);
+  Outcome out;
+  out.method = "stream";
+  const Admission::Ticket ticket = service_->Admit(call, Admission::Pool::kStream, &out);
+  if (!ticket) return Finish(call, start, out);
+  StallWatchdog::Watch watch(&watchdog_, [context] { context->TryCancel(); });
+  call.stalled = [&watch] { return watch.stalled(); };
+  Metrics* metrics = service_->metrics();
+  int index = 0;
+  // Flow control: one request read, answered and written at a time, so a
+  // client that stops reading stops its own stream only.
+  for (grpc::ByteBuffer bytes; stream->Read(&bytes); ++index) {
+    grasp::v1::SolveRequest request;
+    Outcome item;
+    if (ParseBytes(bytes, &request)) {
+      item = service_->Answer(call, request, nullptr);
+    } else {
+      item.response.set_status(grasp::v1::INVALID_INPUT);
+      item.response.set_message("message " + std::to_string(index) + ": " + Unparsable(request));
+    }
+    if (item.refusal != Refusal::kNone) {
+      item.method = "stream";
+      return Finish(call, start, item);
+    }
+    metrics->CountItem(call.rpc, grasp::v1::SolveStatus_Name(item.response.status()));
+    watch.WriteStarting();
+    const bool written = stream->Write(item.response);
+    watch.WriteDone();
+    if (!written) break;
+    if (service_->draining()) {
+      out.refusal = Refusal::kDraining;
+      out.label = "rejected";
+      out.message = "graspd is draining; reopen the stream elsewhere (" + std::to_string(index + 1) +
+                    " requests answered)";
+      return Finish(call, start, out);
+    }
+  }
+  metrics->ObserveBatch(call.rpc, index);
+  if (call.stalled()) {
+    out.refusal = Refusal::kStalled;
+    out.message = service_->StalledMessage();
+    out.label = "stalled";
+  } else if (context->IsCancelled()) {
+    out.refusal = Refusal::kCancelled;
+    out.message = "cancelled by the client";
+    out.label = "cancelled";
+  } else {
+    out.label = "ok";
+    out.response.set_status(grasp::v1::OPTIMAL);
+  }
+  return Finish(call, start, out);
 }
 
 }  // namespace graspd

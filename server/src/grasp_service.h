@@ -1,87 +1,56 @@
-// grasp.v1.GraspForceOptimizer: validation, admission, warm starts, the
-// solve, status codes and metrics. Synchronous gRPC handlers on a bounded
-// thread pool; a solve takes microseconds, so handlers run it inline.
+// grasp.v1.GraspForceOptimizer over gRPC: the adapter from gRPC calls to
+// the SolveService and from its outcomes to gRPC statuses. Synchronous
+// handlers on a bounded thread pool; a solve takes microseconds, so
+// handlers run it inline (SolveBatch spreads its items over the workers).
 //
 // The methods are registered on raw bytes and parsed here, so that a body
 // that is not a SolveRequest gets INVALID_ARGUMENT with a message (gRPC's
 // generated handlers answer INTERNAL with none).
 #pragma once
 
-#include <functional>
 #include <string>
 
 #include <grpcpp/grpcpp.h>
 
-#include "admission.h"
-#include "bearer_auth.h"
-#include "config.h"
 #include "grasp/v1/grasp.grpc.pb.h"
-#include "metrics.h"
-#include "solver_slots.h"
+#include "solve_service.h"
 #include "stall_watchdog.h"
-#include "warm_start_cache.h"
 
 namespace graspd {
 
-// What a transport (gRPC, or the live view's HTTP) tells the service about a
-// call.
-struct CallInfo {
-  const char* rpc = "Solve";
-  std::string peer;
-  std::string authorization;           // the header's value, or empty
-  std::function<bool()> cancelled;     // the client went away
-  std::function<bool()> deadline_passed;
-  std::function<bool()> stalled;       // the reader took no data for too long
-  bool read_only = false;              // neither read nor write the cache
-};
-
-// Receives the stream's events; returns false when the reader is gone.
-using EventSink = std::function<bool(const grasp::v1::SolveEvent&)>;
-
 class GraspService final : public grpc::Service {
  public:
-  // token: the bearer token every call must carry; empty: no authentication.
-  GraspService(const Config& config, Metrics* metrics, WarmStartCache* cache,
-               std::string token);
+  explicit GraspService(SolveService* service);
 
   grpc::Status Solve(grpc::ServerContext* context, const grpc::ByteBuffer* request,
                      grasp::v1::SolveResponse* response);
   grpc::Status StreamIterations(grpc::ServerContext* context, const grpc::ByteBuffer* request,
                                 grpc::ServerWriter<grasp::v1::SolveEvent>* writer);
-
-  // The transport-neutral path of both RPCs (and of the live view): with a
-  // sink, every traced iterate and then the result are sent to it.
-  grpc::Status Serve(const CallInfo& call, const grasp::v1::SolveRequest& request,
-                     grasp::v1::SolveResponse* response, const EventSink* sink);
-
-  // Whether an authorization header's value carries the token.
-  bool Authorized(const std::string& authorization) const {
-    return auth_.Allows(authorization);
-  }
+  grpc::Status SolveBatch(grpc::ServerContext* context, const grpc::ByteBuffer* request,
+                          grasp::v1::SolveBatchResponse* response);
+  grpc::Status SolveStream(
+      grpc::ServerContext* context,
+      grpc::ServerReaderWriter<grasp::v1::SolveResponse, grpc::ByteBuffer>* stream);
 
   // From now on new calls get UNAVAILABLE ("draining"); calls already
   // admitted finish normally.
-  void StartDraining() { admission_.StartDraining(); }
+  void StartDraining() { service_->StartDraining(); }
   // Calls admitted and not yet finished (refused ones never count).
-  int admitted() const { return admission_.admitted(); }
+  int admitted() const { return service_->admitted(); }
 
  private:
-  // Counts, and logs a failure, once per call.
-  grpc::Status Finish(const CallInfo& call, const std::string& grasp_id,
-                      std::chrono::steady_clock::time_point start, const std::string& method,
-                      const std::string& outcome, grpc::Status status);
-  // The status of a stream ended by the stall watchdog.
-  grpc::Status Stalled() const;
+  // Counts and logs the call, and returns its status.
+  grpc::Status Finish(const CallInfo& call, std::chrono::steady_clock::time_point start,
+                      const Outcome& outcome);
+  // Solves the batch's items on up to `workers` threads, in place; false,
+  // with *stop saying why, when the call was cancelled or passed its
+  // deadline before every item was answered.
+  bool SolveItems(const CallInfo& call, const grasp::v1::SolveBatchRequest& batch,
+                  grasp::v1::SolveBatchResponse* response, Outcome* stop);
 
-  const Config config_;
-  Metrics* metrics_;
-  WarmStartCache* cache_;
-  const BearerAuth auth_;
-  const std::string solve_method_;
-  const std::string stream_method_;
-  Admission admission_;
-  SolverSlots slots_;
+  SolveService* service_;
   StallWatchdog watchdog_;
+  std::vector<std::string> method_names_;
 };
 
 }  // namespace graspd

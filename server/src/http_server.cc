@@ -131,7 +131,7 @@ class HttpServer::LivePageHandler : public CivetHandler {
 
 class HttpServer::LiveSolveHandler : public CivetHandler {
  public:
-  LiveSolveHandler(const Config& config, GraspService* service)
+  LiveSolveHandler(const Config& config, SolveService* service)
       : config_(config),
         service_(service),
         policy_(config.live_view_origins, !config.tls_cert.empty()) {}
@@ -214,15 +214,28 @@ class HttpServer::LiveSolveHandler : public CivetHandler {
       if (!ok && std::chrono::steady_clock::now() - start >= stall_bound) stalled = true;
       return ok;
     };
-    grasp::v1::SolveResponse response;
-    const grpc::Status status = service_->Serve(call, request, &response, &sink);
-    if (!status.ok() && !stalled) {
+    const auto start = std::chrono::steady_clock::now();
+    InflightScope inflight(service_->metrics());
+    Outcome outcome = service_->Serve(call, request, &sink);
+    CallEnd end = SolveService::EndOf(outcome);
+    if (end.code == grpc::OK) {
+      grasp::v1::SolveEvent last;
+      *last.mutable_result() = outcome.response;
+      if (sink(last)) {
+        service_->metrics()->CountStreamEvent();
+      } else {
+        end = {grpc::CANCELLED, stalled ? service_->StalledMessage()
+                                        : std::string("client stopped reading the stream")};
+        outcome.label = stalled ? "stalled" : "cancelled";
+      }
+    } else if (!stalled) {
       google::protobuf::Struct error_event;  // {"code": ..., "message": ...}
       (*error_event.mutable_fields())["code"].set_string_value(
-          grasp::convert::GrpcCodeName(status.error_code()));
-      (*error_event.mutable_fields())["message"].set_string_value(status.error_message());
+          grasp::convert::GrpcCodeName(end.code));
+      (*error_event.mutable_fields())["message"].set_string_value(end.message);
       WriteAll(conn, "event: error\ndata: " + grasp::convert::ToJson(error_event, false) + "\n\n");
     }
+    service_->Record(call, start, outcome, end);
     return true;
   }
 
@@ -235,11 +248,11 @@ class HttpServer::LiveSolveHandler : public CivetHandler {
   }
 
   const Config config_;
-  GraspService* service_;
+  SolveService* service_;
   const LiveViewPolicy policy_;
 };
 
-HttpServer::HttpServer(const Config& config, Metrics* metrics, GraspService* service)
+HttpServer::HttpServer(const Config& config, Metrics* metrics, SolveService* service)
     : config_(config), metrics_(metrics), service_(service) {}
 
 HttpServer::~HttpServer() {

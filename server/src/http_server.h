@@ -7,8 +7,8 @@
 #include <string>
 
 #include "config.h"
-#include "grasp_service.h"
 #include "metrics.h"
+#include "solve_service.h"
 
 class CivetServer;
 
@@ -16,7 +16,7 @@ namespace graspd {
 
 class HttpServer {
  public:
-  HttpServer(const Config& config, Metrics* metrics, GraspService* service);
+  HttpServer(const Config& config, Metrics* metrics, SolveService* service);
   ~HttpServer();
 
   // Listens on address (host:port; port 0 picks one); returns the bound
@@ -30,7 +30,7 @@ class HttpServer {
 
   const Config config_;
   Metrics* metrics_;
-  GraspService* service_;
+  SolveService* service_;
   std::unique_ptr<MetricsHandler> metrics_handler_;
   std::unique_ptr<LivePageHandler> page_handler_;
   std::unique_ptr<LiveSolveHandler> solve_handler_;

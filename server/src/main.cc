@@ -94,8 +94,9 @@ int Run(const graspd::Config& config) {
   });
   // Expired entries go even when no request comes to push them out.
   metrics.OnScrape([&cache] { cache.PurgeExpired(); });
-  graspd::GraspService service(config, &metrics, &cache, token);
-  graspd::HttpServer http(config, &metrics, &service);
+  graspd::SolveService solver(config, &metrics, &cache, token);
+  graspd::GraspService service(&solver);
+  graspd::HttpServer http(config, &metrics, &solver);
   int metrics_port = 0;
   if (config.metrics_listen != "off") {
     std::string error;

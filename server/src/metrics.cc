@@ -32,6 +32,12 @@ const Buckets& MarginBuckets() {
   return b;
 }
 
+// 1 to 1024 requests, doubling (the default --max-batch-items is 1000).
+const Buckets& BatchBuckets() {
+  static const Buckets b = {1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024};
+  return b;
+}
+
 }  // namespace
 
 Metrics::Metrics()
@@ -55,7 +61,15 @@ Metrics::Metrics()
       warm_starts_(prometheus::BuildCounter()
                        .Name("graspd_warm_starts_total")
                        .Help("Warm-start cache lookups by result (hit, miss, rejected)")
-                       .Register(*registry_)) {
+                       .Register(*registry_)),
+      batch_items_(prometheus::BuildHistogram()
+                       .Name("graspd_batch_items")
+                       .Help("Requests per SolveBatch call or SolveStream stream, by RPC")
+                       .Register(*registry_)),
+      items_(prometheus::BuildCounter()
+                 .Name("graspd_batch_items_total")
+                 .Help("SolveBatch and SolveStream answers by RPC and grasp.v1 status")
+                 .Register(*registry_)) {
   stream_events_ = &prometheus::BuildCounter()
                         .Name("graspd_stream_events_total")
                         .Help("SolveEvent messages sent by StreamIterations")
@@ -103,6 +117,14 @@ void Metrics::CountWarmStart(const std::string& result) {
 }
 
 void Metrics::CountStreamEvent() { stream_events_->Increment(); }
+
+void Metrics::ObserveBatch(const std::string& rpc, int items) {
+  batch_items_.Add({{"rpc", rpc}}, BatchBuckets()).Observe(items);
+}
+
+void Metrics::CountItem(const std::string& rpc, const std::string& status) {
+  items_.Add({{"rpc", rpc}, {"status", status}}).Increment();
+}
 
 void Metrics::SetCacheSize(size_t entries, size_t bytes) {
   cache_entries_->Set(static_cast<double>(entries));

@@ -26,6 +26,10 @@ class Metrics {
   void CountRequest(const std::string& rpc, const std::string& code);
   void CountWarmStart(const std::string& result);  // hit, miss, rejected
   void CountStreamEvent();
+  // Requests per SolveBatch call (or per SolveStream), and their answers'
+  // statuses.
+  void ObserveBatch(const std::string& rpc, int items);
+  void CountItem(const std::string& rpc, const std::string& status);
   void SetCacheSize(size_t entries, size_t bytes);
   // Runs before every scrape (e.g. to purge expired cache entries, so that
   // the cache gauges are true even without traffic).
@@ -43,6 +47,8 @@ class Metrics {
   prometheus::Family<prometheus::Histogram>& min_margin_;
   prometheus::Family<prometheus::Counter>& requests_;
   prometheus::Family<prometheus::Counter>& warm_starts_;
+  prometheus::Family<prometheus::Histogram>& batch_items_;
+  prometheus::Family<prometheus::Counter>& items_;
   prometheus::Counter* stream_events_;
   prometheus::Gauge* cache_entries_;
   prometheus::Gauge* cache_bytes_;

@@ -1,0 +1,139 @@
+// The transport-free service: authentication, admission, limits, warm
+// starts, the solve and its metrics, for every transport (gRPC's four RPCs,
+// the live view). It answers with a domain outcome; the transports only
+// translate it (to a grpc::Status, an HTTP status, an error event).
+#pragma once
+
+#include <chrono>
+#include <functional>
+#include <string>
+
+#include <grpcpp/support/status_code_enum.h>
+
+#include "admission.h"
+#include "bearer_auth.h"
+#include "config.h"
+#include "grasp/core/solver.h"
+#include "grasp/v1/grasp.pb.h"
+#include "metrics.h"
+#include "solver_slots.h"
+#include "warm_start_cache.h"
+
+namespace graspd {
+
+// What a transport tells the service about a call.
+struct CallInfo {
+  const char* rpc = "Solve";
+  std::string peer;
+  std::string authorization;           // the header's value, or empty
+  std::function<bool()> cancelled;     // the client went away
+  std::function<bool()> deadline_passed;
+  std::function<bool()> stalled;       // the reader took no data for too long
+  bool read_only = false;              // neither read nor write the cache
+};
+
+// Why a call (or the rest of it) is not answered. The transports map each
+// to their own code.
+enum class Refusal {
+  kNone,             // answered: the response holds the answer and its status
+  kDraining,         // graspd is shutting down
+  kUnauthenticated,  // no or a wrong bearer token
+  kAtCapacity,       // the admission pool is full
+  kUndecodable,      // the call's body is not the message it should be
+  kTooLarge,         // a documented size limit of the call (not of an item)
+  kCancelled,        // the client cancelled or stopped reading
+  kDeadline,         // the deadline passed
+  kStalled,          // the reader took no data for --stall-timeout
+};
+
+struct Outcome {
+  Refusal refusal = Refusal::kNone;
+  std::string message;  // why, when refused
+  grasp::v1::SolveResponse response;
+  // Metric labels: the solver method, and the outcome (the status in lower
+  // case, or why the call was refused).
+  std::string method = "unknown";
+  std::string label;
+};
+
+// How a one-answer call ends on the wire: the code (gRPC's names, which
+// the live view's error events use too) and its message.
+struct CallEnd {
+  grpc::StatusCode code = grpc::OK;
+  std::string message;
+};
+
+// Receives a stream's traced iterations; returns false when the reader is
+// gone.
+using EventSink = std::function<bool(const grasp::v1::SolveEvent&)>;
+
+// Counts a call being served, admitted or not, for its lifetime (the
+// inflight gauge).
+class InflightScope {
+ public:
+  explicit InflightScope(Metrics* metrics) : metrics_(metrics) { metrics_->inflight().Increment(); }
+  ~InflightScope() { metrics_->inflight().Decrement(); }
+  InflightScope(const InflightScope&) = delete;
+  InflightScope& operator=(const InflightScope&) = delete;
+
+ private:
+  Metrics* metrics_;
+};
+
+class SolveService {
+ public:
+  SolveService(const Config& config, Metrics* metrics, WarmStartCache* cache,
+               std::string token);
+
+  // Admission of a call: a ticket, or (empty ticket) *refused says why.
+  // Authentication comes first, then the pool: never queue beyond it.
+  Admission::Ticket Admit(const CallInfo& call, Admission::Pool pool, Outcome* refused);
+
+  // The request -> response step of an admitted call: limits, conversion,
+  // warm start, the solve (holding a solver slot), the cache and the answer
+  // metrics. Every status is data in the response; the outcome is refused
+  // only when the call was cancelled, stalled or passed its deadline.
+  // With a sink, each traced iterate goes to it (no slot held meanwhile).
+  Outcome Answer(const CallInfo& call, const grasp::v1::SolveRequest& request,
+                 const EventSink* sink);
+
+  // Admit and Answer, for one-request calls.
+  Outcome Serve(const CallInfo& call, const grasp::v1::SolveRequest& request,
+                const EventSink* sink);
+
+  // The end of a call answered with this outcome: the refusal's code, or
+  // the response status's row of the status table.
+  static CallEnd EndOf(const Outcome& outcome);
+  // Counts a finished call (by RPC and code, latency by method and
+  // outcome), and logs it when it failed.
+  void Record(const CallInfo& call, std::chrono::steady_clock::time_point start,
+              const Outcome& outcome, const CallEnd& end);
+
+  // The message a stalled reader's call ends with.
+  std::string StalledMessage() const;
+
+  bool Authorized(const std::string& authorization) const { return auth_.Allows(authorization); }
+  void StartDraining() { admission_.StartDraining(); }
+  bool draining() const { return admission_.draining(); }
+  int admitted() const { return admission_.admitted(); }
+  int workers() const { return workers_; }
+  const Config& config() const { return config_; }
+  Metrics* metrics() const { return metrics_; }
+
+ private:
+  Outcome Refuse(Refusal refusal, std::string message) const;
+  // The limits of one item (grasp id, contacts): an INVALID_INPUT message,
+  // or empty.
+  std::string ItemLimitError(const grasp::v1::SolveRequest& request) const;
+  void ObserveAnswer(const grasp::SolveSummary& summary);
+
+  const Config config_;
+  Metrics* metrics_;
+  WarmStartCache* cache_;
+  const BearerAuth auth_;
+  const int workers_;
+  Admission admission_;
+  SolverSlots slots_;
+};
+
+}  // namespace graspd
