@@ -245,6 +245,7 @@ TEST(GraspdStream, WarmStartsAlongATrajectoryInOrder) {
   auto stream = server.stub()->SolveStream(&context);
   const SolveRequest base = LoadRequest("paper_gravity_margin20.json");
   const int ticks = 30;
+  std::vector<SolveRequest> requests;
   std::vector<SolveResponse> answers;
   for (int t = 0; t < ticks; ++t) {
     SolveRequest r = base;
@@ -255,6 +256,7 @@ TEST(GraspdStream, WarmStartsAlongATrajectoryInOrder) {
     f->set_y(f->y() * s);
     f->set_z(f->z() * s);
     if (t == 10) r.mutable_grasp()->mutable_contacts(0)->set_friction(-1);
+    requests.push_back(r);
     ASSERT_TRUE(stream->Write(r));
     SolveResponse answer;
     ASSERT_TRUE(stream->Read(&answer));
@@ -275,10 +277,14 @@ TEST(GraspdStream, WarmStartsAlongATrajectoryInOrder) {
     EXPECT_EQ(answers[t].status(), grasp::v1::OPTIMAL) << t;
     // The core starts cold when the last answer is no safe start for the
     // new wrench; along a smooth trajectory it mostly is.
-    if (answers[t].warm_started()) {
-      ++warm;
-      EXPECT_LE(answers[t].iterations(), answers[0].iterations()) << t;
-    }
+    if (answers[t].warm_started()) ++warm;
+    // A warm start never makes the answer worse than a cold Solve's.
+    SolveRequest cold = requests[t];
+    cold.mutable_options()->set_cold_start(true);
+    SolveResponse reference;
+    grpc::ClientContext solve;
+    ASSERT_TRUE(server.stub()->Solve(&solve, cold, &reference).ok());
+    EXPECT_LE(answers[t].cost(), reference.cost() + 1e-6 * std::abs(reference.cost())) << t;
     EXPECT_LT(answers[t].equilibrium_residual(), 1e-6) << t;
     // In order: the forces grow with the wrench.
     if (t > 0 && t != 11) EXPECT_GT(SumNormal(answers[t]), SumNormal(answers[t - 1])) << t;

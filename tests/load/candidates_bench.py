@@ -1,0 +1,169 @@
+#!/usr/bin/env python3
+"""Candidates per second from Python: 1000 random candidate grasps (boxes,
+spheres and cylinders, 3-6 soft fingers, some unable to hold the load), each
+with quality, evaluated four ways:
+
+- one Solve each;
+- one solve_many (SolveBatch calls);
+- one SolveStream (requests streamed, answers read in order);
+- the in-process core on 2 workers: graspctl --local solve --requests, two
+  processes on half the candidates each (JSON in and out included).
+
+A benchmark, not a test: it prints the rates. It starts its own graspd.
+
+    PYTHONPATH=build/python /usr/bin/python3 tests/load/candidates_bench.py \\
+        --graspd build/server/graspd --graspctl build/client/graspctl/graspctl
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+from google.protobuf import json_format
+
+from graspclient import Grasp, GraspClient, GraspError
+from graspclient._proto import pb, pb_grpc
+from graspclient.client import solve_request
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "client", "python",
+                                "examples"))
+from rank_candidates import box_candidates  # noqa: E402
+
+OPTIONS = {"reportQuality": True}
+LOAD = [0.0, 0.0, -5.0]
+
+
+def sphere_candidate(contacts, rng, radius=30.0):
+    directions = rng.normal(size=(contacts, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    return Grasp(positions=radius * directions, normals=-directions, friction=0.5,
+                 torsional_friction=1.0)
+
+
+def cylinder_candidate(contacts, rng, radius=25.0, half_height=40.0):
+    angles = rng.uniform(0, 2 * np.pi, size=contacts)
+    radial = np.stack([np.cos(angles), np.sin(angles), np.zeros(contacts)], axis=1)
+    positions = radius * radial
+    positions[:, 2] = rng.uniform(-half_height, half_height, size=contacts)
+    return Grasp(positions=positions, normals=-radial, friction=0.5, torsional_friction=1.0)
+
+
+def candidates(n, seed):
+    rng = np.random.default_rng(seed)
+    grasps = []
+    for i in range(n):
+        contacts = int(rng.integers(3, 7))
+        shape = i % 3
+        if shape == 0:
+            grasps.append(box_candidates(1, contacts, rng, friction=0.5,
+                                         torsional_friction=1.0)[0])
+        elif shape == 1:
+            grasps.append(sphere_candidate(contacts, rng))
+        else:
+            grasps.append(cylinder_candidate(contacts, rng))
+    return grasps
+
+
+def start_graspd(binary, workers):
+    ready = tempfile.NamedTemporaryFile(suffix=".json", delete=False).name
+    os.unlink(ready)
+    proc = subprocess.Popen([binary, "--listen=127.0.0.1:0", "--metrics-listen=off",
+                             f"--workers={workers}", f"--ready-file={ready}",
+                             "--log-level=warn"])
+    for _ in range(400):
+        if os.path.exists(ready):
+            with open(ready) as f:
+                return proc, f"127.0.0.1:{json.load(f)['grpc_port']}"
+        time.sleep(0.05)
+    proc.kill()
+    raise RuntimeError("graspd did not start")
+
+
+def one_solve_each(client, grasps):
+    statuses = []
+    for g in grasps:
+        try:
+            statuses.append(client.solve(g, LOAD, options=OPTIONS).status)
+        except GraspError as e:
+            statuses.append(str(e.code))
+    return statuses
+
+
+def solve_stream(address, grasps):
+    import grpc
+    with grpc.insecure_channel(address) as channel:
+        stub = pb_grpc.GraspForceOptimizerStub(channel)
+        requests = (solve_request(g, LOAD, (0, 0, 0), OPTIONS) for g in grasps)
+        return [r.status for r in stub.SolveStream(requests, timeout=120)]
+
+
+def in_process(graspctl, grasps, workers):
+    """graspctl --local on `workers` processes, each on a share of the
+    candidates; returns the wall time of all of them."""
+    files = []
+    for w in range(workers):
+        f = tempfile.NamedTemporaryFile("w", suffix=".jsonl", delete=False)
+        for g in grasps[w::workers]:
+            f.write(json_format.MessageToJson(solve_request(g, LOAD, (0, 0, 0), OPTIONS),
+                                              indent=None) + "\n")
+        f.close()
+        files.append(f.name)
+    start = time.perf_counter()
+    procs = [subprocess.Popen([graspctl, "solve", "--local", "--requests", name],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+             for name in files]
+    for p in procs:
+        p.wait()
+    seconds = time.perf_counter() - start
+    for name in files:
+        os.unlink(name)
+    return seconds
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--graspd", default="build/server/graspd")
+    p.add_argument("--graspctl", default="build/client/graspctl/graspctl")
+    p.add_argument("--candidates", type=int, default=1000)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--seed", type=int, default=1)
+    args = p.parse_args(argv)
+    grasps = candidates(args.candidates, args.seed)
+    proc, address = start_graspd(args.graspd, args.workers)
+    rates = {}
+    try:
+        with GraspClient(address, timeout=120.0) as client:
+            client.solve_many(grasps[:50], LOAD, options=OPTIONS)  # warm up the channel
+            t = time.perf_counter()
+            singles = one_solve_each(client, grasps)
+            rates["one Solve each"] = len(grasps) / (time.perf_counter() - t)
+            t = time.perf_counter()
+            many = client.solve_many(grasps, LOAD, options=OPTIONS)
+            rates["solve_many"] = len(grasps) / (time.perf_counter() - t)
+        t = time.perf_counter()
+        streamed = solve_stream(address, grasps)
+        rates["SolveStream"] = len(grasps) / (time.perf_counter() - t)
+    finally:
+        proc.terminate()
+        proc.wait()
+    rates[f"in-process core, {args.workers} workers"] = len(grasps) / in_process(
+        args.graspctl, grasps, args.workers)
+    names = [pb.SolveStatus.Name(s) for s in streamed]
+    counts = {n: names.count(n) for n in sorted(set(names))}
+    assert [s.status for s in many] == names, "solve_many and SolveStream disagree"
+    print(f"{len(grasps)} candidates: {counts}")
+    for name, rate in rates.items():
+        print(f"{name:32s} {rate:10.0f} candidates/s")
+    print(f"solve_many / one Solve each: {rates['solve_many'] / rates['one Solve each']:.1f}x; "
+          f"solve_many / in-process: "
+          f"{rates['solve_many'] / rates[f'in-process core, {args.workers} workers']:.2f}x")
+    return 0 if len(singles) == len(grasps) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
