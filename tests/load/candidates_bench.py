@@ -74,7 +74,7 @@ def start_graspd(binary, workers):
     os.unlink(ready)
     proc = subprocess.Popen([binary, "--listen=127.0.0.1:0", "--metrics-listen=off",
                              f"--workers={workers}", f"--ready-file={ready}",
-                             "--log-level=warn"])
+                             "--log-level=error"])
     for _ in range(400):
         if os.path.exists(ready):
             with open(ready) as f:
@@ -132,7 +132,11 @@ def main(argv=None):
     p.add_argument("--candidates", type=int, default=1000)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--no-quality", action="store_true",
+                   help="leave options.reportQuality off (the solve alone)")
     args = p.parse_args(argv)
+    if args.no_quality:
+        OPTIONS.clear()
     grasps = candidates(args.candidates, args.seed)
     proc, address = start_graspd(args.graspd, args.workers)
     rates = {}
