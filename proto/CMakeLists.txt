@@ -41,7 +41,8 @@ target_link_libraries(grasp_reflection_client_proto PUBLIC protobuf::libprotobuf
 
 # grasp::convert — grasp.v1 messages <-> the core's types, shared by graspctl
 # and graspd so that the offline and remote answers are the same.
-add_library(grasp_convert convert/conversion.cc convert/grpc_status.cc convert/status_table.cc)
+add_library(grasp_convert convert/conversion.cc convert/grpc_status.cc convert/status_table.cc
+  convert/solve_step.cc)
 add_library(grasp::convert ALIAS grasp_convert)
 target_include_directories(grasp_convert PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(grasp_convert PUBLIC grasp::proto grasp::core)

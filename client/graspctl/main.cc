@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "convert/conversion.h"
+#include "convert/solve_step.h"
 #include "convert/status_table.h"
 #include "grasp/core/solver.h"
 #include "bench.h"
@@ -243,11 +244,7 @@ grasp::v1::SolveResponse SolveLocally(
     const std::function<bool(const grasp::v1::SolveEvent&)>& on_event) {
   grasp::v1::SolveResponse response;
   grasp::convert::CoreRequest core;
-  std::string error;
-  if (!grasp::convert::FromProto(request, &core, &error)) {
-    response.set_status(grasp::v1::INVALID_INPUT);
-    response.set_message(error);
-  } else {
+  if (grasp::convert::Prepare(request, &core, &response)) {
     grasp::SolveHooks hooks;
     if (on_event) {
       hooks.trace_every = std::max(1, request.options().trace_every());
@@ -257,10 +254,10 @@ grasp::v1::SolveResponse SolveLocally(
         return on_event(event);
       };
     }
-    grasp::convert::ToProto(
-        grasp::Solve(core.grasp, core.wrench, core.options, nullptr, hooks), &response);
+    grasp::convert::Answer(request,
+                           grasp::Solve(core.grasp, core.wrench, core.options, nullptr, hooks),
+                           &response);
   }
-  response.set_grasp_id(request.grasp().id());
   return response;
 }
 

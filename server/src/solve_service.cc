@@ -8,6 +8,7 @@
 
 #include "convert/conversion.h"
 #include "convert/grpc_status.h"
+#include "convert/solve_step.h"
 #include "convert/status_table.h"
 #include "grasp/core/solver.h"
 #include "logging.h"
@@ -194,9 +195,8 @@ Outcome SolveService::Answer(const CallInfo& call, const grasp::v1::SolveRequest
     return out;
   }
   grasp::convert::CoreRequest core;
-  std::string error;
-  if (!grasp::convert::FromProto(request, &core, &error)) {
-    SetInvalid(request, error, &out);
+  if (!grasp::convert::Prepare(request, &core, &out.response)) {
+    out.label = "invalid_input";
     return out;
   }
   out.method = MethodLabel(core.options.method);
@@ -251,8 +251,7 @@ Outcome SolveService::Answer(const CallInfo& call, const grasp::v1::SolveRequest
   if (summary.status == grasp::Status::kCancelled) return stopped("during the solve", write_failed);
 
   // Step 4: the answer, and the cache for the next call with this id.
-  grasp::convert::ToProto(summary, &out.response);
-  out.response.set_grasp_id(id);
+  grasp::convert::Answer(request, summary, &out.response);
   out.label = Lower(grasp::StatusName(summary.status));
   const bool answered = summary.status == grasp::Status::kOptimal ||
                         summary.status == grasp::Status::kIterationLimit;

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "convert/conversion.h"
+#include "convert/solve_step.h"
 #include "grasp/core/solver.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
@@ -21,7 +22,11 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   // The server's limits (scaled down so that each input runs fast).
   if (request.grasp().contacts_size() > 64) return 0;
   grasp::convert::CoreRequest core;
-  if (!grasp::convert::FromProto(request, &core, &error)) return 0;
+  grasp::v1::SolveResponse response;
+  if (!grasp::convert::Prepare(request, &core, &response)) {
+    if (response.message().empty()) std::abort();  // bad input always says why
+    return 0;
+  }
   if (core.options.max_iterations > 2000 || core.options.max_iterations == 0) {
     core.options.max_iterations = 2000;
   }
@@ -35,8 +40,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   };
   const grasp::SolveSummary s =
       grasp::Solve(core.grasp, core.wrench, core.options, nullptr, hooks);
-  grasp::v1::SolveResponse response;
-  grasp::convert::ToProto(s, &response);
+  grasp::convert::Answer(request, s, &response);
+  if (response.status() != grasp::convert::ToProto(s.status)) std::abort();
   // Invariants of any answer.
   if (s.ok()) {
     if (s.forces.rows() != static_cast<Eigen::Index>(core.grasp.contacts.size())) std::abort();
