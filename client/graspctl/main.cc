@@ -10,6 +10,8 @@
 #include <vector>
 
 #include "convert/conversion.h"
+#include "convert/solve_step.h"
+#include "convert/status_table.h"
 #include "grasp/core/solver.h"
 #include "bench.h"
 #include "output.h"
@@ -19,13 +21,13 @@
 
 namespace {
 
-constexpr int kExitOk = 0;
-constexpr int kExitNotServing = 1;
-constexpr int kExitUsage = 2;
-constexpr int kExitRejected = 3;    // invalid, infeasible or unreachable request
-constexpr int kExitTransport = 4;   // unreachable server, deadline, auth, ...
-constexpr int kExitUnsafe = 5;      // CONE_VIOLATED: forces shown, not safe to apply
-constexpr int kExitInternal = 6;    // INTERNAL_ERROR: a failure inside graspd or the core
+using grasp::convert::kExitInternal;
+using grasp::convert::kExitNotServing;
+using grasp::convert::kExitOk;
+using grasp::convert::kExitRejected;
+using grasp::convert::kExitTransport;
+using grasp::convert::kExitUnsafe;
+using grasp::convert::kExitUsage;
 
 // Each command's synopsis; `graspctl COMMAND --help` prints one of them
 // with the flags shared by every command.
@@ -242,11 +244,7 @@ grasp::v1::SolveResponse SolveLocally(
     const std::function<bool(const grasp::v1::SolveEvent&)>& on_event) {
   grasp::v1::SolveResponse response;
   grasp::convert::CoreRequest core;
-  std::string error;
-  if (!grasp::convert::FromProto(request, &core, &error)) {
-    response.set_status(grasp::v1::INVALID_INPUT);
-    response.set_message(error);
-  } else {
+  if (grasp::convert::Prepare(request, &core, &response)) {
     grasp::SolveHooks hooks;
     if (on_event) {
       hooks.trace_every = std::max(1, request.options().trace_every());
@@ -256,10 +254,10 @@ grasp::v1::SolveResponse SolveLocally(
         return on_event(event);
       };
     }
-    grasp::convert::ToProto(
-        grasp::Solve(core.grasp, core.wrench, core.options, nullptr, hooks), &response);
+    grasp::convert::Answer(request,
+                           grasp::Solve(core.grasp, core.wrench, core.options, nullptr, hooks),
+                           &response);
   }
-  response.set_grasp_id(request.grasp().id());
   return response;
 }
 
@@ -276,21 +274,14 @@ int Report(const grasp::v1::SolveResponse& response, bool json) {
   if (!Succeeded(response)) {
     std::cerr << "graspctl: " << grasp::v1::SolveStatus_Name(response.status()) << ": "
               << response.message() << "\n";
-    if (unsafe) return kExitUnsafe;
-    if (response.status() == grasp::v1::INTERNAL_ERROR) return kExitInternal;
-    return kExitRejected;
+    return grasp::convert::RowOf(response.status()).exit_code;
   }
   return kExitOk;
 }
 
 int ReportRpcError(const Args& args, const grpc::Status& status) {
   std::cerr << "graspctl: " << graspctl::DescribeError(args.remote.server, status) << "\n";
-  switch (status.error_code()) {
-    case grpc::INVALID_ARGUMENT:
-    case grpc::FAILED_PRECONDITION: return kExitRejected;
-    case grpc::INTERNAL: return kExitInternal;
-    default: return kExitTransport;
-  }
+  return grasp::convert::ExitCodeOfRpcError(status.error_code());
 }
 
 int SolveCommand(const Args& args, const grasp::v1::SolveRequest& request) {
