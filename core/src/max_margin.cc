@@ -304,13 +304,20 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model,
     // Unreachable: say how far one can get.
     std::optional<double> from_zero = target > 0.0 ? climb(0.0, &last)
                                                    : std::optional<double>();
-    if (from_zero) {
-      result.best_margin = *from_zero;
-    } else {
+    if (!from_zero) {
       result.best_is_negative = true;
       result.best_margin = 0.0;
+      return result;
     }
-    return result;
+    result.best_margin = *from_zero;
+    // Within a few 1e-4 of the largest margin the barrier path started at
+    // the target can stop short; the climb from 0 then ends above the
+    // target, and its force is a start: a reachable target is never
+    // refused.
+    if (!(*from_zero > target) || !(Margins(model, last.h / last.s).minCoeff() > target)) {
+      return result;
+    }
+    best = from_zero;
   }
   result.best_margin = *best;
   if (!(result.best_margin > target)) return result;
