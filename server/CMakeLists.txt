@@ -14,6 +14,7 @@ add_library(graspd_lib
   src/metrics.cc
   src/solver_slots.cc
   src/stall_watchdog.cc
+  src/trace_hub.cc
   src/warm_start_cache.cc)
 target_include_directories(graspd_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(graspd_lib PUBLIC grasp::convert grasp::web_assets spdlog::spdlog

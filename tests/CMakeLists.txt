@@ -57,6 +57,12 @@ target_link_libraries(graspd_hardening_tests PRIVATE graspd_test_support GTest::
 gtest_discover_tests(graspd_hardening_tests TEST_PREFIX "graspd." DISCOVERY_TIMEOUT 60
   PROPERTIES TIMEOUT 180)
 
+# WatchTraces: other callers' traffic, filtered, sampled, bounded.
+add_executable(graspd_watch_tests server/watch_traces_test.cc)
+target_link_libraries(graspd_watch_tests PRIVATE graspd_test_support GTest::gtest_main)
+gtest_discover_tests(graspd_watch_tests TEST_PREFIX "graspd." DISCOVERY_TIMEOUT 60
+  PROPERTIES TIMEOUT 300)
+
 # pytest suites (Debian's python3-pytest; /usr/bin/python3 is the interpreter
 # that has Debian's python3-grpcio), each against real graspd processes.
 function(graspd_pytest name folder timeout)
@@ -150,6 +156,7 @@ add_executable(server_unit_tests
   server/live_view_policy_test.cc
   server/log_text_test.cc
   server/stall_watchdog_test.cc
+  server/trace_hub_test.cc
   server/warm_start_cache_test.cc)
 target_link_libraries(server_unit_tests PRIVATE graspd_lib grasp_test_support GTest::gtest_main)
 gtest_discover_tests(server_unit_tests TEST_PREFIX "server." DISCOVERY_TIMEOUT 60

@@ -70,6 +70,10 @@ const std::map<std::string, Flag>& Flags() {
         "streams (StreamIterations and live view) at once, apart from --max-inflight; more get "
         "RESOURCE_EXHAUSTED (0: 4 per worker)",
         [](const std::string& v, Config* c) { return ToInt(v, 0, 100000, &c->max_streams); }}},
+      {"max-watchers",
+       {"GRASPD_MAX_WATCHERS",
+        "WatchTraces calls and /live/watch pages at once; more get RESOURCE_EXHAUSTED",
+        [](const std::string& v, Config* c) { return ToInt(v, 0, 1024, &c->max_watchers); }}},
       {"cache-max-bytes",
        {"GRASPD_CACHE_MAX_BYTES", "bytes the warm-start cache may hold (least recently used evicted)",
         [](const std::string& v, Config* c) {
@@ -155,7 +159,7 @@ int Config::ResolvedMaxStreams() const {
 }
 
 int Config::ResolvedGrpcPollers() const {
-  const int admitted = ResolvedMaxInflight() + ResolvedMaxStreams();
+  const int admitted = ResolvedMaxInflight() + ResolvedMaxStreams() + max_watchers;
   // A refusal holds its thread for microseconds; health checks and
   // reflection share this headroom.
   return admitted + std::max(16, admitted / 2);
@@ -169,7 +173,7 @@ int Config::ResolvedGrpcThreadCap() const {
 std::string Usage() {
   std::string u =
       "usage: graspd [flags]\n\n"
-      "graspd serves grasp.v1.GraspForceOptimizer (Solve, StreamIterations) over gRPC,\n"
+      "graspd serves grasp.v1.GraspForceOptimizer (Solve, StreamIterations, WatchTraces) over gRPC,\n"
       "with grpc.health.v1.Health, server reflection and Prometheus metrics.\n\n"
       "Flags (each also read from the environment variable shown):\n";
   const Config defaults;
@@ -181,9 +185,10 @@ std::string Usage() {
   u += "  --help                    this text\n\n"
        "Defaults: --listen=127.0.0.1:50051 --metrics-listen=127.0.0.1:9464 --cache-capacity=10000\n"
        "--cache-ttl=600 --cache-max-bytes=67108864 --max-contacts=1024\n"
-       "--max-message-bytes=4194304 --drain-timeout=10 --stall-timeout=10 --http-threads=128\n"
-       "--log-level=info. SIGTERM or SIGINT: health turns NOT_SERVING, new calls are refused,\n"
-       "calls in flight finish within --drain-timeout, then graspd exits 0.\n";
+       "--max-message-bytes=4194304 --max-watchers=8 --drain-timeout=10 --stall-timeout=10\n"
+       "--http-threads=128 --log-level=info. SIGTERM or SIGINT: health turns NOT_SERVING, new\n"
+       "calls are refused, calls in flight finish within --drain-timeout (watchers end at\n"
+       "once), then graspd exits 0.\n";
   return u;
 }
 

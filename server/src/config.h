@@ -15,6 +15,7 @@ struct Config {
   int workers = 0;            // GRASPD_WORKERS; 0: one per core
   int max_inflight = 0;       // GRASPD_MAX_INFLIGHT; 0: 4 per worker
   int max_streams = 0;        // GRASPD_MAX_STREAMS; 0: 4 per worker
+  int max_watchers = 8;       // GRASPD_MAX_WATCHERS: WatchTraces and /live/watch at once
   int cache_capacity = 10000; // GRASPD_CACHE_CAPACITY
   double cache_ttl_seconds = 600;  // GRASPD_CACHE_TTL
   long cache_max_bytes = 64L << 20;  // GRASPD_CACHE_MAX_BYTES

@@ -44,7 +44,7 @@ const char* MethodLabel(grasp::Method m) {
 // start, so another caller's forces must never be their start.
 bool WarmStartable(grasp::Method m) { return m == grasp::Method::kNewton; }
 
-bool ParseRequest(const grpc::ByteBuffer& bytes, grasp::v1::SolveRequest* request) {
+bool ParseRequest(const grpc::ByteBuffer& bytes, google::protobuf::Message* request) {
   std::vector<grpc::Slice> slices;
   if (!bytes.Dump(&slices).ok()) return false;
   std::string data;
@@ -100,7 +100,9 @@ GraspService::GraspService(const Config& config, Metrics* metrics,
       admission_(config.ResolvedMaxInflight(), config.ResolvedMaxStreams()),
       slots_(config.ResolvedWorkers()),
       watchdog_(std::chrono::duration_cast<Clock::duration>(
-          std::chrono::duration<double>(config.stall_timeout_seconds))) {
+          std::chrono::duration<double>(config.stall_timeout_seconds))),
+      watch_method_("/" + std::string(GraspForceOptimizer::service_full_name()) + "/WatchTraces"),
+      traces_(metrics, config.max_watchers) {
   AddMethod(new grpc::internal::RpcServiceMethod(
       solve_method_.c_str(), grpc::internal::RpcMethod::NORMAL_RPC,
       new grpc::internal::RpcMethodHandler<GraspService, grpc::ByteBuffer,
@@ -117,6 +119,15 @@ GraspService::GraspService(const Config& config, Metrics* metrics,
           [](GraspService* service, grpc::ServerContext* context,
              const grpc::ByteBuffer* request, grpc::ServerWriter<grasp::v1::SolveEvent>* writer) {
             return service->StreamIterations(context, request, writer);
+          },
+          this)));
+  AddMethod(new grpc::internal::RpcServiceMethod(
+      watch_method_.c_str(), grpc::internal::RpcMethod::SERVER_STREAMING,
+      new grpc::internal::ServerStreamingHandler<GraspService, grpc::ByteBuffer,
+                                                 grasp::v1::TraceEvent>(
+          [](GraspService* service, grpc::ServerContext* context,
+             const grpc::ByteBuffer* request, grpc::ServerWriter<grasp::v1::TraceEvent>* writer) {
+            return service->WatchTraces(context, request, writer);
           },
           this)));
 }
@@ -151,6 +162,75 @@ grpc::Status GraspService::StreamIterations(grpc::ServerContext* context,
   };
   grasp::v1::SolveResponse response;
   return Serve(call, request, &response, &sink);
+}
+
+grpc::Status GraspService::WatchTraces(grpc::ServerContext* context,
+                                       const grpc::ByteBuffer* bytes,
+                                       grpc::ServerWriter<grasp::v1::TraceEvent>* writer) {
+  const CallInfo call = FromContext("WatchTraces", context);
+  // Counted, not timed: a watch lasts as long as its watcher wants.
+  const auto finish = [&](grpc::Status status) {
+    metrics_->CountRequest(call.rpc, grasp::convert::GrpcCodeName(status.error_code()));
+    if (!status.ok() && status.error_code() != grpc::CANCELLED) {
+      spdlog::warn("{} failed: code={} peer={} message={}", call.rpc,
+                   grasp::convert::GrpcCodeName(status.error_code()), ForLog(call.peer),
+                   ForLog(status.error_message(), 512));
+    }
+    return status;
+  };
+  grasp::v1::WatchTracesRequest request;
+  if (!ParseRequest(*bytes, &request)) {
+    return finish(grpc::Status(grpc::INVALID_ARGUMENT,
+                               "request does not parse as " +
+                                   grasp::v1::WatchTracesRequest::descriptor()->full_name()));
+  }
+  if (admission_.draining()) {
+    return finish(grpc::Status(grpc::UNAVAILABLE, "graspd is draining; retry elsewhere"));
+  }
+  if (!auth_.Allows(call.authorization)) {
+    return finish(grpc::Status(grpc::UNAUTHENTICATED,
+                               "missing or wrong 'authorization: Bearer <token>'"));
+  }
+  TraceHub::Subscription watcher;
+  if (grpc::Status refused = Watch(request, &watcher); !refused.ok()) return finish(refused);
+  // A watcher that takes no data for --stall-timeout is ended, as a stream
+  // is; its queue only drops meanwhile.
+  StallWatchdog::Watch watch(&watchdog_, [context] { context->TryCancel(); });
+  std::vector<TraceHub::EventPtr> events;
+  bool reading = true;
+  while (reading && !context->IsCancelled()) {
+    if (!watcher->Take(&events, std::chrono::milliseconds(200))) {
+      return finish(grpc::Status(grpc::UNAVAILABLE, "graspd is draining; watch elsewhere"));
+    }
+    for (const TraceHub::EventPtr& e : events) {
+      watch.WriteStarting();
+      reading = writer->Write(*e);
+      watch.WriteDone();
+      if (!reading) break;
+    }
+  }
+  return finish(watch.stalled() ? Stalled() : grpc::Status(grpc::CANCELLED, "watcher went away"));
+}
+
+grpc::Status GraspService::Watch(const grasp::v1::WatchTracesRequest& request,
+                                 TraceHub::Subscription* watcher) {
+  const double f = request.sample_fraction();
+  if (!(f >= 0 && f <= 1)) {
+    return grpc::Status(grpc::INVALID_ARGUMENT, "sample_fraction is " + fmt::format("{:g}", f) +
+                                                    "; give 0 (every call) or (0, 1]");
+  }
+  if (request.grasp_id_prefix().size() > kMaxGraspIdBytes) {
+    return grpc::Status(grpc::INVALID_ARGUMENT,
+                        "grasp_id_prefix is longer than a grasp id may be (" +
+                            std::to_string(kMaxGraspIdBytes) + " bytes)");
+  }
+  std::string error;
+  bool draining = false;
+  *watcher = traces_.Subscribe(request.grasp_id_prefix(), f, &error, &draining);
+  if (!*watcher) {
+    return grpc::Status(draining ? grpc::UNAVAILABLE : grpc::RESOURCE_EXHAUSTED, error);
+  }
+  return grpc::Status::OK;
 }
 
 grpc::Status GraspService::Finish(const CallInfo& call, const std::string& grasp_id,
@@ -247,11 +327,23 @@ grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveReq
   grasp::SolveHooks hooks;
   hooks.should_stop = should_stop;
   bool write_failed = false;
+  // WatchTraces: empty, and the solve untraced, when nobody watches.
+  const TraceHub::Call traced = traces_.Begin(call.rpc, id);
+  if (traced && sink == nullptr) {
+    hooks.trace_every = std::max(1, request.options().trace_every());
+    hooks.on_iteration = [&traced](const grasp::IterationEvent& e) {
+      grasp::v1::Iteration iteration;
+      grasp::convert::ToProto(e, &iteration);
+      traced.Iteration(iteration);
+      return true;
+    };
+  }
   if (sink != nullptr) {
     hooks.trace_every = std::max(1, request.options().trace_every());
     hooks.on_iteration = [&](const grasp::IterationEvent& e) {
       grasp::v1::SolveEvent event;
       grasp::convert::ToProto(e, event.mutable_iteration());
+      if (traced) traced.Iteration(event.iteration());
       // No slot is held while the write may block on the reader.
       slot.Release();
       if (!(*sink)(event)) {
@@ -281,6 +373,7 @@ grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveReq
 
   grasp::convert::ToProto(summary, response);
   response->set_grasp_id(id);
+  if (traced) traced.Result(*response);  // WatchTraces: the call's last event
   std::string outcome = grasp::StatusName(summary.status);
   for (char& ch : outcome) ch = static_cast<char>(std::tolower(ch));
 

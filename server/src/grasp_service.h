@@ -19,6 +19,7 @@
 #include "metrics.h"
 #include "solver_slots.h"
 #include "stall_watchdog.h"
+#include "trace_hub.h"
 #include "warm_start_cache.h"
 
 namespace graspd {
@@ -48,11 +49,18 @@ class GraspService final : public grpc::Service {
                      grasp::v1::SolveResponse* response);
   grpc::Status StreamIterations(grpc::ServerContext* context, const grpc::ByteBuffer* request,
                                 grpc::ServerWriter<grasp::v1::SolveEvent>* writer);
+  grpc::Status WatchTraces(grpc::ServerContext* context, const grpc::ByteBuffer* request,
+                           grpc::ServerWriter<grasp::v1::TraceEvent>* writer);
 
   // The transport-neutral path of both RPCs (and of the live view): with a
   // sink, every traced iterate and then the result are sent to it.
   grpc::Status Serve(const CallInfo& call, const grasp::v1::SolveRequest& request,
                      grasp::v1::SolveResponse* response, const EventSink* sink);
+
+  // WatchTraces' checks and subscription, shared with the live view's
+  // /live/watch (authentication is the caller's).
+  grpc::Status Watch(const grasp::v1::WatchTracesRequest& request,
+                     TraceHub::Subscription* watcher);
 
   // Whether an authorization header's value carries the token.
   bool Authorized(const std::string& authorization) const {
@@ -60,8 +68,13 @@ class GraspService final : public grpc::Service {
   }
 
   // From now on new calls get UNAVAILABLE ("draining"); calls already
-  // admitted finish normally.
-  void StartDraining() { admission_.StartDraining(); }
+  // admitted finish normally; watchers end.
+  void StartDraining() {
+    admission_.StartDraining();
+    traces_.CloseAll();
+  }
+  // Where every call path publishes its events for WatchTraces.
+  TraceHub* traces() { return &traces_; }
   // Calls admitted and not yet finished (refused ones never count).
   int admitted() const { return admission_.admitted(); }
 
@@ -82,6 +95,8 @@ class GraspService final : public grpc::Service {
   Admission admission_;
   SolverSlots slots_;
   StallWatchdog watchdog_;
+  const std::string watch_method_;
+  TraceHub traces_;
 };
 
 }  // namespace graspd

@@ -61,6 +61,17 @@ Metrics::Metrics()
                         .Help("SolveEvent messages sent by StreamIterations")
                         .Register(*registry_)
                         .Add({});
+  trace_events_dropped_ = &prometheus::BuildCounter()
+                               .Name("graspd_trace_events_dropped_total")
+                               .Help("WatchTraces events dropped because the watcher lagged "
+                                     "(its queue was full)")
+                               .Register(*registry_)
+                               .Add({});
+  trace_watchers_ = &prometheus::BuildGauge()
+                         .Name("graspd_trace_watchers")
+                         .Help("WatchTraces calls and /live/watch pages open")
+                         .Register(*registry_)
+                         .Add({});
   cache_entries_ = &prometheus::BuildGauge()
                         .Name("graspd_cache_entries")
                         .Help("Entries in the warm-start cache")
@@ -103,6 +114,10 @@ void Metrics::CountWarmStart(const std::string& result) {
 }
 
 void Metrics::CountStreamEvent() { stream_events_->Increment(); }
+
+void Metrics::CountTraceEventDropped() { trace_events_dropped_->Increment(); }
+
+void Metrics::SetTraceWatchers(int watchers) { trace_watchers_->Set(watchers); }
 
 void Metrics::SetCacheSize(size_t entries, size_t bytes) {
   cache_entries_->Set(static_cast<double>(entries));

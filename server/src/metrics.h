@@ -26,6 +26,9 @@ class Metrics {
   void CountRequest(const std::string& rpc, const std::string& code);
   void CountWarmStart(const std::string& result);  // hit, miss, rejected
   void CountStreamEvent();
+  // A WatchTraces event that found its watcher's queue full.
+  void CountTraceEventDropped();
+  void SetTraceWatchers(int watchers);
   void SetCacheSize(size_t entries, size_t bytes);
   // Runs before every scrape (e.g. to purge expired cache entries, so that
   // the cache gauges are true even without traffic).
@@ -44,6 +47,8 @@ class Metrics {
   prometheus::Family<prometheus::Counter>& requests_;
   prometheus::Family<prometheus::Counter>& warm_starts_;
   prometheus::Counter* stream_events_;
+  prometheus::Counter* trace_events_dropped_;
+  prometheus::Gauge* trace_watchers_;
   prometheus::Gauge* cache_entries_;
   prometheus::Gauge* cache_bytes_;
   std::function<void()> on_scrape_;
