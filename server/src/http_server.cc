@@ -6,6 +6,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cstdlib>
 #include <cstring>
 #include <thread>
 
@@ -103,6 +104,49 @@ std::string LivePage() {
   return page;
 }
 
+// Access-Control-Allow-Origin for a configured origin; none otherwise (the
+// same origin needs none).
+std::string CorsHeaders(const LiveViewPolicy& policy, const std::string& origin) {
+  if (!policy.Configured(origin)) return "";
+  return "Access-Control-Allow-Origin: " + origin + "\r\nVary: Origin\r\n";
+}
+
+// A CORS preflight: answered for configured origins only.
+void AnswerPreflight(const LiveViewPolicy& policy, mg_connection* conn, const char* methods) {
+  const std::string origin = Header(conn, "Origin");
+  if (!policy.Configured(origin)) {
+    Reply(conn, 403, "Forbidden", "text/plain", "origin not allowed (--live-view-origins)\n");
+    return;
+  }
+  Reply(conn, 204, "No Content", "text/plain", "",
+        CorsHeaders(policy, origin) + "Access-Control-Allow-Methods: " + methods +
+            "\r\n"
+            "Access-Control-Allow-Headers: Authorization, Content-Type\r\n"
+            "Access-Control-Max-Age: 600\r\n");
+}
+
+// The live view's origin, token-transport and token checks; false when the
+// request was refused (and answered).
+bool AdmitLiveCall(const LiveViewPolicy& policy, GraspService* service, mg_connection* conn) {
+  const mg_request_info* info = mg_get_request_info(conn);
+  if (!policy.OriginAllowed(Header(conn, "Origin"), Header(conn, "Host"))) {
+    Refuse(conn, 403, "the live view answers its own pages only (and --live-view-origins)\n");
+    return false;
+  }
+  const std::string authorization = Header(conn, "Authorization");
+  if (!authorization.empty() && !policy.TokenAllowedFrom(info->remote_addr)) {
+    Refuse(conn, 403,
+           "gRPC uses TLS, but this HTTP port does not: a bearer token is accepted here from "
+           "loopback only\n");
+    return false;
+  }
+  if (!service->Authorized(authorization)) {
+    Refuse(conn, 401, "missing or wrong 'Authorization: Bearer <token>'\n");
+    return false;
+  }
+  return true;
+}
+
 }  // namespace
 
 class HttpServer::MetricsHandler : public CivetHandler {
@@ -136,41 +180,17 @@ class HttpServer::LiveSolveHandler : public CivetHandler {
         service_(service),
         policy_(config.live_view_origins, !config.tls_cert.empty()) {}
 
-  // A CORS preflight: answered for configured origins only.
   bool handleOptions(CivetServer*, mg_connection* conn) override {
-    const std::string origin = Header(conn, "Origin");
-    if (!policy_.Configured(origin)) {
-      Reply(conn, 403, "Forbidden", "text/plain", "origin not allowed (--live-view-origins)\n");
-      return true;
-    }
-    Reply(conn, 204, "No Content", "text/plain", "",
-          CorsHeaders(origin) +
-              "Access-Control-Allow-Methods: POST\r\n"
-              "Access-Control-Allow-Headers: Authorization, Content-Type\r\n"
-              "Access-Control-Max-Age: 600\r\n");
+    AnswerPreflight(policy_, conn, "POST");
     return true;
   }
 
   bool handlePost(CivetServer*, mg_connection* conn) override {
     const mg_request_info* info = mg_get_request_info(conn);
-    const std::string origin = Header(conn, "Origin");
     const std::string authorization = Header(conn, "Authorization");
     // Everything that needs no body is decided before a byte of it is read.
-    if (!policy_.OriginAllowed(origin, Header(conn, "Host"))) {
-      Refuse(conn, 403, "the live view answers its own pages only (and --live-view-origins)\n");
-      return true;
-    }
-    const std::string cors = CorsHeaders(origin);
-    if (!authorization.empty() && !policy_.TokenAllowedFrom(info->remote_addr)) {
-      Refuse(conn, 403,
-             "gRPC uses TLS, but this HTTP port does not: a bearer token is accepted here from "
-             "loopback only\n");
-      return true;
-    }
-    if (!service_->Authorized(authorization)) {
-      Refuse(conn, 401, "missing or wrong 'Authorization: Bearer <token>'\n");
-      return true;
-    }
+    if (!AdmitLiveCall(policy_, service_, conn)) return true;
+    const std::string cors = CorsHeaders(policy_, Header(conn, "Origin"));
     const size_t limit = static_cast<size_t>(config_.max_message_bytes);
     std::string body;
     bool too_large = info->content_length > static_cast<long long>(limit);
@@ -227,14 +247,77 @@ class HttpServer::LiveSolveHandler : public CivetHandler {
   }
 
  private:
-  // Access-Control-Allow-Origin for a configured origin; none otherwise
-  // (the same origin needs none).
-  std::string CorsHeaders(const std::string& origin) const {
-    if (!policy_.Configured(origin)) return "";
-    return "Access-Control-Allow-Origin: " + origin + "\r\nVary: Origin\r\n";
+  const Config config_;
+  GraspService* service_;
+  const LiveViewPolicy policy_;
+};
+
+// /live/watch?prefix=P[&sample=F]: WatchTraces as server-sent events, one
+// "trace" event (a TraceEvent as JSON) per event, under the same checks as
+// /live/solve and the same --max-watchers bound as WatchTraces.
+class HttpServer::LiveWatchHandler : public CivetHandler {
+ public:
+  LiveWatchHandler(const Config& config, GraspService* service)
+      : service_(service), policy_(config.live_view_origins, !config.tls_cert.empty()) {}
+
+  bool handleOptions(CivetServer*, mg_connection* conn) override {
+    AnswerPreflight(policy_, conn, "GET");
+    return true;
   }
 
-  const Config config_;
+  bool handleGet(CivetServer*, mg_connection* conn) override {
+    if (!AdmitLiveCall(policy_, service_, conn)) return true;
+    const std::string cors = CorsHeaders(policy_, Header(conn, "Origin"));
+    grasp::v1::WatchTracesRequest request;
+    std::string value;
+    if (CivetServer::getParam(conn, "prefix", value)) request.set_grasp_id_prefix(value);
+    if (CivetServer::getParam(conn, "sample", value)) {
+      char* end = nullptr;
+      request.set_sample_fraction(std::strtod(value.c_str(), &end));
+      if (end == value.c_str() || *end != '\0') request.set_sample_fraction(-1);
+    }
+    TraceHub::Subscription watcher;
+    const grpc::Status refused = service_->Watch(request, &watcher);
+    if (!refused.ok()) {
+      const int code = refused.error_code() == grpc::RESOURCE_EXHAUSTED ? 429
+                       : refused.error_code() == grpc::UNAVAILABLE      ? 503
+                                                                        : 400;
+      Reply(conn, code, code == 429 ? "Too Many Requests" : code == 503 ? "Service Unavailable"
+                                                                         : "Bad Request",
+            "text/plain", refused.error_message() + "\n", cors);
+      return true;
+    }
+    if (!WriteAll(conn, "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\n"
+                        "Cache-Control: no-store\r\nX-Accel-Buffering: no\r\n" +
+                            cors + "Connection: close\r\n\r\n")) {
+      return true;
+    }
+    std::vector<TraceHub::EventPtr> events;
+    auto quiet_since = std::chrono::steady_clock::now();
+    for (;;) {
+      if (!watcher->Take(&events, std::chrono::milliseconds(200))) {
+        WriteAll(conn, "event: end\ndata: \"graspd is draining\"\n\n");
+        return true;
+      }
+      for (const TraceHub::EventPtr& e : events) {
+        // A write that fails or passes civetweb's request timeout ends the
+        // watch; the queue drops meanwhile, the solves never wait.
+        if (!WriteAll(conn, "event: trace\ndata: " + grasp::convert::ToJson(*e, false) + "\n\n")) {
+          return true;
+        }
+      }
+      const auto now = std::chrono::steady_clock::now();
+      if (!events.empty()) {
+        quiet_since = now;
+      } else if (now - quiet_since > std::chrono::seconds(2)) {
+        // A comment line: finds a page that went away while traffic is quiet.
+        if (!WriteAll(conn, ": quiet\n\n")) return true;
+        quiet_since = now;
+      }
+    }
+  }
+
+ private:
   GraspService* service_;
   const LiveViewPolicy policy_;
 };
@@ -282,8 +365,10 @@ int HttpServer::Start(const std::string& address, std::string* error) {
   if (config_.live_view && service_ != nullptr) {
     page_handler_ = std::make_unique<LivePageHandler>();
     solve_handler_ = std::make_unique<LiveSolveHandler>(config_, service_);
+    watch_handler_ = std::make_unique<LiveWatchHandler>(config_, service_);
     server_->addHandler("/live", page_handler_.get());
     server_->addHandler("/live/solve", solve_handler_.get());
+    server_->addHandler("/live/watch", watch_handler_.get());
   }
   const std::vector<int> ports = server_->getListeningPorts();
   if (ports.empty()) {

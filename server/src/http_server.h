@@ -1,6 +1,7 @@
 // graspd's HTTP port: Prometheus /metrics and, when enabled (--live-view),
 // a read-only live view where a person pastes a request and watches the
-// iterations arrive (server-sent events fed by the StreamIterations path).
+// iterations arrive (server-sent events fed by the StreamIterations path),
+// and watches the traffic of other callers (/live/watch, WatchTraces' feed).
 #pragma once
 
 #include <memory>
@@ -27,6 +28,7 @@ class HttpServer {
   class MetricsHandler;
   class LivePageHandler;
   class LiveSolveHandler;
+  class LiveWatchHandler;
 
   const Config config_;
   Metrics* metrics_;
@@ -34,6 +36,7 @@ class HttpServer {
   std::unique_ptr<MetricsHandler> metrics_handler_;
   std::unique_ptr<LivePageHandler> page_handler_;
   std::unique_ptr<LiveSolveHandler> solve_handler_;
+  std::unique_ptr<LiveWatchHandler> watch_handler_;
   std::unique_ptr<CivetServer> server_;
   std::string listen_host_;  // where this host reaches the listener
   int port_ = 0;
