@@ -1,5 +1,9 @@
 // graspctl: solve grasp force requests offline (--local) or against graspd.
+#include <pthread.h>
+#include <signal.h>
+
 #include <algorithm>
+#include <atomic>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
@@ -7,6 +11,7 @@
 #include <map>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "convert/conversion.h"
@@ -55,6 +60,14 @@ const Command kCommands[] = {
      "          and the final forces, --svg the same plots drawn by gnuplot.\n"
      "          graspd warm-starts a grasp id it has solved before (no initial\n"
      "          iterations then): --cold-start shows the whole run\n"},
+    {"watch",
+     "  watch   --server ADDR [--prefix P] [--sample F] [--jsonl]\n"
+     "          other callers' traffic as graspd serves it (WatchTraces): a line\n"
+     "          per iteration (grasp id, call, phase, index, normal forces,\n"
+     "          margins, cost) and per result, or every TraceEvent as a JSON\n"
+     "          line with --jsonl; only ids starting with P; a fraction F of\n"
+     "          the calls (default all). Runs until interrupted (exit 0) or\n"
+     "          graspd ends the watch (draining: exit 4)\n"},
     {"health",
      "  health  --server ADDR [--service NAME]\n"
      "          grpc.health.v1 Check; exit 0 when SERVING\n"},
@@ -109,6 +122,8 @@ struct Args {
   bool cold_start = false;
   bool help = false;
   std::string service;
+  std::string prefix;        // watch --prefix
+  double sample_fraction = 0;  // watch --sample
   bool local = false;
   graspctl::BenchOptions bench;
   bool json = false;
@@ -199,6 +214,17 @@ bool Parse(int argc, char** argv, Args* a, std::string* error) {
       if (!take(&a->html)) return false;
     } else if (arg == "--svg") {
       if (!take(&a->svg)) return false;
+    } else if (arg == "--prefix") {
+      if (!take(&a->prefix)) return false;
+    } else if (arg == "--sample") {
+      std::string v;
+      if (!take(&v)) return false;
+      char* end = nullptr;
+      a->sample_fraction = std::strtod(v.c_str(), &end);
+      if (end == v.c_str() || *end != '\0' || !(a->sample_fraction >= 0 && a->sample_fraction <= 1)) {
+        *error = "--sample needs a fraction in [0, 1] (0: every call)";
+        return false;
+      }
     } else if (arg == "--service") {
       if (!take(&a->service)) return false;
     } else if (arg == "--tls-ca") {
@@ -362,6 +388,52 @@ int HealthCommand(const Args& args) {
   return serving == "SERVING" ? kExitOk : kExitNotServing;
 }
 
+// watch: until SIGINT/SIGTERM (taken by a thread that cancels the call, so
+// that the output ends on a whole line) or the server ends the watch.
+int WatchCommand(const Args& args) {
+  graspctl::Remote remote(args.remote);
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  std::atomic<bool> finished{false}, interrupted{false};
+  std::thread waiter([&] {
+    int sig = 0;
+    sigwait(&signals, &sig);
+    if (finished) return;
+    interrupted = true;
+    remote.Cancel();
+  });
+  grasp::v1::WatchTracesRequest request;
+  request.set_grasp_id_prefix(args.prefix);
+  request.set_sample_fraction(args.sample_fraction);
+  const grpc::Status status = remote.Watch(request, [&](const grasp::v1::TraceEvent& e) {
+    if (args.jsonl) {
+      std::cout << grasp::convert::ToJson(e, false) << "\n";
+    } else {
+      std::cout << e.grasp_id() << " " << e.rpc() << " #" << e.call_id() << " ";
+      if (e.event().has_iteration()) {
+        graspctl::PrintIterationLine(e.event().iteration(), std::cout);
+      } else {
+        const grasp::v1::SolveResponse& r = e.event().result();
+        std::cout << "result " << grasp::v1::SolveStatus_Name(r.status())
+                  << (r.status() == grasp::v1::CONE_VIOLATED ? " UNSAFE" : "") << " iterations "
+                  << r.iterations() << " min_margin " << r.min_margin() << " cost " << r.cost()
+                  << (r.warm_started() ? " warm" : " cold") << "\n";
+      }
+    }
+    std::cout.flush();
+    return true;
+  });
+  // Wake the signal thread if the watch ended first.
+  finished = true;
+  if (!interrupted) pthread_kill(waiter.native_handle(), SIGTERM);
+  waiter.join();
+  if (interrupted) return kExitOk;
+  return ReportRpcError(args, status);
+}
+
 // --request FILE.json, with --cold-start applied. False: reported, usage.
 bool ReadRequestFile(const Args& args, grasp::v1::SolveRequest* request) {
   std::string error;
@@ -486,6 +558,13 @@ int main(int argc, char** argv) {
       return kExitUsage;
     }
     return HealthCommand(args);
+  }
+  if (args.command == "watch") {
+    if (args.remote.server.empty()) {
+      std::cerr << "graspctl: watch needs --server ADDR\n";
+      return kExitUsage;
+    }
+    return WatchCommand(args);
   }
   if (!args.requests.empty() && args.command != "solve") {
     std::cerr << "graspctl: --requests FILE.jsonl is for solve\n";

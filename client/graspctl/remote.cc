@@ -67,6 +67,38 @@ grpc::Status Remote::Stream(
   return reader->Finish();
 }
 
+grpc::Status Remote::Watch(
+    const grasp::v1::WatchTracesRequest& request,
+    const std::function<bool(const grasp::v1::TraceEvent&)>& on_event) {
+  grpc::ClientContext context;
+  // A watch lasts until it is ended: no deadline, only the token.
+  if (!options_.token.empty()) context.AddMetadata("authorization", "Bearer " + options_.token);
+  {
+    std::lock_guard<std::mutex> lock(watch_mutex_);
+    if (cancelled_) return grpc::Status(grpc::CANCELLED, "interrupted");
+    watch_context_ = &context;
+  }
+  auto stub = grasp::v1::GraspForceOptimizer::NewStub(channel_);
+  auto reader = stub->WatchTraces(&context, request);
+  grasp::v1::TraceEvent event;
+  while (reader->Read(&event)) {
+    if (!on_event(event)) {
+      context.TryCancel();
+      break;
+    }
+  }
+  grpc::Status status = reader->Finish();
+  std::lock_guard<std::mutex> lock(watch_mutex_);
+  watch_context_ = nullptr;
+  return status;
+}
+
+void Remote::Cancel() {
+  std::lock_guard<std::mutex> lock(watch_mutex_);
+  cancelled_ = true;
+  if (watch_context_ != nullptr) watch_context_->TryCancel();
+}
+
 grpc::Status Remote::Health(const std::string& service, std::string* serving_status) {
   grpc::ClientContext context;
   Prepare(&context);

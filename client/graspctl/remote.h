@@ -2,7 +2,9 @@
 // deadline) and the remote calls.
 #pragma once
 
+#include <functional>
 #include <memory>
+#include <mutex>
 #include <ostream>
 #include <string>
 
@@ -37,12 +39,21 @@ class Remote {
   // One SolveBatch call: a SolveResponse per request, in order.
   grpc::Status SolveBatch(const grasp::v1::SolveBatchRequest& request,
                           grasp::v1::SolveBatchResponse* response);
+  // WatchTraces with no deadline: on_event for every TraceEvent until it
+  // returns false, the server ends the watch, or Cancel() is called.
+  grpc::Status Watch(const grasp::v1::WatchTracesRequest& request,
+                     const std::function<bool(const grasp::v1::TraceEvent&)>& on_event);
+  // Ends a Watch in progress (from another thread or a signal-handling one).
+  void Cancel();
   grpc::Status Health(const std::string& service, std::string* serving_status);
 
  private:
   void Prepare(grpc::ClientContext* context) const;
   RemoteOptions options_;
   std::shared_ptr<grpc::Channel> channel_;
+  std::mutex watch_mutex_;
+  grpc::ClientContext* watch_context_ = nullptr;
+  bool cancelled_ = false;
 };
 
 // One line for a failed call: code, message, and what it likely means.
