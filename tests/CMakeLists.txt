@@ -81,6 +81,8 @@ graspd_pytest(python_client client/python/tests 300)
 graspd_pytest(graspctl_bench tests/client/test_graspctl_bench.py 300)
 # graspctl's command line: --help per command, --cold-start, solve --requests.
 graspd_pytest(graspctl_cli tests/client/test_graspctl_cli.py 300)
+# graspctl watch (WatchTraces) against real graspd processes.
+graspd_pytest(graspctl_watch tests/client/test_graspctl_watch.py 300)
 # The Grafana dashboard's queries against a real Prometheus scraping graspd.
 graspd_pytest(grafana_dashboard_queries tests/deploy 300)
 # Pictures: graspctl's HTML report and graspd's live view in headless

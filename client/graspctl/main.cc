@@ -391,12 +391,13 @@ int HealthCommand(const Args& args) {
 // watch: until SIGINT/SIGTERM (taken by a thread that cancels the call, so
 // that the output ends on a whole line) or the server ends the watch.
 int WatchCommand(const Args& args) {
-  graspctl::Remote remote(args.remote);
+  // Blocked before gRPC starts its threads, so that they inherit the mask.
   sigset_t signals;
   sigemptyset(&signals);
   sigaddset(&signals, SIGINT);
   sigaddset(&signals, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  graspctl::Remote remote(args.remote);
   std::atomic<bool> finished{false}, interrupted{false};
   std::thread waiter([&] {
     int sig = 0;
