@@ -11,7 +11,7 @@ import pytest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "support"))
-from graspd_process import binary, running_graspd  # noqa: E402
+from graspd_process import binary, running_graspd, self_signed_cert  # noqa: E402
 
 REQUEST = os.path.join(HERE, "..", "data", "paper_wrench_margin20.json")
 
@@ -95,12 +95,7 @@ def test_bad_flags_exit_2_with_a_message(graspctl, flags, message):
 
 
 def test_tls_ca_is_honoured(graspctl, tmp_path):
-    key, cert = tmp_path / "graspd.key", tmp_path / "graspd.crt"
-    made = subprocess.run(
-        ["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1",
-         "-subj", "/CN=localhost", "-addext", "subjectAltName=IP:127.0.0.1,DNS:localhost",
-         "-keyout", str(key), "-out", str(cert)], capture_output=True, timeout=60)
-    assert made.returncode == 0, made.stderr
+    key, cert = self_signed_cert(tmp_path)
     with running_graspd(f"--tls-cert={cert}", f"--tls-key={key}") as server:
         _, r = bench(graspctl, server, "--tls-ca", str(cert), "--duration", "0.5")
         assert r["ok"] > 0 and r["errors"] == {}

@@ -16,7 +16,7 @@ import pytest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "support"))
-from graspd_process import binary, running_graspd  # noqa: E402
+from graspd_process import binary, running_graspd, self_signed_cert  # noqa: E402
 
 DATA = os.path.join(HERE, "..", "data")
 
@@ -109,12 +109,7 @@ def test_watch_lines_then_drain_ends_it(graspctl):
 
 
 def test_watch_honours_tls_and_the_token(graspctl, tmp_path):
-    key, cert = tmp_path / "graspd.key", tmp_path / "graspd.crt"
-    made = subprocess.run(
-        ["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1",
-         "-subj", "/CN=localhost", "-addext", "subjectAltName=IP:127.0.0.1,DNS:localhost",
-         "-keyout", str(key), "-out", str(cert)], capture_output=True, timeout=60)
-    assert made.returncode == 0, made.stderr
+    key, cert = self_signed_cert(tmp_path)
     token = tmp_path / "token"
     token.write_text("w4tch\n")
     with running_graspd(f"--tls-cert={cert}", f"--tls-key={key}",

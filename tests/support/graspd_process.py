@@ -68,3 +68,15 @@ def running_graspd(*flags):
                 proc.kill()
                 proc.wait()
             log.close()
+
+
+def self_signed_cert(directory):
+    """A key and a certificate for 127.0.0.1 and localhost in directory (a
+    pathlib.Path): (key, cert)."""
+    key, cert = directory / "graspd.key", directory / "graspd.crt"
+    made = subprocess.run(
+        ["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1",
+         "-subj", "/CN=localhost", "-addext", "subjectAltName=IP:127.0.0.1,DNS:localhost",
+         "-keyout", str(key), "-out", str(cert)], capture_output=True, timeout=60)
+    assert made.returncode == 0, made.stderr
+    return key, cert
