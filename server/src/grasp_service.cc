@@ -332,9 +332,7 @@ grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveReq
   if (traced && sink == nullptr) {
     hooks.trace_every = std::max(1, request.options().trace_every());
     hooks.on_iteration = [&traced](const grasp::IterationEvent& e) {
-      grasp::v1::Iteration iteration;
-      grasp::convert::ToProto(e, &iteration);
-      traced.Iteration(iteration);
+      traced.Iteration([&e](grasp::v1::Iteration* out) { grasp::convert::ToProto(e, out); });
       return true;
     };
   }
@@ -343,7 +341,7 @@ grpc::Status GraspService::Serve(const CallInfo& call, const grasp::v1::SolveReq
     hooks.on_iteration = [&](const grasp::IterationEvent& e) {
       grasp::v1::SolveEvent event;
       grasp::convert::ToProto(e, event.mutable_iteration());
-      if (traced) traced.Iteration(event.iteration());
+      traced.Iteration([&event](grasp::v1::Iteration* out) { *out = event.iteration(); });
       // No slot is held while the write may block on the reader.
       slot.Release();
       if (!(*sink)(event)) {

@@ -25,6 +25,7 @@ bool TraceHub::Watcher::Push(const EventPtr& event) {
       return false;
     }
     queue_.push_back(event);
+    queued_.store(queue_.size(), std::memory_order_relaxed);
   }
   ready_.notify_one();
   return true;
@@ -36,6 +37,7 @@ bool TraceHub::Watcher::Take(std::vector<EventPtr>* out, std::chrono::millisecon
   ready_.wait_for(lock, wait, [this] { return !queue_.empty() || closed_; });
   out->assign(queue_.begin(), queue_.end());
   queue_.clear();
+  queued_.store(0, std::memory_order_relaxed);
   return !(closed_ && out->empty());
 }
 
@@ -121,11 +123,18 @@ void TraceHub::Call::Publish(grasp::v1::TraceEvent* event) const {
   }
 }
 
-void TraceHub::Call::Iteration(const grasp::v1::Iteration& iteration) const {
-  if (watchers_.empty()) return;
-  grasp::v1::TraceEvent event;
-  *event.mutable_event()->mutable_iteration() = iteration;
-  Publish(&event);
+bool TraceHub::Call::AnyRoom() const {
+  for (const auto& w : watchers_) {
+    if (w->HasRoom()) return true;
+  }
+  return false;
+}
+
+void TraceHub::Call::DropAll() const {
+  for (const auto& w : watchers_) {
+    w->dropped_.fetch_add(1, std::memory_order_relaxed);
+    hub_->metrics_->CountTraceEventDropped();
+  }
 }
 
 void TraceHub::Call::Result(const grasp::v1::SolveResponse& response) const {

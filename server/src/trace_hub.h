@@ -2,12 +2,14 @@
 // results to the watchers. Any call path publishes through a Call handle:
 //
 //   TraceHub::Call traced = hub.Begin(rpc, grasp_id);
-//   if (traced) ...traced.Iteration(iteration)...; traced.Result(response);
+//   if (traced) ...traced.Iteration([&](Iteration* out) { fill *out; })...;
+//   traced.Result(response);
 //
 // With nobody watching, Begin is one relaxed atomic load and the handle is
 // empty (no allocation, no lock, no conversion). A watcher never slows a
 // solve: each has a bounded queue (kQueueEvents); an event that finds it
-// full is dropped and counted, never waited for.
+// full is dropped and counted, never waited for; when every watcher of a call
+// is full, its iterations are not even converted.
 #pragma once
 
 #include <atomic>
@@ -53,6 +55,7 @@ class TraceHub {
     bool Wants(const std::string& grasp_id);
     // False when the queue was full (the event is dropped).
     bool Push(const EventPtr& event);
+    bool HasRoom() const { return queued_.load(std::memory_order_relaxed) < kQueueEvents; }
     void Close();
 
     const std::string prefix_;
@@ -61,6 +64,7 @@ class TraceHub {
     std::mutex mutex_;
     std::condition_variable ready_;
     std::deque<EventPtr> queue_;
+    std::atomic<size_t> queued_{0};  // queue_.size(), read without the lock
     bool closed_ = false;
     std::atomic<uint64_t> dropped_{0};
   };
@@ -92,12 +96,23 @@ class TraceHub {
    public:
     Call() = default;
     explicit operator bool() const { return !watchers_.empty(); }
-    void Iteration(const grasp::v1::Iteration& iteration) const;
+    // fill(grasp::v1::Iteration*) writes the iteration; it is not called
+    // when no watcher of this call has room (the event is dropped anyway).
+    template <typename Fill>
+    void Iteration(Fill&& fill) const {
+      if (watchers_.empty()) return;
+      if (!AnyRoom()) return DropAll();
+      grasp::v1::TraceEvent event;
+      fill(event.mutable_event()->mutable_iteration());
+      Publish(&event);
+    }
     void Result(const grasp::v1::SolveResponse& response) const;
 
    private:
     friend class TraceHub;
     void Publish(grasp::v1::TraceEvent* event) const;
+    bool AnyRoom() const;
+    void DropAll() const;
     TraceHub* hub_ = nullptr;
     const char* rpc_ = "";
     std::string grasp_id_;

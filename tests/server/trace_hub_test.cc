@@ -32,12 +32,16 @@ TEST(TraceHub, QueueIsBoundedAndDropsAreCounted) {
   ASSERT_TRUE(w);
   const TraceHub::Call call = hub.Begin("Solve", "a");
   ASSERT_TRUE(call);
-  grasp::v1::Iteration it;
   const size_t extra = 476;
+  size_t filled = 0;
   for (size_t i = 0; i < TraceHub::kQueueEvents + extra; ++i) {
-    it.set_index(static_cast<int>(i) + 1);
-    call.Iteration(it);
+    call.Iteration([&](grasp::v1::Iteration* it) {
+      it->set_index(static_cast<int>(i) + 1);
+      ++filled;
+    });
   }
+  // A full queue costs no conversion.
+  EXPECT_EQ(filled, TraceHub::kQueueEvents);
   EXPECT_EQ(w->dropped(), extra);
   EXPECT_EQ(Dropped(metrics), static_cast<double>(extra));
   std::vector<TraceHub::EventPtr> events;

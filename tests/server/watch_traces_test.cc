@@ -333,13 +333,16 @@ TEST(GraspdWatchTraces, NeedsTheTokenLikeEveryRpc) {
     ASSERT_TRUE(refused.WaitForEnd());
     EXPECT_EQ(refused.status().error_code(), grpc::UNAUTHENTICATED) << token;
   }
-  Watch allowed(server, "", 0, "w4tch-token");
-  ASSERT_TRUE(WaitForWatchers(server, 1));
-  auto planner = NewStub(server);
-  SolveResponse r;
-  ASSERT_TRUE(Solve(planner.get(), Request("t1"), &r, "w4tch-token").ok());
-  EXPECT_TRUE(allowed.WaitForResult("t1"));
-  EXPECT_EQ(server.Terminate(10.0), 0);
+  {
+    Watch allowed(server, "", 0, "w4tch-token");
+    ASSERT_TRUE(WaitForWatchers(server, 1));
+    auto planner = NewStub(server);
+    SolveResponse r;
+    ASSERT_TRUE(Solve(planner.get(), Request("t1"), &r, "w4tch-token").ok());
+    EXPECT_TRUE(allowed.WaitForResult("t1"));
+  }
+  ASSERT_TRUE(WaitForWatchers(server, 0));
+  EXPECT_EQ(server.Terminate(10.0), 0) << server.Log();
 }
 
 TEST(GraspdWatchTraces, DrainEndsWatchers) {
