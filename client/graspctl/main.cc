@@ -221,7 +221,8 @@ bool Parse(int argc, char** argv, Args* a, std::string* error) {
       if (!take(&v)) return false;
       char* end = nullptr;
       a->sample_fraction = std::strtod(v.c_str(), &end);
-      if (end == v.c_str() || *end != '\0' || !(a->sample_fraction >= 0 && a->sample_fraction <= 1)) {
+      const double f = a->sample_fraction;
+      if (end == v.c_str() || *end != '\0' || !(f >= 0 && f <= 1)) {
         *error = "--sample needs a fraction in [0, 1] (0: every call)";
         return false;
       }
