@@ -63,6 +63,12 @@ target_link_libraries(graspd_hardening_tests PRIVATE graspd_test_support GTest::
 gtest_discover_tests(graspd_hardening_tests TEST_PREFIX "graspd." DISCOVERY_TIMEOUT 60
   PROPERTIES TIMEOUT 180)
 
+# WatchTraces: other callers' traffic, filtered, sampled, bounded.
+add_executable(graspd_watch_tests server/watch_traces_test.cc)
+target_link_libraries(graspd_watch_tests PRIVATE graspd_test_support GTest::gtest_main)
+gtest_discover_tests(graspd_watch_tests TEST_PREFIX "graspd." DISCOVERY_TIMEOUT 60
+  PROPERTIES TIMEOUT 300)
+
 # pytest suites (Debian's python3-pytest; /usr/bin/python3 is the interpreter
 # that has Debian's python3-grpcio), each against real graspd processes.
 function(graspd_pytest name folder timeout)
@@ -81,6 +87,8 @@ graspd_pytest(python_client client/python/tests 300)
 graspd_pytest(graspctl_bench tests/client/test_graspctl_bench.py 300)
 # graspctl's command line: --help per command, --cold-start, solve --requests.
 graspd_pytest(graspctl_cli tests/client/test_graspctl_cli.py 300)
+# graspctl watch (WatchTraces) against real graspd processes.
+graspd_pytest(graspctl_watch tests/client/test_graspctl_watch.py 300)
 # The Grafana dashboard's queries against a real Prometheus scraping graspd.
 graspd_pytest(grafana_dashboard_queries tests/deploy 300)
 # Pictures: graspctl's HTML report and graspd's live view in headless
@@ -158,6 +166,7 @@ add_executable(server_unit_tests
   server/solve_service_test.cc
   server/stall_watchdog_test.cc
   server/status_table_test.cc
+  server/trace_hub_test.cc
   server/warm_start_cache_test.cc)
 target_link_libraries(server_unit_tests PRIVATE graspd_lib grasp_test_support GTest::gtest_main)
 target_compile_definitions(server_unit_tests PRIVATE

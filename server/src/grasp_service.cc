@@ -7,7 +7,11 @@
 #include <thread>
 #include <vector>
 
+#include <spdlog/spdlog.h>
+
+#include "convert/grpc_status.h"
 #include "convert/status_table.h"
+#include "logging.h"
 
 namespace graspd {
 namespace {
@@ -84,7 +88,8 @@ GraspService::GraspService(SolveService* service)
       watchdog_(std::chrono::duration_cast<Clock::duration>(
           std::chrono::duration<double>(service->config().stall_timeout_seconds))) {
   const std::string prefix = "/" + std::string(GraspForceOptimizer::service_full_name()) + "/";
-  for (const char* name : {"Solve", "StreamIterations", "SolveBatch", "SolveStream"}) {
+  for (const char* name :
+       {"Solve", "StreamIterations", "SolveBatch", "SolveStream", "WatchTraces"}) {
     method_names_.push_back(prefix + name);
   }
   AddMethod(new grpc::internal::RpcServiceMethod(
@@ -121,6 +126,66 @@ GraspService::GraspService(SolveService* service)
             return s->SolveStream(context, stream);
           },
           this)));
+  AddMethod(new grpc::internal::RpcServiceMethod(
+      method_names_[4].c_str(), grpc::internal::RpcMethod::SERVER_STREAMING,
+      new grpc::internal::ServerStreamingHandler<GraspService, grpc::ByteBuffer,
+                                                 grasp::v1::TraceEvent>(
+          [](GraspService* s, grpc::ServerContext* context, const grpc::ByteBuffer* request,
+             grpc::ServerWriter<grasp::v1::TraceEvent>* writer) {
+            return s->WatchTraces(context, request, writer);
+          },
+          this)));
+}
+
+grpc::Status GraspService::WatchTraces(grpc::ServerContext* context,
+                                       const grpc::ByteBuffer* bytes,
+                                       grpc::ServerWriter<grasp::v1::TraceEvent>* writer) {
+  const CallInfo call = FromContext("WatchTraces", context);
+  // Counted, not timed: a watch lasts as long as its watcher wants.
+  const auto finish = [&](grpc::Status status) {
+    service_->metrics()->CountRequest(call.rpc,
+                                      grasp::convert::GrpcCodeName(status.error_code()));
+    if (!status.ok() && status.error_code() != grpc::CANCELLED) {
+      spdlog::warn("{} failed: code={} peer={} message={}", call.rpc,
+                   grasp::convert::GrpcCodeName(status.error_code()), ForLog(call.peer),
+                   ForLog(status.error_message(), 512));
+    }
+    return status;
+  };
+  grasp::v1::WatchTracesRequest request;
+  if (!ParseBytes(*bytes, &request)) {
+    return finish(grpc::Status(grpc::INVALID_ARGUMENT,
+                               "request does not parse as " +
+                                   grasp::v1::WatchTracesRequest::descriptor()->full_name()));
+  }
+  if (service_->draining()) {
+    return finish(grpc::Status(grpc::UNAVAILABLE, "graspd is draining; retry elsewhere"));
+  }
+  if (!service_->Authorized(call.authorization)) {
+    return finish(grpc::Status(grpc::UNAUTHENTICATED,
+                               "missing or wrong 'authorization: Bearer <token>'"));
+  }
+  TraceHub::Subscription watcher;
+  const Outcome refused = service_->Watch(request, &watcher);
+  if (refused.refusal != Refusal::kNone) return finish(ToGrpc(SolveService::EndOf(refused)));
+  // A watcher that takes no data for --stall-timeout is ended, as a stream
+  // is; its queue only drops meanwhile.
+  StallWatchdog::Watch watch(&watchdog_, [context] { context->TryCancel(); });
+  std::vector<TraceHub::EventPtr> events;
+  bool reading = true;
+  while (reading && !context->IsCancelled()) {
+    if (!watcher->Take(&events, std::chrono::milliseconds(200))) {
+      return finish(grpc::Status(grpc::UNAVAILABLE, "graspd is draining; watch elsewhere"));
+    }
+    for (const TraceHub::EventPtr& e : events) {
+      watch.WriteStarting();
+      reading = writer->Write(*e);
+      watch.WriteDone();
+      if (!reading) break;
+    }
+  }
+  return finish(watch.stalled() ? grpc::Status(grpc::CANCELLED, service_->StalledMessage())
+                                : grpc::Status(grpc::CANCELLED, "watcher went away"));
 }
 
 grpc::Status GraspService::Finish(const CallInfo& call, Clock::time_point start,

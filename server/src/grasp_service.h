@@ -31,6 +31,9 @@ class GraspService final : public grpc::Service {
   grpc::Status SolveStream(
       grpc::ServerContext* context,
       grpc::ServerReaderWriter<grasp::v1::SolveResponse, grpc::ByteBuffer>* stream);
+  // Other callers' traffic, as it is served (see TraceHub).
+  grpc::Status WatchTraces(grpc::ServerContext* context, const grpc::ByteBuffer* request,
+                           grpc::ServerWriter<grasp::v1::TraceEvent>* writer);
 
   // From now on new calls get UNAVAILABLE ("draining"); calls already
   // admitted finish normally.

@@ -30,6 +30,9 @@ class Metrics {
   // statuses.
   void ObserveBatch(const std::string& rpc, int items);
   void CountItem(const std::string& rpc, const std::string& status);
+  // A WatchTraces event that found its watcher's queue full.
+  void CountTraceEventDropped();
+  void SetTraceWatchers(int watchers);
   void SetCacheSize(size_t entries, size_t bytes);
   // Runs before every scrape (e.g. to purge expired cache entries, so that
   // the cache gauges are true even without traffic).
@@ -50,6 +53,8 @@ class Metrics {
   prometheus::Family<prometheus::Histogram>& batch_items_;
   prometheus::Family<prometheus::Counter>& items_;
   prometheus::Counter* stream_events_;
+  prometheus::Counter* trace_events_dropped_;
+  prometheus::Gauge* trace_watchers_;
   prometheus::Gauge* cache_entries_;
   prometheus::Gauge* cache_bytes_;
   std::function<void()> on_scrape_;

@@ -42,6 +42,7 @@ const char* RefusalLabel(Refusal r) {
     case Refusal::kAtCapacity: return "rejected";
     case Refusal::kUnauthenticated:
     case Refusal::kUndecodable:
+    case Refusal::kBadArgument:
     case Refusal::kTooLarge: return "error";
     case Refusal::kCancelled:
     case Refusal::kDeadline: return "cancelled";
@@ -69,7 +70,26 @@ SolveService::SolveService(const Config& config, Metrics* metrics, WarmStartCach
       auth_(std::move(token)),
       workers_(config.ResolvedWorkers()),
       admission_(config.ResolvedMaxInflight(), config.ResolvedMaxStreams()),
-      slots_(config.ResolvedWorkers()) {}
+      slots_(config.ResolvedWorkers()),
+      traces_(metrics, config.max_watchers) {}
+
+Outcome SolveService::Watch(const grasp::v1::WatchTracesRequest& request,
+                            TraceHub::Subscription* watcher) {
+  const double f = request.sample_fraction();
+  if (!(f >= 0 && f <= 1)) {
+    return Refuse(Refusal::kBadArgument, "sample_fraction is " + fmt::format("{:g}", f) +
+                                         "; give 0 (every call) or (0, 1]");
+  }
+  if (request.grasp_id_prefix().size() > kMaxGraspIdBytes) {
+    return Refuse(Refusal::kBadArgument, "grasp_id_prefix is longer than a grasp id may be (" +
+                                         std::to_string(kMaxGraspIdBytes) + " bytes)");
+  }
+  std::string error;
+  bool draining = false;
+  *watcher = traces_.Subscribe(request.grasp_id_prefix(), f, &error, &draining);
+  if (!*watcher) return Refuse(draining ? Refusal::kDraining : Refusal::kAtCapacity, error);
+  return Outcome();
+}
 
 Outcome SolveService::Refuse(Refusal refusal, std::string message) const {
   Outcome out;
@@ -89,7 +109,8 @@ CallEnd SolveService::EndOf(const Outcome& outcome) {
     case Refusal::kNone: break;
     case Refusal::kDraining: return {grpc::UNAVAILABLE, outcome.message};
     case Refusal::kUnauthenticated: return {grpc::UNAUTHENTICATED, outcome.message};
-    case Refusal::kUndecodable: return {grpc::INVALID_ARGUMENT, outcome.message};
+    case Refusal::kUndecodable:
+    case Refusal::kBadArgument: return {grpc::INVALID_ARGUMENT, outcome.message};
     case Refusal::kAtCapacity:
     case Refusal::kTooLarge: return {grpc::RESOURCE_EXHAUSTED, outcome.message};
     case Refusal::kCancelled:
@@ -219,11 +240,21 @@ Outcome SolveService::Answer(const CallInfo& call, const grasp::v1::SolveRequest
   grasp::SolveHooks hooks;
   hooks.should_stop = should_stop;
   bool write_failed = false;
+  // WatchTraces: empty, and the solve untraced, when nobody watches.
+  const TraceHub::Call traced = traces_.Begin(call.rpc, id);
+  if (traced && sink == nullptr) {
+    hooks.trace_every = std::max(1, request.options().trace_every());
+    hooks.on_iteration = [&traced](const grasp::IterationEvent& e) {
+      traced.Iteration([&e](grasp::v1::Iteration* it) { grasp::convert::ToProto(e, it); });
+      return true;
+    };
+  }
   if (sink != nullptr) {
     hooks.trace_every = std::max(1, request.options().trace_every());
     hooks.on_iteration = [&](const grasp::IterationEvent& e) {
       grasp::v1::SolveEvent event;
       grasp::convert::ToProto(e, event.mutable_iteration());
+      traced.Iteration([&event](grasp::v1::Iteration* it) { *it = event.iteration(); });
       // No slot is held while the write may block on the reader.
       slot.Release();
       if (!(*sink)(event)) {
@@ -252,6 +283,7 @@ Outcome SolveService::Answer(const CallInfo& call, const grasp::v1::SolveRequest
 
   // Step 4: the answer, and the cache for the next call with this id.
   grasp::convert::Answer(request, summary, &out.response);
+  if (traced) traced.Result(out.response);  // WatchTraces: the call's last event
   out.label = Lower(grasp::StatusName(summary.status));
   const bool answered = summary.status == grasp::Status::kOptimal ||
                         summary.status == grasp::Status::kIterationLimit;

@@ -17,6 +17,7 @@
 #include "grasp/v1/grasp.pb.h"
 #include "metrics.h"
 #include "solver_slots.h"
+#include "trace_hub.h"
 #include "warm_start_cache.h"
 
 namespace graspd {
@@ -40,6 +41,7 @@ enum class Refusal {
   kUnauthenticated,  // no or a wrong bearer token
   kAtCapacity,       // the admission pool is full
   kUndecodable,      // the call's body is not the message it should be
+  kBadArgument,      // a field out of its range (e.g. a watch's sample_fraction)
   kTooLarge,         // a documented size limit of the call (not of an item)
   kCancelled,        // the client cancelled or stopped reading
   kDeadline,         // the deadline passed
@@ -113,7 +115,16 @@ class SolveService {
   std::string StalledMessage() const;
 
   bool Authorized(const std::string& authorization) const { return auth_.Allows(authorization); }
-  void StartDraining() { admission_.StartDraining(); }
+  // From now on new calls are refused; admitted calls finish; watchers end.
+  void StartDraining() {
+    admission_.StartDraining();
+    traces_.CloseAll();
+  }
+  // WatchTraces' checks and subscription, shared by gRPC and the live view's
+  // /live/watch (authentication is the caller's).
+  Outcome Watch(const grasp::v1::WatchTracesRequest& request, TraceHub::Subscription* watcher);
+  // Where every call path publishes its events for WatchTraces.
+  TraceHub* traces() { return &traces_; }
   bool draining() const { return admission_.draining(); }
   int admitted() const { return admission_.admitted(); }
   int workers() const { return workers_; }
@@ -134,6 +145,7 @@ class SolveService {
   const int workers_;
   Admission admission_;
   SolverSlots slots_;
+  TraceHub traces_;
 };
 
 }  // namespace graspd
