@@ -228,7 +228,8 @@ double Sigma(double t) { return 1.0 / (1.0 - t); }
 
 MaxMarginResult FindMaxMarginStart(const GraspModel& model,
                                    const Vector6d& external_wrench,
-                                   double target, int max_steps, bool exact_best) {
+                                   double target, int max_steps, bool exact_best,
+                                   bool feasibility_only) {
   MaxMarginResult result;
   const int n = model.size();
   const Vector6d rhs = -external_wrench;
@@ -299,6 +300,7 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model,
       result.best_is_exact = false;
     }
   }
+  if (!best && feasibility_only) return result;
   if (!best) best = climb(target, &last);
   if (!best) {
     // Unreachable: say how far one can get.
@@ -369,8 +371,8 @@ LargestMarginResult FindLargestMargin(const GraspModel& model,
   }
   constexpr double kResolution = 1e-4;
   for (int round = 0; round < 20 && best + kResolution < 1.0; ++round) {
-    const MaxMarginResult above =
-        FindMaxMarginStart(model, external_wrench, best + kResolution, max_steps, false);
+    const MaxMarginResult above = FindMaxMarginStart(model, external_wrench, best + kResolution,
+                                                     max_steps, false, /*feasibility_only=*/true);
     r.iterations += above.iterations;
     if (!above.found) break;
     const MaxMarginResult again =

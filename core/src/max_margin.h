@@ -36,6 +36,8 @@ struct MaxMarginResult {
   std::string message;
 };
 
+// feasibility_only: answer only whether a force above the target exists
+// (found), without the searches that say how far one can get.
 // The start's forces are the least-force point, along the segment from
 // -G^+ f_e to the max-margin force, whose margins reach halfway from the
 // target to the largest margin: of the order of the load, not of the
@@ -43,7 +45,7 @@ struct MaxMarginResult {
 MaxMarginResult FindMaxMarginStart(const GraspModel& model,
                                    const Vector6d& external_wrench,
                                    double target, int max_steps,
-                                   bool exact_best = false);
+                                   bool exact_best = false, bool feasibility_only = false);
 
 // The largest reachable smallest margin (max over equilibrium forces of
 // min_i rho_i), certified to within 1e-4: no force has every margin above
