@@ -21,20 +21,25 @@ double MarginFromFactors(double alpha, double beta, const double* f) {
   return q > 0.0 ? -std::numeric_limits<double>::infinity() : -1.0;
 }
 
-double Factor(FrictionConvention convention, double coefficient) {
+}  // namespace
+
+namespace internal {
+
+double ConeFactor(FrictionConvention convention, double coefficient) {
   return convention == FrictionConvention::kPaper ? std::sqrt(1.0 / coefficient)
                                                   : 1.0 / coefficient;
 }
 
-}  // namespace
+}  // namespace internal
 
 double SafetyMargin(ContactModel model, FrictionConvention convention,
                     double friction, double torsional_friction,
                     const Eigen::Vector4d& f) {
   const double alpha =
-      model == ContactModel::kFrictionless ? 0.0 : Factor(convention, friction);
+      model == ContactModel::kFrictionless ? 0.0 : internal::ConeFactor(convention, friction);
   const double beta =
-      model == ContactModel::kSoftFinger ? Factor(convention, torsional_friction) : 0.0;
+      model == ContactModel::kSoftFinger ? internal::ConeFactor(convention, torsional_friction)
+                                         : 0.0;
   return MarginFromFactors(alpha, beta, f.data());
 }
 

@@ -81,6 +81,9 @@ class ConeSet {
   double sigma_ = 1.0;
 };
 
+// Eq. (2)'s factor for a friction coefficient: alpha from mu, beta from the
+// torsional one (1 / c under Coulomb's reading, sqrt(1 / c) under the paper's).
+double ConeFactor(FrictionConvention convention, double coefficient);
 // rho of eq. (4) of one contact force (4 slots), untightened.
 double ContactMargin(const ContactFrame& frame, const double* force);
 // rho_i of eq. (4), untightened.

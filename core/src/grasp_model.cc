@@ -7,6 +7,8 @@
 #include <Eigen/LU>
 #include <Eigen/QR>
 
+#include "friction_cone.h"
+
 namespace grasp {
 namespace {
 
@@ -161,13 +163,9 @@ bool GraspModel::Build(const Grasp& grasp, FrictionConvention convention,
     f.friction = has_friction ? c.friction : 0.0;
     f.torsional_friction =
         c.model == ContactModel::kSoftFinger ? c.torsional_friction : 0.0;
-    const bool paper = convention == FrictionConvention::kPaper;
-    if (has_friction) {
-      f.alpha = paper ? std::sqrt(1.0 / c.friction) : 1.0 / c.friction;
-    }
+    if (has_friction) f.alpha = internal::ConeFactor(convention, c.friction);
     if (c.model == ContactModel::kSoftFinger) {
-      f.beta = paper ? std::sqrt(1.0 / c.torsional_friction)
-                     : 1.0 / c.torsional_friction;
+      f.beta = internal::ConeFactor(convention, c.torsional_friction);
     }
     f.max_normal_force = c.max_normal_force;
     f.active = {has_friction, has_friction, true,

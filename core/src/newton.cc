@@ -55,15 +55,13 @@ void ProjectOntoEquilibrium(const OptimizeContext& c, Eigen::VectorXd* x);
 
 namespace {
 
-// The longest of a few steps along the Newton direction at x that stays
+// The longest of a few steps along the Newton step dh taken at x that stays
 // inside and lowers the Newton decrement below `decrement`.
 bool DecrementStep(const OptimizeContext& c, NewtonWorkspace* w, const Eigen::VectorXd& x,
-                   double decrement, Eigen::VectorXd* trial, double* alpha) {
+                   const Eigen::VectorXd& dh, double decrement, Eigen::VectorXd* trial,
+                   double* alpha) {
   double cost;
   Eigen::VectorXd g;
-  BlockKktStep step;
-  if (!NewtonStep(c, w, x, &cost, &g, &step)) return false;
-  const Eigen::VectorXd dh = step.dh;
   BlockKktStep trial_step;
   for (double a = 1.0; a >= 1.0 / 256; a *= 0.25) {
     *trial = x + a * dh;
@@ -210,7 +208,7 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
       // relative error ~ eps / margin^2) can exceed the decrease a step
       // makes: then the decrement itself is the merit, as in polishing. In
       // this region Newton's full steps shrink it quadratically.
-      accepted = DecrementStep(c, &w, x, r.decrement, &trial, &alpha);
+      accepted = DecrementStep(c, &w, x, step.dh, r.decrement, &trial, &alpha);
     }
     if (!accepted) {
       if (!r.converged) {

@@ -238,7 +238,6 @@ std::string RankMessage(const Problem& p) {
 // Everything the start and the optimisation share.
 struct Run {
   const Problem* problem;
-  const SolveHooks* hooks;
   double floor = 0.0;  // the floor in force (0 without one)
   bool guarded = false;
   std::optional<internal::ConeSet> cones;
@@ -253,7 +252,6 @@ struct Run {
 
 void InitRun(const Problem& p, const SolveHooks& hooks, Run* run) {
   run->problem = &p;
-  run->hooks = &hooks;
   run->guarded = p.floor.has_value();
   run->context.model = &p.model;
   run->context.rhs = -p.fe;

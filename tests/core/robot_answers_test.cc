@@ -6,8 +6,6 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <random>
 #include <stdexcept>
 #include <vector>
@@ -150,11 +148,6 @@ TEST(RobotAnswers, EveryReachableFloorIsSolvedToTheCertificate) {
       const SolveSummary s = Solve(c.grasp, c.wrench, o);
       if (s.status == Status::kIterationLimit) {
         ++stalled;  // see the bound below
-        if (std::getenv("SHOW_STALLS"))
-          std::fprintf(stderr, "stall: %s k %zu %s fraction %g best %g iterations %d init %s\n",
-                       s.message.c_str(), c.grasp.contacts.size(),
-                       ContactModelName(c.grasp.contacts[0].model), fraction, best, s.iterations,
-                       InitializerName(s.initial.initializer));
         continue;
       }
       ASSERT_EQ(s.status, Status::kOptimal)
