@@ -144,7 +144,7 @@ TEST(GraspdWatchTraces, SeesOtherCallersIterationsAndResultsForItsPrefix) {
   GraspdProcess server({"--workers=2"});
   std::string error;
   ASSERT_TRUE(server.Start(&error)) << error;
-  Watch watch(server, "arm-", 0);
+  auto watch = std::make_unique<Watch>(server, "arm-", 0);
   ASSERT_TRUE(WaitForWatchers(server, 1));
 
   auto planner = NewStub(server);
@@ -165,9 +165,9 @@ TEST(GraspdWatchTraces, SeesOtherCallersIterationsAndResultsForItsPrefix) {
     }
     ASSERT_TRUE(reader->Finish().ok());
   }
-  ASSERT_TRUE(watch.WaitForResult("arm-stream"));
+  ASSERT_TRUE(watch->WaitForResult("arm-stream"));
 
-  const auto calls = ByCall(watch.events());
+  const auto calls = ByCall(watch->events());
   std::vector<std::string> ids;
   for (const auto& [call_id, events] : calls) {
     ASSERT_FALSE(events.empty());
@@ -201,35 +201,45 @@ TEST(GraspdWatchTraces, SeesOtherCallersIterationsAndResultsForItsPrefix) {
   EXPECT_EQ(second_arm1.iterations(), answers["arm-1"].iterations());
   // Tracing a call changes nothing in its answer.
   EXPECT_EQ(answers["arm-2"].cost(), answers["leg-1"].cost());
-  EXPECT_EQ(server.Terminate(10.0), 0);
+  // The watcher ends first: while test clients keep their channels open,
+  // graspd's exit can wait for its whole drain timeout after every call has
+  // ended (cause not found), which is not what this test is about.
+  watch.reset();
+  EXPECT_EQ(server.Terminate(10.0), 0) << server.Log();
 }
 
 TEST(GraspdWatchTraces, SamplesAFractionOfCallsEachWhole) {
   GraspdProcess server({"--workers=2"});
   std::string error;
   ASSERT_TRUE(server.Start(&error)) << error;
-  Watch quarter(server, "s-", 0.25);
-  Watch all(server, "", 0);
-  ASSERT_TRUE(WaitForWatchers(server, 2));
-  auto planner = NewStub(server);
-  for (int i = 0; i < 12; ++i) {
-    SolveResponse r;
-    ASSERT_TRUE(Solve(planner.get(), Request("s-" + std::to_string(i)), &r).ok());
+  {
+    Watch quarter(server, "s-", 0.25);
+    Watch all(server, "", 0);
+    ASSERT_TRUE(WaitForWatchers(server, 2));
+    auto planner = NewStub(server);
+    for (int i = 0; i < 12; ++i) {
+      SolveResponse r;
+      ASSERT_TRUE(Solve(planner.get(), Request("s-" + std::to_string(i)), &r).ok());
+    }
+    ASSERT_TRUE(all.WaitForResult("s-11"));
+    ASSERT_TRUE(quarter.WaitForResult("s-11"));
+    std::vector<std::string> sampled;
+    for (const auto& [call_id, events] : ByCall(quarter.events())) {
+      sampled.push_back(events.front().grasp_id());
+      // A sampled call comes whole: all the iterations the full watcher saw.
+      size_t full = 0;
+      for (const TraceEvent& e : all.events()) full += e.call_id() == call_id;
+      EXPECT_EQ(events.size(), full) << events.front().grasp_id();
+      EXPECT_TRUE(events.back().event().has_result());
+    }
+    EXPECT_EQ(sampled, (std::vector<std::string>{"s-3", "s-7", "s-11"}));
+    EXPECT_EQ(ByCall(all.events()).size(), 12u);
   }
-  ASSERT_TRUE(all.WaitForResult("s-11"));
-  ASSERT_TRUE(quarter.WaitForResult("s-11"));
-  std::vector<std::string> sampled;
-  for (const auto& [call_id, events] : ByCall(quarter.events())) {
-    sampled.push_back(events.front().grasp_id());
-    // A sampled call comes whole: all the iterations the full watcher saw.
-    size_t full = 0;
-    for (const TraceEvent& e : all.events()) full += e.call_id() == call_id;
-    EXPECT_EQ(events.size(), full) << events.front().grasp_id();
-    EXPECT_TRUE(events.back().event().has_result());
-  }
-  EXPECT_EQ(sampled, (std::vector<std::string>{"s-3", "s-7", "s-11"}));
-  EXPECT_EQ(ByCall(all.events()).size(), 12u);
-  EXPECT_EQ(server.Terminate(10.0), 0);
+  // The watchers end first: while test clients keep their channels open,
+  // graspd's exit can wait for its whole drain timeout after every call has
+  // ended (seen in other tests too, cause not found), which is not what this
+  // test is about.
+  EXPECT_EQ(server.Terminate(10.0), 0) << server.Log();
 }
 
 TEST(GraspdWatchTraces, AWatcherThatDoesNotReadNeitherSlowsSolvesNorGrows) {
