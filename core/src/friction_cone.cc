@@ -177,7 +177,45 @@ LimitBarrier Limit(const ConeBlock& b, double f3) {
   return r;
 }
 
+// -log(a^2 - |v|^2) - log(f_max - a) of one contact: its value, and its
+// derivatives in a (d_a, d_aa) and by P row in v (d_v, d_av, d_vv = d_vv_diag
+// delta + d_vv_outer v v^T).
+struct LogTerms {
+  double value = 0.0, d_a = 0.0, d_aa = 0.0;
+  Vector4 v = Vector4::Zero(), d_v = Vector4::Zero(), d_av = Vector4::Zero();
+  double d_vv_diag = 0.0, d_vv_outer = 0.0;
+};
+
+LogTerms Logs(const ConeBlock& b, const double* f) {
+  LogTerms r;
+  const double a = f[kNormalSlot];
+  const Vector4 v(b.scale[0] * f[0], b.scale[1] * f[1], b.scale[3] * f[3], 0.0);
+  const double d = a * a - v.squaredNorm();
+  const double inv_d = 1.0 / d;
+  r.v = v;
+  r.value = -std::log(d);
+  r.d_a = -2.0 * a * inv_d;
+  r.d_aa = -2.0 * inv_d + 4.0 * a * a * inv_d * inv_d;
+  r.d_v = 2.0 * inv_d * v;
+  r.d_av = -4.0 * a * inv_d * inv_d * v;
+  r.d_vv_diag = 2.0 * inv_d;
+  r.d_vv_outer = 4.0 * inv_d * inv_d;
+  if (b.max_normal > 0.0) {
+    const double q = b.max_normal - a;
+    r.value -= std::log(q);
+    r.d_a += 1.0 / q;
+    r.d_aa += 1.0 / (q * q);
+  }
+  return r;
+}
+
 }  // namespace
+
+double ConeSet::LogBarrierDegree() const {
+  double degree = 0.0;
+  for (const ConeBlock& b : blocks_) degree += b.max_normal > 0.0 ? 3.0 : 2.0;
+  return degree;
+}
 
 double ConeSet::Cost(const Eigen::VectorXd& x) const {
   double psi = 0.0;
@@ -186,6 +224,7 @@ double ConeSet::Cost(const Eigen::VectorXd& x) const {
     const double* f = x.data() + 4 * i;
     psi += b.linear * f[kNormalSlot] + Barrier(b, f).phi;
     psi += Limit(b, f[kNormalSlot]).value;
+    if (log_barrier_ > 0.0) psi += log_barrier_ * Logs(b, f).value;
   }
   return psi;
 }
@@ -202,6 +241,13 @@ void ConeSet::Gradient(const Eigen::VectorXd& x,
     g[kNormalSlot] += Limit(b, f[kNormalSlot]).d1;
     for (int s : {0, 1, 3}) {
       if (b.active[s]) g[s] = b.scale[s] * r.d_v[kRowOfSlot[s]];
+    }
+    if (log_barrier_ > 0.0) {
+      const LogTerms l = Logs(b, f);
+      g[kNormalSlot] += log_barrier_ * l.d_a;
+      for (int s : {0, 1, 3}) {
+        if (b.active[s]) g[s] += log_barrier_ * b.scale[s] * l.d_v[kRowOfSlot[s]];
+      }
     }
   }
 }
@@ -279,6 +325,28 @@ double ConeSet::Derivatives(const Eigen::VectorXd& x, Eigen::VectorXd* gradient,
     psi += limit.value;
     g[kNormalSlot] += limit.d1;
     h(kNormalSlot, kNormalSlot) += limit.d2;
+    if (log_barrier_ > 0.0) {
+      const LogTerms l = Logs(b, f);
+      const double mu = log_barrier_;
+      psi += mu * l.value;
+      g[kNormalSlot] += mu * l.d_a;
+      h(kNormalSlot, kNormalSlot) += mu * l.d_aa;
+      for (int sl : {0, 1, 3}) {
+        if (!b.active[sl]) continue;
+        const int t = kRowOfSlot[sl];
+        g[sl] += mu * b.scale[sl] * l.d_v[t];
+        const double hat = mu * b.scale[sl] * l.d_av[t];
+        h(sl, kNormalSlot) += hat;
+        h(kNormalSlot, sl) += hat;
+        for (int sm : {0, 1, 3}) {
+          if (!b.active[sm]) continue;
+          const int q = kRowOfSlot[sm];
+          const double vv = q == t ? l.d_vv_diag : 0.0;
+          h(sl, sm) += mu * b.scale[sl] * b.scale[sm] *
+                       (vv + l.d_vv_outer * l.v[t] * l.v[q]);
+        }
+      }
+    }
   }
   return psi;
 }

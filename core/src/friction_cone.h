@@ -71,6 +71,15 @@ class ConeSet {
   double DerivativesByTraces(const Eigen::VectorXd& x, Eigen::VectorXd* gradient,
                              std::vector<Matrix4>* hessian) const;
 
+  // Adds mu * sum_i (-log(f3^2 - |v|^2) - log(f_max - f3)), a
+  // self-concordant log barrier of the tightened cones, to Cost, Gradient
+  // and Derivatives. 0 (the default) is psi itself; Newton's path following
+  // (newton.cc) uses mu > 0 from far starts.
+  void set_log_barrier(double mu) { log_barrier_ = mu; }
+  double log_barrier() const { return log_barrier_; }
+  // The log barrier's degree: mu * degree bounds its share of the cost gap.
+  double LogBarrierDegree() const;
+
   // ||E_j||_F^2 for each slot: the metric of vec(P) space in force space.
   Eigen::VectorXd FrobeniusWeights() const;
   // max |entry| of vec(P(d)) for a direction d: eq. (22)'s normaliser.
@@ -79,6 +88,7 @@ class ConeSet {
  private:
   std::vector<ConeBlock> blocks_;
   double sigma_ = 1.0;
+  double log_barrier_ = 0.0;
 };
 
 // Eq. (2)'s factor for a friction coefficient: alpha from mu, beta from the

@@ -5,6 +5,9 @@
 #include <cmath>
 #include <limits>
 
+#include <Eigen/Cholesky>
+#include <Eigen/QR>
+
 #include "block_kkt.h"
 #include "optimizer.h"
 
@@ -18,6 +21,10 @@ struct NewtonWorkspace {
   std::vector<Eigen::Matrix4d> blocks;
   BlockKktSolver solver;
   bool damped = false;  // the last system needed damping
+  // The null-space method's basis of {d : G d = 0}, built on first use by
+  // each RunNewton (its rows change from solve to solve).
+  Eigen::MatrixXd null_basis, reduced, hz;
+  bool null_basis_ready = false;
 };
 
 // One per thread, reused by every solve on it: a solver's buffers keep
@@ -26,6 +33,54 @@ struct NewtonWorkspace {
 NewtonWorkspace& ThreadWorkspace() {
   thread_local NewtonWorkspace workspace;
   return workspace;
+}
+
+void ResetWorkspace(const OptimizeContext& c, NewtonWorkspace* w) {
+  w->rows = c.model->scaled_matrix();
+  w->null_basis_ready = false;
+}
+
+// The null-space method stays dense: (4k - 6)^2 per step, used only as the
+// fallback below up to this size.
+constexpr int kMaxNullSpaceSize = 512;
+
+// The Newton step by the null-space method: Z spans {d : G d = 0} and
+// Z^T H Z dz = -Z^T g. Where some contacts' curvature is nearly zero (forces
+// far above the load, where psi is nearly linear) their columns swamp the
+// eliminated 6x6 system of the O(k) method, which then loses every digit;
+// the null-space system keeps them.
+bool NullSpaceStep(const GraspModel& model, NewtonWorkspace* w, const Eigen::VectorXd& gradient,
+                   BlockKktStep* step) {
+  const int n = static_cast<int>(gradient.size());
+  if (n > kMaxNullSpaceSize) return false;
+  if (!w->null_basis_ready) {
+    Eigen::HouseholderQR<Eigen::MatrixXd> qr(w->rows.transpose());
+    const int r = static_cast<int>(w->rows.rows());
+    w->null_basis = (qr.householderQ() * Eigen::MatrixXd::Identity(n, n)).rightCols(n - r);
+    w->null_basis_ready = true;
+  }
+  const Eigen::MatrixXd& z = w->null_basis;
+  w->hz.resize(n, z.cols());
+  for (int i = 0; i < n / 4; ++i) {
+    w->hz.middleRows<4>(4 * i).noalias() = w->blocks[i] * z.middleRows<4>(4 * i);
+  }
+  w->reduced.noalias() = z.transpose() * w->hz;
+  const Eigen::LDLT<Eigen::MatrixXd> ldlt(w->reduced);
+  if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
+  const Eigen::VectorXd dz = ldlt.solve(-(z.transpose() * gradient));
+  step->dh.noalias() = z * dz;
+  // Slots a contact model lacks have G columns of zero, so Z mixes them in;
+  // their exact step is 0 (zero gradient, identity Hessian).
+  for (int j = 0; j < n; ++j) {
+    if (!model.frame(j / 4).active[j % 4]) step->dh[j] = 0.0;
+  }
+  double dec = 0.0;
+  for (int i = 0; i < n / 4; ++i) {
+    const Eigen::Vector4d d = step->dh.segment<4>(4 * i);
+    dec += d.dot(w->blocks[i] * d);
+  }
+  step->decrement_squared = dec;
+  return step->dh.allFinite() && std::isfinite(dec);
 }
 
 bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w,
@@ -37,6 +92,14 @@ bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w,
   p.blocks = &w->blocks;
   p.gradient = gradient;
   p.rows = &w->rows;
+  // The exact step has -g . d = d^T H d (up to g's round-off across G's
+  // rows); elimination that lost its digits (see NullSpaceStep) breaks it.
+  if (w->solver.Solve(p, step) &&
+      std::abs(-gradient->dot(step->dh) - step->decrement_squared) <=
+          1e-6 * step->decrement_squared + 1e-12 * gradient->norm() * step->dh.norm()) {
+    return true;
+  }
+  if (NullSpaceStep(*c.model, w, *gradient, step)) return true;
   if (w->solver.Solve(p, step)) return true;
   // A contact whose force tends to zero has a huge Hessian block and takes
   // its columns of G out of the reduced system, which then looks singular.
@@ -113,7 +176,7 @@ bool MeetsCertificate(const OptimizeContext& c, double decrement, double cost) {
 double NewtonDecrement(const OptimizeContext& c, const Eigen::VectorXd& x) {
   if (!c.cones->StrictlyInside(x)) return std::numeric_limits<double>::quiet_NaN();
   NewtonWorkspace& w = ThreadWorkspace();
-  w.rows = c.model->scaled_matrix();
+  ResetWorkspace(c, &w);
   double cost;
   Eigen::VectorXd g;
   BlockKktStep step;
@@ -123,11 +186,18 @@ double NewtonDecrement(const OptimizeContext& c, const Eigen::VectorXd& x) {
   return std::sqrt(std::max(0.0, step.decrement_squared));
 }
 
-OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
+namespace {
+
+// Damped Newton on psi from x, for at most max_iterations steps (stalled
+// after `patience` without the certificate); iterates are traced from
+// first_index + 1 on. Far from psi's optimum it gives up early
+// (stalled) when its steps stay short without growing, for the path
+// following below.
+OptimizeResult PlainNewton(const OptimizeContext& c, NewtonWorkspace& w, Eigen::VectorXd x,
+                           int max_iterations, int patience, int first_index) {
   OptimizeResult r;
-  NewtonWorkspace& w = ThreadWorkspace();
-  w.rows = c.model->scaled_matrix();
-  const int max_iterations = c.options->ResolvedMaxIterations();
+  int tiny_steps = 0;  // consecutive short damped steps that do not grow
+  double last_alpha = 1.0;
   Eigen::VectorXd g, trial;
   BlockKktStep step;
   double cost = 0.0;
@@ -172,7 +242,7 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
           r.decrement = trial_decrement;
           improved = true;
           ++r.iterations;
-          if (!Emit(c, Phase::kOptimize, r.iterations, x, alpha)) {
+          if (!Emit(c, Phase::kOptimize, first_index + r.iterations, x, alpha)) {
             r.cancelled = true;
             break;
           }
@@ -182,6 +252,12 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
       break;
     }
     if (r.iterations >= max_iterations) break;
+    if (r.iterations >= patience) {
+      // Steady short steps along a curved sliver of the tightened cones.
+      r.message = "Newton converges slowly";
+      r.stalled = true;
+      break;
+    }
 
     // Largest step (halving from 1) that stays strictly inside, then Armijo.
     // Near the optimum trial points are put back onto G f = -f_e before they
@@ -230,18 +306,116 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
     }
     x.swap(trial);
     ++r.iterations;
-    if (!Emit(c, Phase::kOptimize, r.iterations, x, alpha)) {
+    if (!Emit(c, Phase::kOptimize, first_index + r.iterations, x, alpha)) {
       r.cancelled = true;
       break;
+    }
+    // Damped steps that grow (x4 or so per step) are Newton's usual approach
+    // from far; short steps that do not grow are the stall.
+    tiny_steps = !near_optimum && alpha < 1.0 / 64 && alpha <= last_alpha ? tiny_steps + 1 : 0;
+    last_alpha = alpha;
+    if (tiny_steps >= 4) {
+      r.message = "Newton's steps stay tiny";
+      r.stalled = true;
+      break;
+    }
+  }
+  r.x = std::move(x);
+  return r;
+}
+
+struct PathResult {
+  bool ok = false;
+  bool cancelled = false;
+  int iterations = 0;
+};
+
+// Path following for starts far from psi's optimum. There psi is nearly
+// linear: its Hessian falls like W_i / f3^3 where forces are large, so the
+// reduced Newton system is near singular and damped steps are tiny (seen on
+// max-margin starts of hundreds of times the load, with a floor near the
+// largest margin). psi + mu * (log barrier of the same cones) is well
+// conditioned for mu of psi's size; mu is lowered tenfold per stage, a few
+// Newton steps recentring each, until the log barrier moves psi by less
+// than 1e-6 of itself. Plain Newton then converges from there.
+PathResult FollowCentralPath(const OptimizeContext& c, NewtonWorkspace& w, Eigen::VectorXd* x,
+                             int budget, int first_index) {
+  PathResult p;
+  ConeSet cones = *c.cones;
+  OptimizeContext path = c;
+  path.cones = &cones;
+  const double degree = cones.LogBarrierDegree();
+  // Start where the log barrier balances psi's force term tr(W_p P) (not its
+  // barrier term, huge on a cone's edge, which would send the path far out).
+  double force_cost = 0.0;
+  for (int i = 0; i < cones.contact_count(); ++i) {
+    force_cost += cones.block(i).linear * (*x)[4 * i + kNormalSlot];
+  }
+  double mu = std::max(1e-3, force_cost) / degree;
+  Eigen::VectorXd g, trial;
+  BlockKktStep step;
+  for (;;) {
+    cones.set_log_barrier(mu);
+    for (int inner = 0; inner < 20; ++inner) {
+      if (p.iterations >= budget) return p;
+      double cost;
+      if (!NewtonStep(path, &w, *x, &cost, &g, &step)) return p;
+      // Centred enough for the next stage: lambda^2 of psi / mu + log barrier below 1/4.
+      if (step.decrement_squared <= 0.25 * mu) break;
+      double alpha = 1.0;
+      bool accepted = false;
+      for (int ls = 0; ls < 60 && !accepted; ++ls, alpha *= 0.5) {
+        trial = *x + alpha * step.dh;
+        ProjectOntoEquilibrium(c, &trial);
+        accepted = cones.StrictlyInside(trial) &&
+                   cones.Cost(trial) <= cost - 0.25 * alpha * step.decrement_squared;
+      }
+      if (!accepted) break;
+      x->swap(trial);
+      ++p.iterations;
+      if (!Emit(c, Phase::kOptimize, first_index + p.iterations, *x, alpha)) {
+        p.cancelled = true;
+        return p;
+      }
+    }
+    cones.set_log_barrier(0.0);
+    if (mu * degree <= 1e-6 * std::max(1.0, std::abs(cones.Cost(*x)))) break;
+    mu *= 0.1;
+  }
+  p.ok = true;
+  return p;
+}
+
+}  // namespace
+
+OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
+  NewtonWorkspace& w = ThreadWorkspace();
+  ResetWorkspace(c, &w);
+  const int max_iterations = c.options->ResolvedMaxIterations();
+  // Newton from a good start needs well under 30 steps; more means the
+  // regime the path following is for.
+  constexpr int kPatience = 30;
+  OptimizeResult r = PlainNewton(c, w, std::move(x), max_iterations, kPatience, 0);
+  if (r.stalled && !r.cancelled) {
+    Eigen::VectorXd y = r.x;
+    const PathResult path =
+        FollowCentralPath(c, w, &y, max_iterations - r.iterations, r.iterations);
+    if (path.cancelled) {
+      r.cancelled = true;
+      r.iterations += path.iterations;
+      r.x = std::move(y);
+    } else if (path.ok) {
+      const int used = r.iterations + path.iterations;
+      r = PlainNewton(c, w, std::move(y), max_iterations - used, max_iterations, used);
+      r.iterations += used;
     }
   }
   // The last iterate is always traced.
   const int every = c.hooks ? std::max(1, c.hooks->trace_every) : 1;
   if (!r.cancelled && r.iterations > 0 && r.iterations % every != 0 &&
-      HasCallback(c) && !Emit(c, Phase::kOptimize, r.iterations, x, 0.0, true)) {
+      HasCallback(c) && !Emit(c, Phase::kOptimize, r.iterations, r.x, 0.0, true)) {
     r.cancelled = true;
   }
-  r.x = std::move(x);
   return r;
 }
 

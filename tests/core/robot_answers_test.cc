@@ -47,15 +47,9 @@ double LargestMargin(const Case& c, SolverOptions o) {
 }
 
 TEST(RobotAnswers, EveryDefaultAnswerKeepsCoulombsInequalityWithClearance) {
-  int answers = 0, lowered = 0, stalled = 0;
+  int answers = 0, lowered = 0;
   for (const Case& c : RandomCases(240, 7)) {
     const SolveSummary s = Solve(c.grasp, c.wrench, SolverOptions());
-    if (s.status == Status::kIterationLimit) {
-      // Newton still stalls on a few degenerate hard-finger grasps (a
-      // contact whose force tends to zero); counted, and bounded below.
-      ++stalled;
-      continue;
-    }
     if (s.status != Status::kOptimal) {
       EXPECT_TRUE(s.status == Status::kMarginUnreachable ||
                   s.status == Status::kInfeasibleWrench)
@@ -89,7 +83,6 @@ TEST(RobotAnswers, EveryDefaultAnswerKeepsCoulombsInequalityWithClearance) {
     }
   }
   EXPECT_GE(answers, 100);
-  EXPECT_LE(stalled, answers / 100);
   RecordProperty("lowered_default_floors", lowered);
 }
 
@@ -135,48 +128,44 @@ TEST(RobotAnswers, AnswersDoNotDependOnUnits) {
 
 // Floors from 0 to just below the largest reachable margin are all solved,
 // to the certificate, in the paper's convention.
+// Newton's certificate at every reachable floor, in both conventions. Near
+// the largest margin the optimum can lie at forces hundreds of times the
+// load, where psi is nearly linear: the path following and the null-space
+// step (newton.cc) are what make these converge.
 TEST(RobotAnswers, EveryReachableFloorIsSolvedToTheCertificate) {
-  int solved = 0, stalled = 0;
-  SolverOptions paper;
-  paper.friction_convention = FrictionConvention::kPaper;
-  for (const Case& c : RandomCases(300, 23)) {
-    const double best = LargestMargin(c, paper);
-    if (!(best > 1e-3) || best >= 1.0) continue;
-    for (double fraction : {0.0, 0.25, 0.5, 0.75, 0.9, 0.97}) {
-      SolverOptions o = paper;
-      o.margin_floor = fraction * best;
-      const SolveSummary s = Solve(c.grasp, c.wrench, o);
-      if (s.status == Status::kIterationLimit) {
-        ++stalled;  // see the bound below
-        continue;
+  int solved = 0;
+  for (const FrictionConvention convention : {FrictionConvention::kPaper, FrictionConvention::kCoulomb}) {
+    SolverOptions base;
+    base.friction_convention = convention;
+    for (const Case& c : RandomCases(300, convention == FrictionConvention::kPaper ? 23 : 29)) {
+      const double best = LargestMargin(c, base);
+      if (!(best > 1e-3) || best >= 1.0) continue;
+      for (double fraction : {0.0, 0.25, 0.5, 0.75, 0.9, 0.97}) {
+        SolverOptions o = base;
+        o.margin_floor = fraction * best;
+        const SolveSummary s = Solve(c.grasp, c.wrench, o);
+        ASSERT_EQ(s.status, Status::kOptimal)
+            << "floor " << fraction << " x " << best << ": " << s.message << " k "
+            << c.grasp.contacts.size() << " " << ContactModelName(c.grasp.contacts[0].model)
+            << " iterations " << s.iterations << " init " << InitializerName(s.initial.initializer);
+        EXPECT_GE(s.min_margin, *o.margin_floor - 1e-9);
+        ++solved;
       }
-      ASSERT_EQ(s.status, Status::kOptimal)
-          << "floor " << fraction << " x " << best << ": " << s.message << " k "
-          << c.grasp.contacts.size() << " " << ContactModelName(c.grasp.contacts[0].model)
-          << " iterations " << s.iterations << " init " << InitializerName(s.initial.initializer);
-      EXPECT_GE(s.min_margin, *o.margin_floor - 1e-9);
-      ++solved;
-    }
-    // Just above the reported best is refused with the same best, or (where
-    // the search fell short of the best by less than 2e-3) solved.
-    SolverOptions o = paper;
-    o.margin_floor = std::min(0.999, best + 1e-3);
-    const SolveSummary s = Solve(c.grasp, c.wrench, o);
-    if (s.status == Status::kMarginUnreachable) {
-      EXPECT_NEAR(s.min_margin, best, 2e-3);
-    } else if (s.status == Status::kIterationLimit) {
-      ++stalled;
-    } else {
-      ASSERT_EQ(s.status, Status::kOptimal) << s.message;
-      EXPECT_GE(s.min_margin, *o.margin_floor - 1e-9);
-      EXPECT_LT(*o.margin_floor, best + 2e-3);
+      // Just above the reported best is refused with the same best, or (where
+      // the search fell short of the best by less than 2e-3) solved.
+      SolverOptions o = base;
+      o.margin_floor = std::min(0.999, best + 1e-3);
+      const SolveSummary s = Solve(c.grasp, c.wrench, o);
+      if (s.status == Status::kMarginUnreachable) {
+        EXPECT_NEAR(s.min_margin, best, 2e-3);
+      } else {
+        ASSERT_EQ(s.status, Status::kOptimal) << s.message;
+        EXPECT_GE(s.min_margin, *o.margin_floor - 1e-9);
+        EXPECT_LT(*o.margin_floor, best + 2e-3);
+      }
     }
   }
-  EXPECT_GE(solved, 600);
-  // Newton's remaining stalls ("line search stalled" near degenerate
-  // hard-finger grasps): 16 of 801 here; bounded at 3 %.
-  EXPECT_LE(100 * stalled, 3 * (solved + stalled)) << stalled << " of " << solved + stalled;
-  RecordProperty("stalled", stalled);
+  EXPECT_GE(solved, 1200);
 }
 
 // The quality against an independent bisection: whether the initial values

@@ -78,9 +78,10 @@ TEST(WarmStart, EveryWarmStartAlongManyTrajectoriesIsOptimal) {
 
 // A warm start a hair inside a cone (here 1e-10 of margin, on the line
 // through the optimum and the safe initial values, so already balancing the
-// wrench): Newton cannot make progress from there in floating point, and the
-// solve falls back to the safe initial values instead of failing.
-TEST(WarmStart, AStalledWarmStartFallsBackToTheColdStart) {
+// wrench): plain Newton's steps from there are tiny, and its path following
+// (or, were that to stall too, the fallback to the safe initial values)
+// still reaches the cold optimum.
+TEST(WarmStart, AWarmStartOnAConesEdgeStillReachesTheOptimum) {
   const Grasp g = testing::PaperGrasp();
   SolverOptions o = testing::PaperOptions();
   o.initial_margin = 0.2;
@@ -110,9 +111,6 @@ TEST(WarmStart, AStalledWarmStartFallsBackToTheColdStart) {
   ASSERT_LT(min_margin(edge), 1e-8);
   const SolveSummary s = Solve(g, w, o, &edge);
   ASSERT_EQ(s.status, Status::kOptimal) << s.message;
-  EXPECT_NE(s.warm_start_note.find("abandoned"), std::string::npos) << s.warm_start_note;
-  EXPECT_FALSE(s.warm_started);
-  EXPECT_EQ(s.initial.initializer, cold.initial.initializer);
   EXPECT_LT((s.forces - cold.forces).norm(), 1e-6 * cold.forces.norm());
 }
 
