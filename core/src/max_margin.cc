@@ -16,6 +16,8 @@ namespace {
 
 constexpr int kS = 0;  // global variable indices
 constexpr int kU = 1;
+// Centring tolerance (lambda^2) of each barrier stage.
+constexpr double kCentred = 1e-10;
 
 struct PhaseOneResult {
   bool feasible = false;  // found u > 0
@@ -134,11 +136,25 @@ class PhaseOne {
   }
 
   // Maximises u for the margin t (sigma = 1 / (1 - t)). With stop_on_positive
-  // it returns as soon as an iterate has u > 0.
+  // it returns as soon as an iterate has u > 0. A stage's gap certifies
+  // u* < 0 only from a centred point.
   PhaseOneResult Run(Eigen::VectorXd h, double s, double sigma,
-                     bool stop_on_positive) const {
+                     bool stop_on_positive, bool quick = false) const {
     PhaseOneResult r;
-    double u = MinEigenvalue(h, sigma) - 1.0;
+    // quick: a search for any u > 0 that starts on the slacks' scale (the
+    // mean normal force of the normalised h): u that far below the smallest
+    // eigenvalue, the barrier weight where the barrier's pull on u (degree /
+    // scale) balances the objective's; 2-3 steps instead of ~25 from u - 1
+    // and weight 1. Its point is less central: the Dinkelbach climb keeps
+    // the long path from weight 1, whose optimum each climb step needs.
+    double scale = 1.0, t_start = 1.0;
+    if (quick) {
+      scale = 0.0;
+      for (int i = 0; i < k_; ++i) scale += h[4 * i + kNormalSlot];
+      scale = std::max(scale / k_, 1e-12);
+      t_start = degree_ / scale;
+    }
+    double u = MinEigenvalue(h, sigma) - scale;
     Eigen::VectorXd g;
     std::vector<Eigen::Matrix4d> blocks;
     Eigen::MatrixXd c;
@@ -146,7 +162,8 @@ class PhaseOne {
     Eigen::Vector2d gg;
     BlockKktStep step;
     BlockKktSolver solver;
-    for (double t_weight = 1.0; t_weight < 1e13; t_weight *= 10.0) {
+    for (double t_weight = t_start; t_weight < 1e13; t_weight *= 10.0) {
+      bool centred = false;  // the gap below bounds u* only on the central path
       for (int inner = 0; inner < 60; ++inner) {
         Derivatives(h, s, u, sigma, t_weight, &g, &blocks, &c, &e, &gg);
         BlockKktProblem p;
@@ -161,7 +178,10 @@ class PhaseOne {
         p.global_rows = &global_rows_;
         if (!solver.Solve(p, &step)) break;
         ++r.steps;
-        if (step.decrement_squared < 1e-10) break;
+        if (step.decrement_squared < kCentred) {
+          centred = true;
+          break;
+        }
         const double f0 = Value(h, s, u, sigma, t_weight);
         double alpha = 1.0;
         bool moved = false;
@@ -190,7 +210,7 @@ class PhaseOne {
         r.feasible = true;
         return r;
       }
-      if (r.u_upper < 0.0) return r;  // certified: no force for this margin
+      if (centred && r.u_upper < 0.0) return r;  // certified: no force for this margin
     }
     r.feasible = u > 0.0;
     return r;
@@ -291,9 +311,15 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model,
   std::optional<double> best;
   if (!exact_best) {
     // A start needs a force above the target, not the largest margin: stop
-    // at the first iterate strictly inside the cones tightened to it.
-    PhaseOneResult r = phase_one.Run(h0, s0, Sigma(target), true);
+    // at the first iterate strictly inside the cones tightened to it. The
+    // quality's certificate (feasibility_only) also runs the full
+    // maximisation: either can miss a sliver just above the target.
+    PhaseOneResult r = phase_one.Run(h0, s0, Sigma(target), true, true);
     result.iterations += r.steps;
+    if (feasibility_only && !(r.feasible && margin_of(r) > target)) {
+      r = phase_one.Run(h0, s0, Sigma(target), false);
+      result.iterations += r.steps;
+    }
     if (r.feasible && margin_of(r) > target) {
       last = r;
       best = margin_of(r);
