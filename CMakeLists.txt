@@ -19,6 +19,7 @@ find_package(gRPC CONFIG REQUIRED)
 
 add_subdirectory(core)
 add_subdirectory(proto)
+add_subdirectory(cli)
 add_subdirectory(client)
 add_subdirectory(server)
 

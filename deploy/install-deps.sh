@@ -8,7 +8,7 @@ PACKAGES=(
   libeigen3-dev
   protobuf-compiler libprotobuf-dev
   libgrpc++-dev protobuf-compiler-grpc grpc-proto
-  libspdlog-dev prometheus-cpp-dev
+  libspdlog-dev prometheus-cpp-dev libcli11-dev
   libgtest-dev libbenchmark-dev
   clang libclang-rt-14-dev
   prometheus haproxy

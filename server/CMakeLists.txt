@@ -20,6 +20,8 @@ add_library(graspd_lib
 target_include_directories(graspd_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(graspd_lib PUBLIC grasp::convert grasp::web_assets spdlog::spdlog
   prometheus-cpp::core civetweb::civetweb-cpp)
+# CLI11 (the flags) only in config.cc.
+target_link_libraries(graspd_lib PRIVATE grasp::cli)
 target_compile_options(graspd_lib PRIVATE -Wall -Wextra)
 
 add_executable(graspd src/main.cc)

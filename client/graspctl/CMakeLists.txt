@@ -6,5 +6,5 @@ add_executable(graspctl
   remote.cc
   report.cc
   request_file.cc)
-target_link_libraries(graspctl PRIVATE grasp::convert grasp::web_assets)
+target_link_libraries(graspctl PRIVATE grasp::convert grasp::web_assets grasp::cli)
 target_compile_options(graspctl PRIVATE -Wall -Wextra)

@@ -3,6 +3,8 @@
 #include <signal.h>
 
 #include <algorithm>
+#include <limits>
+#include <memory>
 #include <atomic>
 #include <cstdlib>
 #include <cstring>
@@ -14,6 +16,7 @@
 #include <thread>
 #include <vector>
 
+#include "grasp/cli/flags.h"
 #include "convert/conversion.h"
 #include "convert/solve_step.h"
 #include "convert/status_table.h"
@@ -34,95 +37,12 @@ using grasp::convert::kExitTransport;
 using grasp::convert::kExitUnsafe;
 using grasp::convert::kExitUsage;
 
-// Each command's synopsis; `graspctl COMMAND --help` prints one of them
-// with the flags shared by every command.
-struct Command {
-  const char* name;
-  const char* usage;
-};
-const Command kCommands[] = {
-    {"solve",
-     "  solve   --request FILE.json (--local | --server ADDR) [--json] [--cold-start]\n"
-     "          solve one SolveRequest (proto3 JSON; '-' reads stdin) and print\n"
-     "          a table, or the SolveResponse as JSON with --json\n"
-     "  solve   --requests FILE.jsonl (--local | --server ADDR) [--batch-size N]\n"
-     "          [--cold-start]\n"
-     "          one SolveRequest per line ('-' reads stdin), sent in SolveBatch\n"
-     "          calls of at most N items (default 1000, graspd's limit); prints\n"
-     "          one SolveResponse per line, in order, and a count of statuses\n"
-     "          on stderr. Exit: 0 when every item is safe (OPTIMAL,\n"
-     "          ITERATION_LIMIT), else 6 if any INTERNAL_ERROR, else 5 if any\n"
-     "          CONE_VIOLATED, else 3 (some request refused)\n"},
-    {"stream",
-     "  stream  --request FILE.json (--local | --server ADDR) [--jsonl]\n"
-     "          [--html FILE.html] [--svg FILE.svg] [--cold-start]\n"
-     "          a line per iteration (phase, index, normal forces, margins, cost),\n"
-     "          then the answer; --jsonl prints every SolveEvent as one JSON line;\n"
-     "          --html writes a self-contained page with the paper's Fig. 2 plots\n"
-     "          and the final forces, --svg the same plots drawn by gnuplot.\n"
-     "          graspd warm-starts a grasp id it has solved before (no initial\n"
-     "          iterations then): --cold-start shows the whole run\n"},
-    {"watch",
-     "  watch   --server ADDR [--prefix P] [--sample F] [--jsonl]\n"
-     "          other callers' traffic as graspd serves it (WatchTraces): a line\n"
-     "          per iteration (grasp id, call, phase, index, normal forces,\n"
-     "          margins, cost) and per result, or every TraceEvent as a JSON\n"
-     "          line with --jsonl; only ids starting with P; a fraction F of\n"
-     "          the calls (default all). Runs until interrupted (exit 0) or\n"
-     "          graspd ends the watch (draining: exit 4)\n"},
-    {"health",
-     "  health  --server ADDR [--service NAME]\n"
-     "          grpc.health.v1 Check; exit 0 when SERVING\n"},
-    {"bench",
-     "  bench   --server ADDR --request FILE.json [--rpc solve|stream|check]\n"
-     "          [--concurrency N] [--duration SECONDS] [--warmup SECONDS] [--rate REQ_PER_S]\n"
-     "          [--ids N] [--json] [--cold-start]\n"
-     "          load: closed loop over N connections, or open loop at a fixed rate;\n"
-     "          --ids cycles N distinct grasp ids (0: the file's own); a progress\n"
-     "          line per second, then req/s, latency p50/p90/p99/p99.9, errors\n"},
-};
-
-const char kCommonUsage[] =
-    "\n"
-    "flags:\n"
-    "  --cold-start        set options.coldStart: no warm start from graspd's cache\n"
-    "  --help              this command's usage\n"
-    "\n"
-    "remote flags:\n"
-    "  --server ADDR       graspd address, e.g. 127.0.0.1:50051\n"
-    "  --timeout SECONDS   deadline of the call (default 10)\n"
-    "  --tls               use TLS with the system's root certificates\n"
-    "  --tls-ca FILE       use TLS with these PEM root certificates\n"
-    "  --token-file FILE   send 'authorization: Bearer <token>' (or GRASPCTL_TOKEN)\n"
-    "\n"
-    "exit status: 0 success, 1 not serving, 2 usage or unreadable request,\n"
-    "3 request rejected (invalid, infeasible, margin unreachable), 4 transport\n"
-    "error (unreachable, deadline, authentication, capacity), 5 unsafe answer\n"
-    "(CONE_VIOLATED: forces shown, not safe to apply), 6 internal error.\n";
-
-std::string Usage(const std::string& only = "") {
-  std::string text = only.empty() ? "usage: graspctl COMMAND [flags]\n\ncommands:\n"
-                                  : "usage: graspctl " + only + " [flags]\n\n";
-  for (const Command& c : kCommands) {
-    if (only.empty() || only == c.name) text += c.usage;
-  }
-  return text + kCommonUsage;
-}
-
-bool KnownCommand(const std::string& name) {
-  for (const Command& c : kCommands) {
-    if (name == c.name) return true;
-  }
-  return false;
-}
-
 struct Args {
   std::string command;
   std::string request;
   std::string requests;  // solve --requests FILE.jsonl
-  int batch_size = 1000;
+  int batch_size = 1000;  // graspd's --max-batch-items default
   bool cold_start = false;
-  bool help = false;
   std::string service;
   std::string prefix;        // watch --prefix
   double sample_fraction = 0;  // watch --sample
@@ -136,117 +56,175 @@ struct Args {
   std::string token_file;
 };
 
-bool Parse(int argc, char** argv, Args* a, std::string* error) {
-  if (argc < 2) {
-    *error = "missing command";
+const char kExitStatus[] =
+    "exit status: 0 success, 1 not serving, 2 usage or unreadable request,\n"
+    "3 request rejected (invalid, infeasible, margin unreachable), 4 transport\n"
+    "error (unreachable, deadline, authentication, capacity), 5 unsafe answer\n"
+    "(CONE_VIOLATED: forces shown, not safe to apply), 6 internal error.";
+
+// The command line: a CLI11 subcommand per command, each with its own flags
+// bound to Args, whose initial values are the defaults the help shows.
+class CommandLine {
+ public:
+  explicit CommandLine(Args* a) {
+    app_.formatter(formatter_);
+    app_.description("graspctl solves grasp force requests offline (--local) or against graspd.");
+    app_.footer(std::string("`graspctl COMMAND --help`: a command's flags.\n\n") + kExitStatus);
+    app_.option_defaults()->always_capture_default()->multi_option_policy(
+        CLI::MultiOptionPolicy::TakeLast)->group("flags");
+    app_.set_help_flag("-h,--help", "this text");
+
+    CLI::App* solve = Command(
+        "solve",
+        "solve one SolveRequest (--request) and print a table, "
+        "or the SolveResponse as JSON with --json; or one "
+        "SolveRequest per line (--requests), sent in SolveBatch "
+        "calls of at most --batch-size items: one SolveResponse "
+        "per line, in order, and a count of statuses on stderr. "
+        "Exit then: 0 when every item is safe (OPTIMAL, "
+        "ITERATION_LIMIT), else 6 if any INTERNAL_ERROR, else 5 "
+        "if any CONE_VIOLATED, else 3 (some request refused)");
+    Request(solve, a);
+    solve->add_option("--requests", a->requests,
+                      "one SolveRequest (proto3 JSON) per line; '-' reads stdin")
+        ->option_text("FILE.jsonl");
+    solve->add_option("--batch-size", a->batch_size,
+                      "items per SolveBatch call (graspd's --max-batch-items)")
+        ->option_text("N")->transform(grasp::cli::Number(1, std::numeric_limits<int>::max()));
+    Local(solve, a);
+    solve->add_flag("--json", a->json, "print the SolveResponse as JSON");
+    ColdStart(solve, a);
+    Remote(solve, a);
+
+    CLI::App* stream = Command(
+        "stream",
+        "a line per iteration (phase, index, normal forces, "
+        "margins, cost), then the answer. graspd warm-starts a "
+        "grasp id it has solved before (no initial iterations "
+        "then): --cold-start shows the whole run");
+    Request(stream, a);
+    Local(stream, a);
+    stream->add_flag("--jsonl", a->jsonl, "print every SolveEvent as one JSON line");
+    stream->add_option("--html", a->html,
+                       "write a self-contained page with the paper's Fig. 2 plots and the "
+                       "final forces")
+        ->option_text("FILE.html");
+    stream->add_option("--svg", a->svg, "write the same plots drawn by gnuplot")
+        ->option_text("FILE.svg");
+    ColdStart(stream, a);
+    Remote(stream, a);
+
+    CLI::App* watch = Command(
+        "watch",
+        "other callers' traffic as graspd serves it "
+        "(WatchTraces): a line per iteration (grasp id, call, "
+        "phase, index, normal forces, margins, cost) and per "
+        "result. Runs until interrupted (exit 0) or graspd ends "
+        "the watch (draining: exit 4)");
+    watch->add_option("--prefix", a->prefix, "only grasp ids starting with P")->option_text("P");
+    watch->add_option("--sample", a->sample_fraction, "a fraction F of the calls (0: every call)")
+        ->option_text("F")->transform(grasp::cli::Number(0.0, 1.0, "a fraction in [0, 1]"));
+    watch->add_flag("--jsonl", a->jsonl, "print every TraceEvent as one JSON line");
+    Remote(watch, a);
+
+    CLI::App* health = Command("health", "grpc.health.v1 Check; exit 0 when SERVING");
+    health->add_option("--service", a->service, "the service asked about (default: the server)")
+        ->option_text("NAME");
+    Remote(health, a);
+
+    CLI::App* bench = Command(
+        "bench",
+        "load: a closed loop over N connections, or an open "
+        "loop at a fixed rate; a progress line per second, "
+        "then req/s, latency p50/p90/p99/p99.9, errors by code");
+    Request(bench, a);
+    graspctl::BenchOptions& b = a->bench;
+    bench->add_option("--rpc", b.rpc, "what each request calls")
+        ->option_text("solve|stream|check")->check(grasp::cli::OneOf({"solve", "stream", "check"}));
+    const auto whole = grasp::cli::Number(0, std::numeric_limits<int>::max());
+    const auto seconds = grasp::cli::Number(0.0, std::numeric_limits<double>::max());
+    bench->add_option("--concurrency", b.concurrency, "client threads, one connection each")
+        ->option_text("N")->transform(whole);
+    bench->add_option("--duration", b.duration_seconds, "seconds of counted load")
+        ->option_text("SECONDS")->transform(seconds);
+    bench->add_option("--warmup", b.warmup_seconds,
+                      "seconds of the same load first, on the same connections, not counted")
+        ->option_text("SECONDS")->transform(seconds);
+    bench->add_option("--rate", b.rate,
+                      "requests/s in all, latency counted from each request's scheduled "
+                      "time (0: closed loop)")
+        ->option_text("REQ_PER_S")->transform(seconds);
+    bench->add_option("--ids", b.ids, "distinct grasp ids cycled through (0: the file's own)")
+        ->option_text("N")->transform(whole);
+    bench->add_flag("--json", b.json, "print the summary as JSON");
+    ColdStart(bench, a);
+    Remote(bench, a);
+  }
+
+  bool Known(const std::string& name) const {
+    for (const CLI::App* c : app_.get_subcommands({})) {
+      if (c->get_name() == name) return true;
+    }
     return false;
   }
+  std::string Help(const std::string& command = "") const {
+    if (command.empty()) return app_.help();
+    return app_.get_subcommand(command)->help("graspctl");
+  }
+  CLI::App& app() { return app_; }
+
+ private:
+  CLI::App* Command(const char* name, const char* description) {
+    CLI::App* c = app_.add_subcommand(name, description);
+    c->group("commands");
+    c->footer(kExitStatus);
+    c->option_defaults()->group("flags");
+    c->set_help_flag("-h,--help", "this command's usage");
+    return c;
+  }
+  static void Request(CLI::App* c, Args* a) {
+    c->add_option("--request", a->request, "one SolveRequest (proto3 JSON); '-' reads stdin")
+        ->option_text("FILE.json");
+  }
+  static void Local(CLI::App* c, Args* a) {
+    c->add_flag("--local", a->local, "solve with the core in this process (no --server)");
+  }
+  static void ColdStart(CLI::App* c, Args* a) {
+    c->add_flag("--cold-start", a->cold_start,
+                "set options.coldStart: no warm start from graspd's cache");
+  }
+  static void Remote(CLI::App* c, Args* a) {
+    graspctl::RemoteOptions& r = a->remote;
+    const char* group = "remote flags";
+    c->add_option("--server", r.server, "graspd address, e.g. 127.0.0.1:50051")
+        ->option_text("ADDR")->group(group);
+    c->add_option("--timeout", r.timeout_seconds, "deadline of the call")
+        ->option_text("SECONDS")->group(group)
+        ->transform(grasp::cli::Number(std::numeric_limits<double>::min(),
+                                       std::numeric_limits<double>::max(),
+                                       "a positive number of seconds"));
+    c->add_flag("--tls", r.tls, "use TLS with the system's root certificates")->group(group);
+    c->add_option("--tls-ca", r.tls_ca, "use TLS with these PEM root certificates")
+        ->option_text("FILE")->group(group);
+    c->add_option("--token-file", a->token_file,
+                  "send 'authorization: Bearer <token>' (or the token in GRASPCTL_TOKEN)")
+        ->option_text("FILE")->group(group);
+  }
+
+  std::shared_ptr<grasp::cli::Formatter> formatter_ = std::make_shared<grasp::cli::Formatter>();
+  CLI::App app_{"", "graspctl"};
+};
+
+// The command line into *a. False: *error says why (a usage error).
+bool Parse(int argc, char** argv, CommandLine* line, Args* a, std::string* error) {
   a->command = argv[1];
-  for (int i = 2; i < argc; ++i) {
-    std::string arg = argv[i];
-    std::string value;
-    const size_t eq = arg.find('=');
-    const bool inline_value = eq != std::string::npos;
-    if (inline_value) {
-      value = arg.substr(eq + 1);
-      arg = arg.substr(0, eq);
-    }
-    const auto take = [&](std::string* out) {
-      if (inline_value) {
-        *out = value;
-        return true;
-      }
-      if (i + 1 >= argc) {
-        *error = "flag " + arg + " needs a value";
-        return false;
-      }
-      *out = argv[++i];
-      return true;
-    };
-    if (arg == "--help" || arg == "-h") {
-      a->help = true;
-    } else if (arg == "--cold-start") {
-      a->cold_start = true;
-    } else if (arg == "--requests") {
-      if (!take(&a->requests)) return false;
-    } else if (arg == "--batch-size") {
-      std::string v;
-      if (!take(&v)) return false;
-      char* end = nullptr;
-      const long n = std::strtol(v.c_str(), &end, 10);
-      if (end == v.c_str() || *end != '\0' || n < 1) {
-        *error = "--batch-size needs a whole number >= 1";
-        return false;
-      }
-      a->batch_size = static_cast<int>(n);
-    } else if (arg == "--local") {
-      a->local = true;
-    } else if (arg == "--json") {
-      a->json = true;
-    } else if (arg == "--jsonl") {
-      a->jsonl = true;
-    } else if (arg == "--tls") {
-      a->remote.tls = true;
-    } else if (arg == "--request") {
-      if (!take(&a->request)) return false;
-    } else if (arg == "--server") {
-      if (!take(&a->remote.server)) return false;
-    } else if (arg == "--rpc") {
-      if (!take(&a->bench.rpc)) return false;
-      if (a->bench.rpc != "solve" && a->bench.rpc != "stream" && a->bench.rpc != "check") {
-        *error = "--rpc is solve, stream or check";
-        return false;
-      }
-    } else if (arg == "--concurrency" || arg == "--duration" || arg == "--warmup" || arg == "--rate" ||
-               arg == "--ids") {
-      std::string v;
-      if (!take(&v)) return false;
-      char* end = nullptr;
-      const double x = std::strtod(v.c_str(), &end);
-      if (end == v.c_str() || *end != '\0' || !(x >= 0)) {
-        *error = arg + " needs a number >= 0";
-        return false;
-      }
-      if (arg == "--concurrency") a->bench.concurrency = static_cast<int>(x);
-      if (arg == "--duration") a->bench.duration_seconds = x;
-      if (arg == "--warmup") a->bench.warmup_seconds = x;
-      if (arg == "--rate") a->bench.rate = x;
-      if (arg == "--ids") a->bench.ids = static_cast<int>(x);
-    } else if (arg == "--html") {
-      if (!take(&a->html)) return false;
-    } else if (arg == "--svg") {
-      if (!take(&a->svg)) return false;
-    } else if (arg == "--prefix") {
-      if (!take(&a->prefix)) return false;
-    } else if (arg == "--sample") {
-      std::string v;
-      if (!take(&v)) return false;
-      char* end = nullptr;
-      a->sample_fraction = std::strtod(v.c_str(), &end);
-      const double f = a->sample_fraction;
-      if (end == v.c_str() || *end != '\0' || !(f >= 0 && f <= 1)) {
-        *error = "--sample needs a fraction in [0, 1] (0: every call)";
-        return false;
-      }
-    } else if (arg == "--service") {
-      if (!take(&a->service)) return false;
-    } else if (arg == "--tls-ca") {
-      if (!take(&a->remote.tls_ca)) return false;
-    } else if (arg == "--token-file") {
-      if (!take(&a->token_file)) return false;
-    } else if (arg == "--timeout") {
-      std::string t;
-      if (!take(&t)) return false;
-      char* end = nullptr;
-      a->remote.timeout_seconds = std::strtod(t.c_str(), &end);
-      if (end == t.c_str() || *end != '\0' || !(a->remote.timeout_seconds > 0)) {
-        *error = "--timeout needs a positive number of seconds";
-        return false;
-      }
-    } else {
-      *error = "unknown argument '" + arg + "'";
-      return false;
-    }
+  try {
+    line->app().parse(argc, argv);
+  } catch (const CLI::CallForHelp&) {
+    throw;
+  } catch (const CLI::ParseError& e) {
+    *error = e.what();
+    return false;
   }
   if (!a->token_file.empty()) {
     std::ifstream in(a->token_file);
@@ -525,24 +503,29 @@ int SolveManyCommand(const Args& args, const std::vector<grasp::v1::SolveRequest
 }  // namespace
 
 int main(int argc, char** argv) {
+  Args args;
+  CommandLine line(&args);
   if (argc >= 2 && (std::strcmp(argv[1], "--help") == 0 || std::strcmp(argv[1], "-h") == 0 ||
                     std::strcmp(argv[1], "help") == 0)) {
-    std::cout << Usage();
+    std::cout << line.Help();
     return kExitOk;
   }
-  Args args;
+  if (argc < 2) {
+    std::cerr << "graspctl: missing command\n\n" << line.Help();
+    return kExitUsage;
+  }
+  if (!line.Known(argv[1])) {
+    std::cerr << "graspctl: unknown command '" << argv[1] << "'\n\n" << line.Help();
+    return kExitUsage;
+  }
   std::string error;
-  if (!Parse(argc, argv, &args, &error)) {
-    const std::string command = KnownCommand(args.command) ? args.command : "";
-    std::cerr << "graspctl: " << error << "\n\n" << Usage(command);
-    return kExitUsage;
-  }
-  if (!KnownCommand(args.command)) {
-    std::cerr << "graspctl: unknown command '" << args.command << "'\n\n" << Usage();
-    return kExitUsage;
-  }
-  if (args.help) {
-    std::cout << Usage(args.command);
+  try {
+    if (!Parse(argc, argv, &line, &args, &error)) {
+      std::cerr << "graspctl: " << error << "\n\n" << line.Help(args.command);
+      return kExitUsage;
+    }
+  } catch (const CLI::CallForHelp&) {
+    std::cout << line.Help(args.command);
     return kExitOk;
   }
   if (args.command == "health") {
@@ -558,10 +541,6 @@ int main(int argc, char** argv) {
       return kExitUsage;
     }
     return WatchCommand(args);
-  }
-  if (!args.requests.empty() && args.command != "solve") {
-    std::cerr << "graspctl: --requests FILE.jsonl is for solve\n";
-    return kExitUsage;
   }
   if (args.command == "bench") {
     if (args.remote.server.empty() || args.request.empty()) {

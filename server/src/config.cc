@@ -1,151 +1,130 @@
 #include "config.h"
 
-#include <cstdlib>
 #include <algorithm>
-#include <functional>
 #include <iostream>
-#include <map>
+#include <memory>
 #include <thread>
+
+#include "grasp/cli/flags.h"
 
 namespace graspd {
 namespace {
 
-struct Flag {
-  const char* env;
-  const char* help;
-  std::function<bool(const std::string&, Config*)> set;
-};
+using grasp::cli::NonEmpty;
+using grasp::cli::Number;
+using grasp::cli::OneOf;
 
-bool ToLong(const std::string& s, long lo, long hi, long* out) {
-  try {
-    size_t pos = 0;
-    const long v = std::stol(s, &pos);
-    if (pos != s.size() || v < lo || v > hi) return false;
-    *out = v;
-    return true;
-  } catch (...) {
-    return false;
-  }
-}
-
-bool ToInt(const std::string& s, int lo, int hi, int* out) {
-  long v = 0;
-  if (!ToLong(s, lo, hi, &v)) return false;
-  *out = static_cast<int>(v);
-  return true;
-}
-
-bool ToDouble(const std::string& s, double lo, double hi, double* out) {
-  try {
-    size_t pos = 0;
-    const double v = std::stod(s, &pos);
-    if (pos != s.size() || !(v >= lo && v <= hi)) return false;
-    *out = v;
-    return true;
-  } catch (...) {
-    return false;
-  }
-}
-
-bool ToBool(const std::string& s, bool* out) {
-  if (s == "1" || s == "true" || s == "yes" || s.empty()) return *out = true, true;
-  if (s == "0" || s == "false" || s == "no") return *out = false, true;
-  return false;
-}
-
-const std::map<std::string, Flag>& Flags() {
-  static const std::map<std::string, Flag> flags = {
-      {"listen", {"GRASPD_LISTEN", "gRPC address (host:port; port 0 picks one)",
-                  [](const std::string& v, Config* c) { c->listen = v; return !v.empty(); }}},
-      {"metrics-listen",
-       {"GRASPD_METRICS_LISTEN", "Prometheus /metrics address, or 'off'",
-        [](const std::string& v, Config* c) { c->metrics_listen = v; return !v.empty(); }}},
-      {"workers", {"GRASPD_WORKERS", "solver threads (0: one per core)",
-                   [](const std::string& v, Config* c) { return ToInt(v, 0, 256, &c->workers); }}},
-      {"max-inflight",
-       {"GRASPD_MAX_INFLIGHT", "requests admitted at once; more get RESOURCE_EXHAUSTED (0: 4 per worker)",
-        [](const std::string& v, Config* c) { return ToInt(v, 0, 100000, &c->max_inflight); }}},
-      {"max-streams",
-       {"GRASPD_MAX_STREAMS",
-        "streams (StreamIterations and live view) at once, apart from --max-inflight; more get "
-        "RESOURCE_EXHAUSTED (0: 4 per worker)",
-        [](const std::string& v, Config* c) { return ToInt(v, 0, 100000, &c->max_streams); }}},
-      {"max-watchers",
-       {"GRASPD_MAX_WATCHERS",
-        "WatchTraces calls and /live/watch pages at once; more get RESOURCE_EXHAUSTED",
-        [](const std::string& v, Config* c) { return ToInt(v, 0, 1024, &c->max_watchers); }}},
-      {"cache-max-bytes",
-       {"GRASPD_CACHE_MAX_BYTES", "bytes the warm-start cache may hold (least recently used evicted)",
-        [](const std::string& v, Config* c) {
-          return ToLong(v, 0, 1L << 40, &c->cache_max_bytes);
-        }}},
-      {"stall-timeout",
-       {"GRASPD_STALL_TIMEOUT",
-        "seconds a client may leave a stream unread, or an HTTP request unsent, before graspd "
-        "ends it",
-        [](const std::string& v, Config* c) {
-          return ToDouble(v, 0.1, 3600.0, &c->stall_timeout_seconds);
-        }}},
-      {"http-threads",
-       {"GRASPD_HTTP_THREADS", "HTTP connections served at once on the metrics port",
-        [](const std::string& v, Config* c) { return ToInt(v, 4, 4096, &c->http_threads); }}},
-      {"live-view-origins",
-       {"GRASPD_LIVE_VIEW_ORIGINS",
-        "other origins (comma-separated, e.g. https://ops.example) whose pages may use the live "
-        "view; by default only its own",
-        [](const std::string& v, Config* c) { c->live_view_origins = v; return true; }}},
-      {"cache-capacity",
-       {"GRASPD_CACHE_CAPACITY", "warm-start entries kept (least recently used evicted; 0: no cache)",
-        [](const std::string& v, Config* c) { return ToInt(v, 0, 100000000, &c->cache_capacity); }}},
-      {"cache-ttl", {"GRASPD_CACHE_TTL", "seconds a warm start stays valid",
-                     [](const std::string& v, Config* c) {
-                       return ToDouble(v, 0.0, 1e9, &c->cache_ttl_seconds);
-                     }}},
-      {"max-contacts", {"GRASPD_MAX_CONTACTS", "largest grasp accepted",
-                        [](const std::string& v, Config* c) {
-                          return ToInt(v, 1, 1000000, &c->max_contacts);
-                        }}},
-      {"max-message-bytes",
-       {"GRASPD_MAX_MESSAGE_BYTES", "largest request accepted",
-        [](const std::string& v, Config* c) {
-          return ToInt(v, 1024, 1 << 30, &c->max_message_bytes);
-        }}},
-      {"max-batch-items",
-       {"GRASPD_MAX_BATCH_ITEMS",
-        "requests one SolveBatch may carry; more get RESOURCE_EXHAUSTED",
-        [](const std::string& v, Config* c) {
-          return ToInt(v, 1, 1000000, &c->max_batch_items);
-        }}},
-      {"drain-timeout",
-       {"GRASPD_DRAIN_TIMEOUT", "seconds in-flight calls get to finish on SIGTERM",
-        [](const std::string& v, Config* c) {
-          return ToDouble(v, 0.0, 3600.0, &c->drain_timeout_seconds);
-        }}},
-      {"tls-cert", {"GRASPD_TLS_CERT", "PEM certificate chain (with --tls-key: TLS)",
-                    [](const std::string& v, Config* c) { c->tls_cert = v; return true; }}},
-      {"tls-key", {"GRASPD_TLS_KEY", "PEM private key",
-                   [](const std::string& v, Config* c) { c->tls_key = v; return true; }}},
-      {"auth-token-file",
-       {"GRASPD_AUTH_TOKEN_FILE",
-        "file holding a bearer token; calls without 'authorization: Bearer <token>' get UNAUTHENTICATED",
-        [](const std::string& v, Config* c) { c->auth_token_file = v; return true; }}},
-      {"log-level", {"GRASPD_LOG_LEVEL", "trace, debug, info, warn, error or off",
-                     [](const std::string& v, Config* c) {
-                       c->log_level = v;
-                       return v == "trace" || v == "debug" || v == "info" || v == "warn" ||
-                              v == "error" || v == "off";
-                     }}},
-      {"log-json", {"GRASPD_LOG_JSON", "log JSON lines (true/false)",
-                    [](const std::string& v, Config* c) { return ToBool(v, &c->log_json); }}},
-      {"live-view",
-       {"GRASPD_LIVE_VIEW",
-        "serve a read-only live view at /live on the metrics port (true/false)",
-        [](const std::string& v, Config* c) { return ToBool(v, &c->live_view); }}},
-      {"ready-file",
-       {"GRASPD_READY_FILE", "write {\"grpc_port\":N,\"metrics_port\":M} here once serving",
-        [](const std::string& v, Config* c) { c->ready_file = v; return true; }}},
+// Every flag, bound to its Config field (whose initial value is the
+// default the help shows) and to its environment variable.
+void AddFlags(CLI::App* app, grasp::cli::Formatter* f, Config* c) {
+  app->option_defaults()->always_capture_default()->multi_option_policy(
+      CLI::MultiOptionPolicy::TakeLast)->group("flags");
+  app->set_help_flag("-h,--help", "this text");
+  const auto env = [f](CLI::Option* o, const char* variable) {
+    f->Env(o, variable);
   };
-  return flags;
+  env(app->add_option("--listen", c->listen, "gRPC address (host:port; port 0 picks one)")
+          ->option_text("ADDR")->check(NonEmpty()),
+      "GRASPD_LISTEN");
+  env(app->add_option("--metrics-listen", c->metrics_listen,
+                      "Prometheus /metrics (and live view) address, or 'off'")
+          ->option_text("ADDR")->check(NonEmpty()),
+      "GRASPD_METRICS_LISTEN");
+  env(app->add_option("--workers", c->workers, "solver threads (0: one per core)")
+          ->option_text("N")->transform(Number(0, 256)),
+      "GRASPD_WORKERS");
+  env(app->add_option("--max-inflight", c->max_inflight,
+                      "unary calls admitted at once; more get RESOURCE_EXHAUSTED "
+                      "(0: 4 per worker)")
+          ->option_text("N")->transform(Number(0, 100000)),
+      "GRASPD_MAX_INFLIGHT");
+  env(app->add_option("--max-streams", c->max_streams,
+                      "streams (StreamIterations, SolveStream, live view) at once, apart "
+                      "from --max-inflight; more get RESOURCE_EXHAUSTED (0: 4 per worker)")
+          ->option_text("N")->transform(Number(0, 100000)),
+      "GRASPD_MAX_STREAMS");
+  env(app->add_option("--max-watchers", c->max_watchers,
+                      "WatchTraces calls and /live/watch pages at once; more get "
+                      "RESOURCE_EXHAUSTED")
+          ->option_text("N")->transform(Number(0, 1024)),
+      "GRASPD_MAX_WATCHERS");
+  env(app->add_option("--cache-capacity", c->cache_capacity,
+                      "warm-start entries kept (least recently used evicted; 0: no cache)")
+          ->option_text("N")->transform(Number(0, 100000000)),
+      "GRASPD_CACHE_CAPACITY");
+  env(app->add_option("--cache-max-bytes", c->cache_max_bytes,
+                      "bytes the warm-start cache may hold (least recently used evicted)")
+          ->option_text("BYTES")->transform(Number(0L, 1L << 40)),
+      "GRASPD_CACHE_MAX_BYTES");
+  env(app->add_option("--cache-ttl", c->cache_ttl_seconds, "seconds a warm start stays valid")
+          ->option_text("SECONDS")->transform(Number(0.0, 1e9)),
+      "GRASPD_CACHE_TTL");
+  env(app->add_option("--max-contacts", c->max_contacts, "largest grasp accepted")
+          ->option_text("N")->transform(Number(1, 1000000)),
+      "GRASPD_MAX_CONTACTS");
+  env(app->add_option("--max-message-bytes", c->max_message_bytes,
+                      "largest request accepted (a whole SolveBatch included); larger get "
+                      "RESOURCE_EXHAUSTED")
+          ->option_text("BYTES")->transform(Number(1024, 1 << 30)),
+      "GRASPD_MAX_MESSAGE_BYTES");
+  env(app->add_option("--max-batch-items", c->max_batch_items,
+                      "requests one SolveBatch may carry; more get RESOURCE_EXHAUSTED")
+          ->option_text("N")->transform(Number(1, 1000000)),
+      "GRASPD_MAX_BATCH_ITEMS");
+  env(app->add_option("--drain-timeout", c->drain_timeout_seconds,
+                      "seconds in-flight calls get to finish on SIGTERM")
+          ->option_text("SECONDS")->transform(Number(0.0, 3600.0)),
+      "GRASPD_DRAIN_TIMEOUT");
+  env(app->add_option("--stall-timeout", c->stall_timeout_seconds,
+                      "seconds a client may leave a stream unread, or an HTTP request "
+                      "unsent, before graspd ends it")
+          ->option_text("SECONDS")->transform(Number(0.1, 3600.0)),
+      "GRASPD_STALL_TIMEOUT");
+  env(app->add_option("--http-threads", c->http_threads,
+                      "HTTP connections served at once on the metrics port")
+          ->option_text("N")->transform(Number(4, 4096)),
+      "GRASPD_HTTP_THREADS");
+  env(app->add_option("--live-view-origins", c->live_view_origins,
+                      "other origins (comma-separated, e.g. https://ops.example) whose "
+                      "pages may use the live view; by default only its own")
+          ->option_text("ORIGINS"),
+      "GRASPD_LIVE_VIEW_ORIGINS");
+  env(app->add_option("--tls-cert", c->tls_cert, "PEM certificate chain (with --tls-key: TLS)")
+          ->option_text("FILE"),
+      "GRASPD_TLS_CERT");
+  env(app->add_option("--tls-key", c->tls_key, "PEM private key")->option_text("FILE"),
+      "GRASPD_TLS_KEY");
+  env(app->add_option("--auth-token-file", c->auth_token_file,
+                      "file holding a bearer token; calls without 'authorization: Bearer "
+                      "<token>' get UNAUTHENTICATED")
+          ->option_text("FILE"),
+      "GRASPD_AUTH_TOKEN_FILE");
+  env(app->add_option("--log-level", c->log_level, "spdlog level")
+          ->option_text("LEVEL")
+          ->check(OneOf({"trace", "debug", "info", "warn", "error", "off"})),
+      "GRASPD_LOG_LEVEL");
+  env(app->add_flag("--log-json", c->log_json,
+                    "log JSON lines (--log-json=false, or the variable true/false)"),
+      "GRASPD_LOG_JSON");
+  env(app->add_flag("--live-view", c->live_view,
+                    "serve a read-only live view at /live on the metrics port"),
+      "GRASPD_LIVE_VIEW");
+  env(app->add_option("--ready-file", c->ready_file,
+                      "write {\"grpc_port\":N,\"metrics_port\":M} here once serving")
+          ->option_text("FILE"),
+      "GRASPD_READY_FILE");
+}
+
+void Describe(CLI::App* app) {
+  app->description(
+      "graspd serves grasp.v1.GraspForceOptimizer (Solve, StreamIterations,\n"
+      "SolveBatch, SolveStream, WatchTraces) over gRPC, with grpc.health.v1.Health,\n"
+      "server reflection and Prometheus metrics. Each flag is also read from the\n"
+      "environment variable shown; a flag given wins over its variable.");
+  app->footer(
+      "SIGTERM or SIGINT: health turns NOT_SERVING, new calls are refused, calls in\n"
+      "flight finish within --drain-timeout (watchers end at once), then graspd\n"
+      "exits 0. Exit status 2: a bad flag or variable, or graspd cannot start.");
 }
 
 }  // namespace
@@ -177,80 +156,34 @@ int Config::ResolvedGrpcThreadCap() const {
 }
 
 std::string Usage() {
-  std::string u =
-      "usage: graspd [flags]\n\n"
-      "graspd serves grasp.v1.GraspForceOptimizer (Solve, StreamIterations,\n"
-      "SolveBatch, SolveStream, WatchTraces) over gRPC,\n"
-      "with grpc.health.v1.Health, server reflection and Prometheus metrics.\n\n"
-      "Flags (each also read from the environment variable shown):\n";
-  const Config defaults;
-  for (const auto& [name, flag] : Flags()) {
-    u += "  --" + name + "=VALUE";
-    u += std::string(name.size() < 18 ? 18 - name.size() : 1, ' ');
-    u += std::string(flag.help) + " [" + flag.env + "]\n";
-  }
-  u += "  --help                    this text\n\n"
-       "Defaults: --listen=127.0.0.1:50051 --metrics-listen=127.0.0.1:9464 --cache-capacity=10000\n"
-       "--cache-ttl=600 --cache-max-bytes=67108864 --max-contacts=1024\n"
-       "--max-message-bytes=4194304 --max-batch-items=1000 --max-watchers=8 --drain-timeout=10\n"
-       "--stall-timeout=10 --http-threads=128 --log-level=info. SIGTERM or SIGINT: health turns\n"
-       "NOT_SERVING, new calls are refused, calls in flight finish within --drain-timeout\n"
-       "(watchers end at once), then graspd exits 0.\n";
-  return u;
+  CLI::App app("", "graspd");
+  auto formatter = std::make_shared<grasp::cli::Formatter>();
+  app.formatter(formatter);
+  Config defaults;
+  AddFlags(&app, formatter.get(), &defaults);
+  Describe(&app);
+  return app.help();
 }
 
 bool ParseConfig(int argc, char** argv, Config* config, bool* exit_now,
                  std::string* error) {
   *exit_now = false;
-  std::map<std::string, std::string> given;
-  for (int i = 1; i < argc; ++i) {
-    std::string arg = argv[i];
-    if (arg == "--help" || arg == "-h") {
-      std::cout << Usage();
-      *exit_now = true;
-      return true;
-    }
-    if (arg.rfind("--", 0) != 0) {
-      *error = "unexpected argument '" + arg + "'";
-      return false;
-    }
-    arg = arg.substr(2);
-    std::string value;
-    const size_t eq = arg.find('=');
-    if (eq != std::string::npos) {
-      value = arg.substr(eq + 1);
-      arg = arg.substr(0, eq);
-    } else if (arg == "log-json" || arg == "live-view") {
-      value = "true";
-    } else if (i + 1 < argc) {
-      value = argv[++i];
-    } else {
-      *error = "flag --" + arg + " needs a value";
-      return false;
-    }
-    if (Flags().count(arg) == 0) {
-      *error = "unknown flag --" + arg + " (see --help)";
-      return false;
-    }
-    given[arg] = value;
+  CLI::App app("", "graspd");
+  auto formatter = std::make_shared<grasp::cli::Formatter>();
+  app.formatter(formatter);
+  AddFlags(&app, formatter.get(), config);
+  Describe(&app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp&) {
+    std::cout << app.help() << std::flush;
+    *exit_now = true;
+    return true;
+  } catch (const CLI::ParseError& e) {
+    *error = std::string(e.what()) + " (see --help)";
+    return false;
   }
-  for (const auto& [name, flag] : Flags()) {
-    std::string value;
-    std::string source;
-    if (auto it = given.find(name); it != given.end()) {
-      value = it->second;
-      source = "--" + name;
-    } else if (const char* env = std::getenv(flag.env); env != nullptr) {
-      value = env;
-      source = flag.env;
-    } else {
-      continue;
-    }
-    if (!flag.set(value, config)) {
-      *error = "invalid value '" + value + "' for " + source;
-      return false;
-    }
-  }
+  if (!grasp::cli::ApplyEnvironment(*formatter, error)) return false;
   if (config->tls_cert.empty() != config->tls_key.empty()) {
     *error = "--tls-cert and --tls-key go together";
     return false;

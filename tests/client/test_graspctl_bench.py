@@ -83,9 +83,10 @@ def test_errors_are_counted_by_code_and_exit_4(graspctl, tmp_path):
 
 
 @pytest.mark.parametrize("flags,message", [
-    (["--rpc", "fly"], "--rpc is solve, stream or check"),
-    (["--warmup", "-1"], "--warmup needs a number >= 0"),
-    (["--rate", "fast"], "--rate needs a number >= 0"),
+    (["--rpc", "fly"], "--rpc: needs one of solve, stream, check, not 'fly'"),
+    (["--warmup", "-1"], "--warmup: needs a number >= 0, not '-1'"),
+    (["--rate", "fast"], "--rate: needs a number >= 0, not 'fast'"),
+    (["--concurrency", "2.5"], "--concurrency: needs a whole number >= 0, not '2.5'"),
 ])
 def test_bad_flags_exit_2_with_a_message(graspctl, flags, message):
     out = subprocess.run([graspctl, "bench", "--server", "127.0.0.1:1", "--request", REQUEST,

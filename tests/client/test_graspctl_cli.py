@@ -17,7 +17,9 @@ from graspd_process import binary, running_graspd  # noqa: E402
 
 DATA = os.path.join(HERE, "..", "data")
 CASES = ["paper_gravity_margin0.json", "paper_gravity_margin20.json", "paper_wrench_margin20.json"]
-COMMANDS = ["solve", "stream", "health", "bench"]
+COMMANDS = ["solve", "stream", "watch", "health", "bench"]
+# The commands that send a request, and so take --cold-start.
+REQUEST_COMMANDS = ["solve", "stream", "bench"]
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +60,8 @@ def test_every_command_has_its_help(graspctl, command):
         out = run(graspctl, command, flag)
         assert out.returncode == 0, out.stderr
         assert out.stdout.startswith(f"usage: graspctl {command} [flags]"), out.stdout
-        assert f"  {command}  " in out.stdout and "--cold-start" in out.stdout
+        assert f"\n  {command}  " in out.stdout
+        assert ("--cold-start" in out.stdout) == (command in REQUEST_COMMANDS), out.stdout
         others = [c for c in COMMANDS if c != command]
         assert not any(f"\n  {c}  " in out.stdout for c in others), out.stdout
     assert "exit status" in run(graspctl, command, "--help").stdout
@@ -70,8 +73,22 @@ def test_help_and_unknown_commands(graspctl):
     out = run(graspctl, "fly", "--help")
     assert out.returncode == 2 and "unknown command 'fly'" in out.stderr
     out = run(graspctl, "solve", "--bogus")
-    assert out.returncode == 2 and "unknown argument '--bogus'" in out.stderr
+    assert out.returncode == 2 and "not expected: --bogus" in out.stderr
     assert "usage: graspctl solve" in out.stderr
+    # A flag of another command is unknown here.
+    out = run(graspctl, "health", "--server", "127.0.0.1:1", "--cold-start")
+    assert out.returncode == 2 and "--cold-start" in out.stderr
+    # A missing value names the flag.
+    out = run(graspctl, "solve", "--local", "--request")
+    assert out.returncode == 2 and "--request" in out.stderr
+
+
+def test_help_shows_the_defaults(graspctl):
+    """The defaults come from the options' variables, through the parser."""
+    out = run(graspctl, "bench", "--help").stdout
+    assert re.search(r"--concurrency N +client threads.*\(default 4\)", out), out
+    assert re.search(r"--timeout SECONDS +deadline of the call \(default 10\)", out), out
+    assert "(default 1000)" in run(graspctl, "solve", "--help").stdout
 
 
 def test_requests_file_locally_in_order_with_exit_codes(graspctl, tmp_path):
@@ -114,7 +131,7 @@ def test_bad_requests_files_are_usage_errors(graspctl, tmp_path):
     out = run(graspctl, "solve", "--local", "--requests", str(tmp_path / "missing.jsonl"))
     assert out.returncode == 2 and "cannot read" in out.stderr
     out = run(graspctl, "stream", "--local", "--requests", str(path))
-    assert out.returncode == 2 and "--requests FILE.jsonl is for solve" in out.stderr
+    assert out.returncode == 2 and "--requests" in out.stderr and "not expected" in out.stderr
     out = run(graspctl, "solve", "--local", "--requests", str(path), "--request", str(path))
     assert out.returncode == 2
     out = run(graspctl, "solve", "--local", "--requests", str(path), "--batch-size", "0")
