@@ -161,6 +161,7 @@ endif()
 add_executable(server_unit_tests
   server/admission_test.cc
   server/bearer_auth_test.cc
+  server/config_test.cc
   server/live_view_policy_test.cc
   server/log_text_test.cc
   server/solve_service_test.cc

@@ -71,6 +71,54 @@ TEST(WarmStartCacheTest, EntriesExpireAfterTheTtl) {
   EXPECT_EQ(cache.size(), 0u);
 }
 
+TEST(WarmStartCacheTest, AHitDoesNotExtendTheTtl) {
+  // The TTL counts from the Put: a warm start is only as fresh as the
+  // answer it came from, however often it is used.
+  FakeClock clock;
+  WarmStartCache cache(10, kLots, 60);
+  cache.SetClockForTesting(clock.Hook());
+  grasp::ForceMatrix got;
+  cache.Put("a", 1, Forces(1));
+  for (int i = 0; i < 5; ++i) {
+    clock.now += std::chrono::seconds(10);
+    ASSERT_EQ(cache.Get("a", 1, &got), WarmStartCache::Lookup::kHit) << i;
+  }
+  clock.now += std::chrono::seconds(11);  // 61 s after the Put
+  EXPECT_EQ(cache.Get("a", 1, &got), WarmStartCache::Lookup::kStale);
+}
+
+TEST(WarmStartCacheTest, ReplacingAnEntryRestartsItsTtl) {
+  FakeClock clock;
+  WarmStartCache cache(10, kLots, 60);
+  cache.SetClockForTesting(clock.Hook());
+  grasp::ForceMatrix got;
+  cache.Put("a", 1, Forces(1));
+  clock.now += std::chrono::seconds(50);
+  cache.Put("a", 1, Forces(2));
+  clock.now += std::chrono::seconds(50);  // 100 s after the first Put
+  ASSERT_EQ(cache.Get("a", 1, &got), WarmStartCache::Lookup::kHit);
+  EXPECT_EQ(got, Forces(2));
+  clock.now += std::chrono::seconds(11);
+  EXPECT_EQ(cache.Get("a", 1, &got), WarmStartCache::Lookup::kStale);
+}
+
+TEST(WarmStartCacheTest, PurgingKeepsTheFreshAmongTheExpired) {
+  // Expiry goes by the time stored, not by the order of use.
+  FakeClock clock;
+  WarmStartCache cache(10, kLots, 60);
+  cache.SetClockForTesting(clock.Hook());
+  grasp::ForceMatrix got;
+  cache.Put("old", 1, Forces(1));
+  clock.now += std::chrono::seconds(40);
+  cache.Put("young", 1, Forces(2));
+  ASSERT_EQ(cache.Get("old", 1, &got), WarmStartCache::Lookup::kHit);  // most recently used
+  clock.now += std::chrono::seconds(30);  // old 70 s, young 30 s
+  cache.PurgeExpired();
+  EXPECT_EQ(cache.size(), 1u);
+  EXPECT_EQ(cache.Get("young", 1, &got), WarmStartCache::Lookup::kHit);
+  EXPECT_EQ(cache.Get("old", 1, &got), WarmStartCache::Lookup::kMiss);
+}
+
 TEST(WarmStartCacheTest, ExpiredEntriesArePurgedWithoutBeingLookedUp) {
   FakeClock clock;
   WarmStartCache cache(100, kLots, 60);
@@ -111,6 +159,27 @@ TEST(WarmStartCacheTest, BytesAreBounded) {
   std::string first = "0";
   first.resize(200, 'x');
   EXPECT_EQ(cache.Get(first, 1, &got), WarmStartCache::Lookup::kMiss);
+}
+
+TEST(WarmStartCacheTest, TheByteBoundEvictsTheLeastRecentlyUsed) {
+  const size_t one = WarmStartCache::EntryBytes("a", Forces(0));
+  WarmStartCache cache(1000, 2 * one, 600);
+  grasp::ForceMatrix got;
+  cache.Put("a", 1, Forces(1));
+  cache.Put("b", 1, Forces(2));
+  ASSERT_EQ(cache.Get("a", 1, &got), WarmStartCache::Lookup::kHit);  // b is now the oldest use
+  cache.Put("c", 1, Forces(3));
+  EXPECT_EQ(cache.size(), 2u);
+  EXPECT_EQ(cache.bytes(), 2 * one);
+  EXPECT_EQ(cache.Get("b", 1, &got), WarmStartCache::Lookup::kMiss);
+  EXPECT_EQ(cache.Get("a", 1, &got), WarmStartCache::Lookup::kHit);
+  EXPECT_EQ(cache.Get("c", 1, &got), WarmStartCache::Lookup::kHit);
+}
+
+TEST(WarmStartCacheTest, AnEmptyIdIsNotKept) {
+  WarmStartCache cache(10, kLots, 600);
+  cache.Put("", 1, Forces(1));
+  EXPECT_EQ(cache.size(), 0u);
 }
 
 TEST(WarmStartCacheTest, AnEntryLargerThanTheBoundIsNotKept) {
