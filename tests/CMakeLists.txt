@@ -174,3 +174,23 @@ target_compile_definitions(server_unit_tests PRIVATE
   TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
 gtest_discover_tests(server_unit_tests TEST_PREFIX "server." DISCOVERY_TIMEOUT 60
   PROPERTIES TIMEOUT 60)
+
+# The fuzz targets, briefly: tests/fuzz/run.sh builds them with clang and
+# the sanitizers in a tree of their own (build/fuzz, one build job beside
+# the other tests), then each runs 20 s on the seed corpus. Longer runs:
+# `bash tests/fuzz/run.sh 300 all`.
+find_program(CLANGXX clang++)
+if(CLANGXX)
+  set(FUZZ_ENVIRONMENT "FUZZ_BUILD_DIR=${CMAKE_BINARY_DIR}/fuzz;FUZZ_JOBS=1")
+  add_test(NAME fuzz_build COMMAND bash ${CMAKE_SOURCE_DIR}/tests/fuzz/run.sh 0 all)
+  set_tests_properties(fuzz_build PROPERTIES FIXTURES_SETUP fuzz_targets
+    RESOURCE_LOCK fuzz_tree TIMEOUT 2400 ENVIRONMENT "${FUZZ_ENVIRONMENT}")
+  foreach(target solve_request solve_service)
+    add_test(NAME fuzz_${target}
+      COMMAND bash ${CMAKE_SOURCE_DIR}/tests/fuzz/run.sh 20 ${target}_fuzzer)
+    set_tests_properties(fuzz_${target} PROPERTIES FIXTURES_REQUIRED fuzz_targets
+      RESOURCE_LOCK fuzz_tree TIMEOUT 600 ENVIRONMENT "${FUZZ_ENVIRONMENT}")
+  endforeach()
+else()
+  message(STATUS "clang++ not found (deploy/install-deps.sh installs it): no fuzz tests")
+endif()
