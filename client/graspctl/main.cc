@@ -156,7 +156,7 @@ class CommandLine {
         ->option_text("REQ_PER_S")->transform(seconds);
     bench->add_option("--ids", b.ids, "distinct grasp ids cycled through (0: the file's own)")
         ->option_text("N")->transform(whole);
-    bench->add_flag("--json", b.json, "print the summary as JSON");
+    bench->add_flag("--json", a->json, "print the summary as JSON");
     ColdStart(bench, a);
     Remote(bench, a);
   }
