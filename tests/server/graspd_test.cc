@@ -1,5 +1,8 @@
 // graspd end to end: a real server on loopback, driven over gRPC.
+#include <sys/wait.h>
+
 #include <atomic>
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
 #include <thread>
@@ -437,6 +440,33 @@ TEST(GraspdDrain, SigtermUnderLoadDrains) {
   EXPECT_EQ(other.load(), 0);
   EXPECT_NE(server.Log().find("draining"), std::string::npos);
   EXPECT_NE(server.Log().find("drained; exiting"), std::string::npos);
+}
+
+// The binary's command line: --help exits 0 with the generated help; an
+// unknown flag, a bad value or a bad variable exits 2 with a message naming
+// it, before anything is served.
+TEST(GraspdFlags, HelpAndBadFlagsAndVariables) {
+  const std::string out = ::testing::TempDir() + "/graspd_flags.out";
+  const auto run = [&out](const std::string& env, const std::string& flags, std::string* text) {
+    const std::string cmd = env + " " + GRASPD_BINARY + " " + flags + " > " + out + " 2>&1";
+    const int rc = std::system(cmd.c_str());
+    std::ifstream in(out);
+    std::stringstream s;
+    s << in.rdbuf();
+    *text = s.str();
+    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  };
+  std::string text;
+  EXPECT_EQ(run("", "--help", &text), 0) << text;
+  EXPECT_EQ(text.rfind("usage: graspd [flags]", 0), 0u) << text;
+  EXPECT_NE(text.find("(default 127.0.0.1:50051) [GRASPD_LISTEN]"), std::string::npos) << text;
+  EXPECT_EQ(run("", "--bogus", &text), 2);
+  EXPECT_NE(text.find("--bogus"), std::string::npos) << text;
+  EXPECT_EQ(run("", "--workers=300", &text), 2);
+  EXPECT_NE(text.find("--workers"), std::string::npos) << text;
+  EXPECT_EQ(run("GRASPD_CACHE_TTL=soon", "--listen=127.0.0.1:0 --metrics-listen=off", &text), 2);
+  EXPECT_NE(text.find("GRASPD_CACHE_TTL"), std::string::npos) << text;
+  EXPECT_EQ(text.find("serving"), std::string::npos) << text;
 }
 
 }  // namespace
