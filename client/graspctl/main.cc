@@ -3,23 +3,23 @@
 #include <signal.h>
 
 #include <algorithm>
-#include <limits>
-#include <memory>
 #include <atomic>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <map>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
-#include "grasp/cli/flags.h"
 #include "convert/conversion.h"
 #include "convert/solve_step.h"
 #include "convert/status_table.h"
+#include "grasp/cli/flags.h"
 #include "grasp/core/solver.h"
 #include "bench.h"
 #include "output.h"
@@ -76,7 +76,8 @@ class CommandLine {
 
     CLI::App* solve = Command(
         "solve",
-        "solve one SolveRequest (--request) and print a table, "
+        "solve with --local or against --server ADDR: "
+        "one SolveRequest (--request) and print a table, "
         "or the SolveResponse as JSON with --json; or one "
         "SolveRequest per line (--requests), sent in SolveBatch "
         "calls of at most --batch-size items: one SolveResponse "
@@ -98,7 +99,8 @@ class CommandLine {
 
     CLI::App* stream = Command(
         "stream",
-        "a line per iteration (phase, index, normal forces, "
+        "a SolveRequest (--request) with --local or against "
+        "--server ADDR: a line per iteration (phase, index, normal forces, "
         "margins, cost), then the answer. graspd warm-starts a "
         "grasp id it has solved before (no initial iterations "
         "then): --cold-start shows the whole run");
@@ -134,7 +136,7 @@ class CommandLine {
 
     CLI::App* bench = Command(
         "bench",
-        "load: a closed loop over N connections, or an open "
+        "load on --server ADDR with --request: a closed loop over N connections, or an open "
         "loop at a fixed rate; a progress line per second, "
         "then req/s, latency p50/p90/p99/p99.9, errors by code");
     Request(bench, a);
