@@ -300,7 +300,7 @@ TEST(GraspdWatchTraces, WatchersAreBounded) {
   std::string error;
   ASSERT_TRUE(server.Start(&error)) << error;
   auto first = std::make_unique<Watch>(server, "", 0);
-  Watch second(server, "", 0);
+  auto second = std::make_unique<Watch>(server, "", 0);
   ASSERT_TRUE(WaitForWatchers(server, 2));
   {
     Watch third(server, "", 0);
@@ -311,12 +311,18 @@ TEST(GraspdWatchTraces, WatchersAreBounded) {
   }
   first.reset();  // frees a place
   ASSERT_TRUE(WaitForWatchers(server, 1));
-  Watch again(server, "x", 0);
+  auto again = std::make_unique<Watch>(server, "x", 0);
   ASSERT_TRUE(WaitForWatchers(server, 2));
   auto planner = NewStub(server);
   SolveResponse r;
   ASSERT_TRUE(Solve(planner.get(), Request("x1"), &r).ok());
-  EXPECT_TRUE(again.WaitForResult("x1"));
+  EXPECT_TRUE(again->WaitForResult("x1"));
+  // The watchers end before graspd is stopped (as in the tests above: with
+  // a watcher's channel open, graspd's exit could wait out its drain
+  // timeout, and Terminate(10) sometimes gave up first).
+  again.reset();
+  second.reset();
+  ASSERT_TRUE(WaitForWatchers(server, 0));
   EXPECT_EQ(server.Terminate(10.0), 0);
 }
 
