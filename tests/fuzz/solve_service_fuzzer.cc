@@ -8,14 +8,14 @@
 // sink, or read-only as the live view. Nothing may crash, leak or hit
 // undefined behaviour; every outcome is an answer or a documented refusal,
 // and the cache stays within its bounds.
+#include <google/protobuf/stubs/logging.h>
+#include <spdlog/spdlog.h>
+
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
 #include <string>
-
-#include <google/protobuf/stubs/logging.h>
-#include <spdlog/spdlog.h>
 
 #include "convert/conversion.h"
 #include "solve_service.h"
@@ -39,14 +39,17 @@ graspd::Config FuzzConfig() {
 struct Service {
   Service()
       : config(FuzzConfig()),
-        cache(config.cache_capacity, static_cast<size_t>(config.cache_max_bytes),
+        cache(config.cache_capacity,
+              static_cast<size_t>(config.cache_max_bytes),
               config.cache_ttl_seconds),
         service(config, &metrics, &cache, "") {
     spdlog::set_level(spdlog::level::off);  // Record logs failed calls
     // Invalid UTF-8 in a string field is refused by the parse; not worth a
     // log line per input.
     google::protobuf::SetLogHandler(nullptr);
-    cache.SetObserver([this](size_t entries, size_t bytes) { metrics.SetCacheSize(entries, bytes); });
+    cache.SetObserver([this](size_t entries, size_t bytes) {
+      metrics.SetCacheSize(entries, bytes);
+    });
   }
   graspd::Config config;
   graspd::Metrics metrics;
@@ -67,7 +70,8 @@ void Check(bool ok) {
   if (!ok) std::abort();
 }
 
-void ServeOnce(Service& s, const grasp::v1::SolveRequest& request, uint8_t mode) {
+void ServeOnce(Service& s, const grasp::v1::SolveRequest& request,
+               uint8_t mode) {
   const auto start = std::chrono::steady_clock::now();
   graspd::CallInfo call;
   call.read_only = (mode & 4) != 0;
@@ -82,7 +86,8 @@ void ServeOnce(Service& s, const grasp::v1::SolveRequest& request, uint8_t mode)
   };
   const bool stream = (mode & 1) != 0;
   call.rpc = stream ? "StreamIterations" : "Solve";
-  const graspd::Outcome outcome = s.service.Serve(call, request, stream ? &sink : nullptr);
+  const graspd::Outcome outcome =
+      s.service.Serve(call, request, stream ? &sink : nullptr);
   const graspd::CallEnd end = graspd::SolveService::EndOf(outcome);
   s.service.Record(call, start, outcome, end);
 
@@ -99,7 +104,8 @@ void ServeOnce(Service& s, const grasp::v1::SolveRequest& request, uint8_t mode)
   const grasp::v1::SolveResponse& r = outcome.response;
   Check(grasp::v1::SolveStatus_IsValid(r.status()));
   Check(r.status() != grasp::v1::SOLVE_STATUS_UNSPECIFIED);
-  if (!Succeeded(r.status())) Check(!r.message().empty());  // every refusal says why
+  if (!Succeeded(r.status()))
+    Check(!r.message().empty());  // every refusal says why
   if (end.code != grpc::OK) Check(!end.message.empty());
   if (Succeeded(r.status())) {
     Check(r.forces_size() == request.grasp().contacts_size());
@@ -115,7 +121,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   grasp::v1::SolveRequest request;
   const std::string bytes(reinterpret_cast<const char*>(data), size);
   std::string error;
-  if (!request.ParseFromString(bytes) && !grasp::convert::ParseJson(bytes, &request, &error)) {
+  if (!request.ParseFromString(bytes) &&
+      !grasp::convert::ParseJson(bytes, &request, &error)) {
     return 0;
   }
   // As in the core target: iteration counts bounded so that each input
@@ -126,6 +133,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const uint8_t mode = size > 0 ? data[size - 1] : 0;
   Service& s = TheService();
   ServeOnce(s, request, mode);
-  ServeOnce(s, request, mode >> 3);  // again: a warm start when the first was cached
+  ServeOnce(s, request,
+            mode >> 3);  // again: a warm start when the first was cached
   return 0;
 }

@@ -6,6 +6,7 @@
 // default whose errors name the variable.
 #pragma once
 
+#include <CLI/CLI.hpp>
 #include <charconv>
 #include <cstdio>
 #include <cstdlib>
@@ -16,8 +17,6 @@
 #include <type_traits>
 #include <utility>
 #include <vector>
-
-#include <CLI/CLI.hpp>
 
 namespace grasp::cli {
 
