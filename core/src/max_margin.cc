@@ -216,6 +216,90 @@ class PhaseOne {
     return r;
   }
 
+  // The largest margin directly: minimise t kappa + B(h, s, kappa) with
+  // B = -log s - sum log(kappa^2 h3^2 - |v|^2) (- log h3 for frictionless
+  // contacts, - log(f_max s - h3) for limits), kappa = 1 - margin a global
+  // variable beside s. B is not jointly convex (kappa h3 is bilinear), but
+  // it is in h for fixed kappa and its kappa-kappa curvature is positive;
+  // Newton with a line search follows t up to 1e-9 of gap, a few steps per
+  // stage. h must have every h3 > 0. Returns the final (h, s, kappa).
+  struct PathPoint {
+    Eigen::VectorXd h;
+    double s = 0.0, kappa = 0.0;
+    int steps = 0;
+    bool ok = false;
+  };
+  PathPoint LargestMarginPath(Eigen::VectorXd h, double s) const {
+    PathPoint r;
+    double kappa = 0.0;
+    for (int i = 0; i < k_; ++i) {
+      const double* x = h.data() + 4 * i;
+      if (!(x[kNormalSlot] > 0.0)) return r;
+      kappa = std::max(kappa, std::sqrt(TangentialSq(model_.frame(i), x)) / x[kNormalSlot]);
+    }
+    kappa = 1.05 * kappa + 1e-3;
+    Eigen::VectorXd g;
+    std::vector<Eigen::Matrix4d> blocks;
+    Eigen::MatrixXd c;
+    Eigen::Matrix2d e;
+    Eigen::Vector2d gg;
+    BlockKktStep step;
+    BlockKktSolver solver;
+    Eigen::MatrixXd e_dyn(2, 2);
+    Eigen::VectorXd gg_dyn(2), hn;
+    const double path_degree = PathDegree();
+    bool stop = false;
+    for (double t_weight = path_degree / std::max(kappa, 1e-3); !stop; t_weight *= 10.0) {
+      for (int inner = 0; inner < 50; ++inner) {
+        DerivativesK(h, s, kappa, t_weight, &g, &blocks, &c, &e, &gg);
+        BlockKktProblem p;
+        p.blocks = &blocks;
+        p.gradient = &g;
+        p.coupling = &c;
+        p.rows = &rows_;
+        p.global_rows = &global_rows_;
+        p.global_hessian = &e_dyn;
+        p.global_gradient = &gg_dyn;
+        gg_dyn = gg;
+        bool solved = false;
+        // Where the bilinear coupling makes the system indefinite, more
+        // kappa-kappa curvature restores a descent step.
+        for (double damp = 0.0; damp < 1e30 && !solved; damp = damp == 0.0 ? 1e-8 * std::abs(e(1, 1)) + 1e-300 : 100.0 * damp) {
+          e_dyn = e;
+          e_dyn(1, 1) += damp;
+          solved = solver.Solve(p, &step) && step.decrement_squared > 0.0 &&
+                   g.dot(step.dh) + gg.dot(step.dg) < 0.0;
+        }
+        // Deep on the path the system loses its digits: the point so far
+        // is the answer (the caller certifies it).
+        if (!solved) {
+          stop = true;
+          break;
+        }
+        ++r.steps;
+        if (step.decrement_squared < 1e-12) break;
+        const double f0 = ValueK(h, s, kappa, t_weight);
+        double alpha = 1.0;
+        bool moved = false;
+        for (int ls = 0; ls < 60; ++ls, alpha *= 0.5) {
+          hn = h + alpha * step.dh;
+          const double sn = s + alpha * step.dg[kS];
+          const double kn = kappa + alpha * step.dg[1];
+          const double fn = ValueK(hn, sn, kn, t_weight);
+          if (fn <= f0 + 0.25 * alpha * (g.dot(step.dh) + gg.dot(step.dg))) {
+            h.swap(hn), s = sn, kappa = kn;
+            moved = true;
+            break;
+          }
+        }
+        if (!moved) break;
+      }
+      if (path_degree / t_weight < 1e-9 || t_weight > 1e15) break;
+    }
+    r.h = std::move(h), r.s = s, r.kappa = kappa, r.ok = true;
+    return r;
+  }
+
   double MinEigenvalue(const Eigen::VectorXd& h, double sigma) const {
     double m = std::numeric_limits<double>::infinity();
     for (int i = 0; i < k_; ++i) {
@@ -228,6 +312,98 @@ class PhaseOne {
 
  private:
   static constexpr double kInfinity = std::numeric_limits<double>::infinity();
+
+  double PathDegree() const {
+    double degree = 1.0;
+    for (int i = 0; i < k_; ++i) {
+      const ContactFrame& f = model_.frame(i);
+      degree += f.model == ContactModel::kFrictionless ? 1.0 : 2.0;
+      if (f.max_normal_force > 0.0) degree += 1.0;
+    }
+    return degree;
+  }
+
+  double ValueK(const Eigen::VectorXd& h, double s, double kappa, double t_weight) const {
+    if (!(s > 0.0) || !(kappa > 0.0)) return kInfinity;
+    double value = t_weight * kappa - std::log(s);
+    for (int i = 0; i < k_; ++i) {
+      const ContactFrame& f = model_.frame(i);
+      const double* x = h.data() + 4 * i;
+      const double a = x[kNormalSlot];
+      if (!(a > 0.0)) return kInfinity;
+      if (f.model == ContactModel::kFrictionless) {
+        value -= std::log(a);
+      } else {
+        const double d = kappa * kappa * a * a - TangentialSq(f, x);
+        if (!(d > 0.0)) return kInfinity;
+        value -= std::log(d);
+      }
+      if (f.max_normal_force > 0.0) {
+        const double q = f.max_normal_force * s - a;
+        if (!(q > 0.0)) return kInfinity;
+        value -= std::log(q);
+      }
+    }
+    return value;
+  }
+
+  // Gradient and Hessian of ValueK: blocks in h, coupling to (s, kappa),
+  // and the 2x2 global part.
+  void DerivativesK(const Eigen::VectorXd& h, double s, double kappa, double t_weight,
+                    Eigen::VectorXd* g, std::vector<Eigen::Matrix4d>* blocks,
+                    Eigen::MatrixXd* c, Eigen::Matrix2d* e, Eigen::Vector2d* gg) const {
+    constexpr int kK = 1;
+    g->setZero(4 * k_);
+    blocks->assign(k_, Eigen::Matrix4d::Identity());
+    c->setZero(4 * k_, 2);
+    e->setZero();
+    (*gg)[kK] = t_weight;
+    (*gg)[kS] = -1.0 / s;
+    (*e)(kS, kS) = 1.0 / (s * s);
+    const int a_slot = kNormalSlot;
+    for (int i = 0; i < k_; ++i) {
+      const ContactFrame& f = model_.frame(i);
+      const double* x = h.data() + 4 * i;
+      double* gi = g->data() + 4 * i;
+      Eigen::Matrix4d& hb = (*blocks)[i];
+      const double a = x[a_slot];
+      if (f.model == ContactModel::kFrictionless) {
+        gi[a_slot] = -1.0 / a;
+        hb(a_slot, a_slot) = 1.0 / (a * a);
+      } else {
+        const double k2 = kappa * kappa;
+        const double d = k2 * a * a - TangentialSq(f, x);
+        const double id = 1.0 / d, id2 = id * id;
+        gi[a_slot] = -2.0 * k2 * a * id;
+        hb(a_slot, a_slot) = -2.0 * k2 * id + 4.0 * k2 * k2 * a * a * id2;
+        (*gg)[kK] += -2.0 * kappa * a * a * id;
+        (*e)(kK, kK) += -2.0 * a * a * id + 4.0 * k2 * a * a * a * a * id2;
+        (*c)(4 * i + a_slot, kK) = -4.0 * kappa * a * id + 4.0 * kappa * k2 * a * a * a * id2;
+        const double factor[4] = {f.alpha, f.alpha, 0.0, f.beta};
+        const int slots[3] = {0, 1, 3};
+        for (int j : slots) {
+          if (!f.active[j]) continue;
+          const double vj = factor[j] * x[j];
+          gi[j] = 2.0 * vj * id * factor[j];
+          hb(a_slot, j) = hb(j, a_slot) = -4.0 * k2 * a * vj * id2 * factor[j];
+          (*c)(4 * i + j, kK) = -4.0 * kappa * a * a * vj * id2 * factor[j];
+          for (int l : slots) {
+            if (!f.active[l]) continue;
+            const double vl = factor[l] * x[l];
+            hb(j, l) = ((j == l ? 2.0 * id : 0.0) + 4.0 * vj * vl * id2) * factor[j] * factor[l];
+          }
+        }
+      }
+      if (f.max_normal_force > 0.0) {
+        const double q = f.max_normal_force * s - a;
+        gi[a_slot] += 1.0 / q;
+        (*gg)[kS] += -f.max_normal_force / q;
+        hb(a_slot, a_slot) += 1.0 / (q * q);
+        (*c)(4 * i + a_slot, kS) += -f.max_normal_force / (q * q);
+        (*e)(kS, kS) += f.max_normal_force * f.max_normal_force / (q * q);
+      }
+    }
+  }
 
   static double TangentialSq(const ContactFrame& f, const double* x) {
     double q = 0.0;
@@ -244,19 +420,13 @@ class PhaseOne {
 
 double Sigma(double t) { return 1.0 / (1.0 - t); }
 
-}  // namespace
-
-MaxMarginResult FindMaxMarginStart(const GraspModel& model,
-                                   const Vector6d& external_wrench,
-                                   double target, int max_steps, bool exact_best,
-                                   bool feasibility_only) {
-  MaxMarginResult result;
+// A strictly feasible homogenised point: f = -G^+ f_e plus internal normal
+// forces so that sum f3 is positive, then h = s f with sum h3 + s = 1. False
+// when the normal forces sum to a fixed non-positive value (some contact
+// would have to pull).
+bool HomogenisedStart(const GraspModel& model, const Vector6d& rhs, Eigen::VectorXd* h0,
+                      double* s0) {
   const int n = model.size();
-  const Vector6d rhs = -external_wrench;
-  PhaseOne phase_one(model, rhs);
-
-  // A strictly feasible homogenised point: f = -G^+ f_e plus internal normal
-  // forces so that sum f3 is positive, then h = s f with sum h3 + s = 1.
   Eigen::VectorXd f = model.PseudoInverseApply(rhs);
   Eigen::VectorXd normals = Eigen::VectorXd::Zero(n);
   for (int i = 0; i < model.contact_count(); ++i) normals[4 * i + 2] = 1.0;
@@ -267,20 +437,34 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model,
     f += ((1.0 - sum_normal) / push) * dir;
     sum_normal = f.dot(normals);
   }
-  if (!(sum_normal > -0.5)) {
-    // The normal forces sum to a fixed non-positive value: some contact would
-    // have to pull.
-    result.best_is_negative = true;
-    return result;
-  }
-  double s0 = 1.0 / (1.0 + sum_normal);
-  Eigen::VectorXd h0 = s0 * f;
+  if (!(sum_normal > -0.5)) return false;
+  *s0 = 1.0 / (1.0 + sum_normal);
+  *h0 = *s0 * f;
   for (int i = 0; i < model.contact_count(); ++i) {
     const double fmax = model.frame(i).max_normal_force;
-    if (fmax > 0.0 && !(h0[4 * i + 2] < fmax * s0)) {
+    if (fmax > 0.0 && !((*h0)[4 * i + 2] < fmax * *s0)) {
       // Start the barrier from inside the limit: more weight on s.
-      s0 = std::max(s0, 2.0 * h0[4 * i + 2] / fmax);
+      *s0 = std::max(*s0, 2.0 * (*h0)[4 * i + 2] / fmax);
     }
+  }
+  return true;
+}
+
+}  // namespace
+
+MaxMarginResult FindMaxMarginStart(const GraspModel& model,
+                                   const Vector6d& external_wrench,
+                                   double target, int max_steps, bool exact_best,
+                                   bool feasibility_only) {
+  MaxMarginResult result;
+  const Vector6d rhs = -external_wrench;
+  PhaseOne phase_one(model, rhs);
+
+  Eigen::VectorXd h0;
+  double s0 = 0.0;
+  if (!HomogenisedStart(model, rhs, &h0, &s0)) {
+    result.best_is_negative = true;
+    return result;
   }
 
   const auto margin_of = [&](const PhaseOneResult& r) {
@@ -382,18 +566,46 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model,
 LargestMarginResult FindLargestMargin(const GraspModel& model,
                                       const Vector6d& external_wrench, int max_steps) {
   LargestMarginResult r;
-  MaxMarginResult climb = FindMaxMarginStart(model, external_wrench, 0.0, max_steps, true);
-  r.iterations += climb.iterations;
-  double best = climb.best_margin;
-  if (climb.best_is_negative) {
-    // Below zero: the same search over cones widened to a margin of -1.
-    climb = FindMaxMarginStart(model, external_wrench, -1.0, max_steps, true);
-    r.iterations += climb.iterations;
-    if (climb.best_is_negative || !climb.found) {
+  const Vector6d rhs = -external_wrench;
+  PhaseOne phase_one(model, rhs);
+  Eigen::VectorXd h0;
+  double s0 = 0.0;
+  std::optional<double> path_best;
+  if (HomogenisedStart(model, rhs, &h0, &s0)) {
+    // Any force pressing at every contact (margins above -1) starts the
+    // path; where none exists the answer is -1.
+    PhaseOneResult any = phase_one.Run(h0, s0, Sigma(-1.0), true, true);
+    r.iterations += any.steps;
+    if (!any.feasible) {
+      any = phase_one.Run(h0, s0, Sigma(-1.0), false);
+      r.iterations += any.steps;
+    }
+    if (!any.feasible) {
       r.margin = -1.0;
       return r;
     }
+    const PhaseOne::PathPoint end = phase_one.LargestMarginPath(any.h, any.s);
+    r.iterations += end.steps;
+    if (end.ok) path_best = Margins(model, end.h / end.s).minCoeff();
+  }
+  double best = -1.0;
+  if (path_best) {
+    best = std::max(-1.0, *path_best);
+  } else {
+    // The path failed (a system it could not solve): Dinkelbach climbs.
+    MaxMarginResult climb = FindMaxMarginStart(model, external_wrench, 0.0, max_steps, true);
+    r.iterations += climb.iterations;
     best = climb.best_margin;
+    if (climb.best_is_negative) {
+      // Below zero: the same search over cones widened to a margin of -1.
+      climb = FindMaxMarginStart(model, external_wrench, -1.0, max_steps, true);
+      r.iterations += climb.iterations;
+      if (climb.best_is_negative || !climb.found) {
+        r.margin = -1.0;
+        return r;
+      }
+      best = climb.best_margin;
+    }
   }
   constexpr double kResolution = 1e-4;
   for (int round = 0; round < 20 && best + kResolution < 1.0; ++round) {
