@@ -4,6 +4,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <cstdio>
 #include <iostream>
 #include <map>
@@ -40,6 +41,27 @@ std::shared_ptr<grpc::Channel> Channel(const RemoteOptions& r, int index) {
   args.SetInt("graspctl.bench_connection", index);  // one connection per worker
   return grpc::CreateCustomChannel(r.server, ChannelCredentials(r), args);
 }
+
+// Open loop: requests are sent at their scheduled times whatever the number
+// in flight (asynchronous calls, no thread waits for an answer), so that a
+// server that falls behind shows as latency, not as requests the generator
+// never sent. Each call keeps when it was due and when it went out: the send
+// lag tells the generator falling behind (late sends) from the server
+// (late answers).
+struct OpenCall {
+  grpc::ClientContext context;
+  grasp::v1::SolveRequest request;
+  grasp::v1::SolveResponse response;
+  grpc::health::v1::HealthCheckRequest health_request;
+  grpc::health::v1::HealthCheckResponse health_response;
+  Clock::time_point scheduled, sent;
+};
+
+struct OpenLoopResult {
+  std::mutex mutex;
+  WorkerResult out;
+  std::vector<double> send_lags;  // seconds, sent - scheduled
+};
 
 }  // namespace
 
@@ -144,8 +166,121 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
     if (o.progress) std::fprintf(stderr, "\n");
     return elapsed;
   };
-  if (o.warmup_seconds > 0.0) phase(o.warmup_seconds, /*record=*/false);
-  const double seconds = phase(o.duration_seconds, /*record=*/true);
+  // The open loop (Solve and Check): one sender thread per connection, each
+  // sending its share of the schedule (request k is due at start + k / rate
+  // and goes out on connection k % connections) without waiting for answers;
+  // answers are counted on gRPC's callback threads.
+  OpenLoopResult open;
+  const auto open_phase = [&](double seconds, bool record) {
+    const Clock::time_point start = Clock::now();
+    const Clock::time_point end =
+        start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+    std::atomic<long> in_flight{0}, done{0};
+    std::mutex idle_mutex;
+    std::condition_variable idle;
+    OpenLoopResult scratch;
+    OpenLoopResult& sink = record ? open : scratch;
+    const auto finish = [&](OpenCall* call, const grpc::Status& status) {
+      const Clock::time_point now = Clock::now();
+      {
+        std::lock_guard<std::mutex> lock(sink.mutex);
+        if (status.ok()) {
+          sink.out.latencies.push_back(std::chrono::duration<double>(now - call->scheduled).count());
+          sink.send_lags.push_back(std::chrono::duration<double>(call->sent - call->scheduled).count());
+        } else {
+          const std::string code = grasp::convert::GrpcCodeName(status.error_code());
+          if (++sink.out.errors[code] == 1) sink.out.first_message[code] = status.error_message();
+        }
+      }
+      if (status.ok()) {
+        completed.fetch_add(1);
+      } else {
+        failed.fetch_add(1);
+      }
+      delete call;
+      done.fetch_add(1);
+      if (in_flight.fetch_sub(1) == 1) {
+        std::lock_guard<std::mutex> lock(idle_mutex);
+        idle.notify_all();
+      }
+    };
+    completed = 0;
+    failed = 0;
+    const auto sender = [&](int w) {
+      auto stub = grasp::v1::GraspForceOptimizer::NewStub(channels[w]);
+      auto health = grpc::health::v1::Health::NewStub(channels[w]);
+      for (long k = w;; k += workers) {
+        const Clock::time_point scheduled =
+            start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(k / o.rate));
+        // Past the end, requests still due are not sent: they would have
+        // been late because of the generator.
+        if (scheduled >= end || Clock::now() >= end) break;
+        std::this_thread::sleep_until(scheduled);
+        auto* call = new OpenCall;
+        call->scheduled = scheduled;
+        call->context.set_deadline(std::chrono::system_clock::now() +
+                                   std::chrono::duration_cast<std::chrono::system_clock::duration>(
+                                       std::chrono::duration<double>(o.remote.timeout_seconds)));
+        if (!o.remote.token.empty()) {
+          call->context.AddMetadata("authorization", "Bearer " + o.remote.token);
+        }
+        in_flight.fetch_add(1);
+        if (o.rpc == "check") {
+          call->sent = Clock::now();
+          health->async()->Check(&call->context, &call->health_request, &call->health_response,
+                                 [call, &finish](grpc::Status status) { finish(call, status); });
+        } else {
+          call->request = request;
+          if (o.ids > 0) call->request.mutable_grasp()->set_id(base_id + "-" + std::to_string(k % o.ids));
+          // For affinity-aware proxies (HAProxy hashes the grasp id).
+          if (!call->request.grasp().id().empty()) {
+            call->context.AddMetadata("x-grasp-id", call->request.grasp().id());
+          }
+          call->sent = Clock::now();
+          stub->async()->Solve(&call->context, &call->request, &call->response,
+                               [call, &finish](grpc::Status status) { finish(call, status); });
+        }
+      }
+    };
+    std::vector<std::thread> threads;
+    for (int w = 0; w < workers; ++w) threads.emplace_back(sender, w);
+    std::atomic<bool> stop{false};
+    std::thread progress([&] {
+      long last = 0;
+      Clock::time_point next = start;
+      while (!stop) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        if (stop || !o.progress || Clock::now() < next + std::chrono::seconds(1)) continue;
+        next += std::chrono::seconds(1);
+        const long now = completed.load();
+        const double t = std::chrono::duration<double>(Clock::now() - start).count();
+        std::fprintf(stderr, "\r%s%6.1f s  %9ld ok  %6ld errors  %9.0f req/s  %6ld in flight",
+                     record ? "" : "warm-up ", t, now, failed.load(),
+                     static_cast<double>(now - last), in_flight.load());
+        last = now;
+      }
+    });
+    for (std::thread& t : threads) t.join();
+    // Every call sent is waited for (each ends by its deadline at the latest).
+    {
+      std::unique_lock<std::mutex> lock(idle_mutex);
+      idle.wait(lock, [&] { return in_flight.load() == 0; });
+    }
+    const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+    stop = true;
+    progress.join();
+    if (o.progress) std::fprintf(stderr, "\n");
+    return elapsed;
+  };
+  const bool open_loop = o.rate > 0.0 && o.rpc != "stream";
+  const auto run = [&](double s, bool record) {
+    return open_loop ? open_phase(s, record) : phase(s, record);
+  };
+  if (o.warmup_seconds > 0.0) run(o.warmup_seconds, /*record=*/false);
+  const double seconds = run(o.duration_seconds, /*record=*/true);
+  if (open_loop) results = {std::move(open.out)};
+  std::vector<double> lags = std::move(open.send_lags);
+  std::sort(lags.begin(), lags.end());
 
   std::vector<double> all;
   std::map<std::string, long> errors;
@@ -162,9 +297,16 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
   if (o.json) {
     std::printf("{\"rpc\": \"%s\", \"concurrency\": %d, \"rate\": %.3f, \"ids\": %d, "
                 "\"warmup_seconds\": %.3f, \"seconds\": %.3f, \"ok\": %zu, \"rps\": %.1f, \"latency_seconds\": "
-                "{\"p50\": %.9f, \"p90\": %.9f, \"p99\": %.9f, \"p99_9\": %.9f}, \"errors\": {",
+                "{\"p50\": %.9f, \"p90\": %.9f, \"p99\": %.9f, \"p99_9\": %.9f}, ",
                 o.rpc.c_str(), workers, o.rate, o.ids, o.warmup_seconds, seconds, all.size(), rps, p50, p90, p99,
                 p999);
+    if (open_loop) {
+      // How late the generator itself sent (open loop): near zero when the
+      // latencies above are the server's.
+      std::printf("\"send_lag_seconds\": {\"p50\": %.9f, \"p99\": %.9f, \"max\": %.9f}, ",
+                  Quantile(lags, 0.5), Quantile(lags, 0.99), lags.empty() ? 0.0 : lags.back());
+    }
+    std::printf("\"errors\": {");
     bool first = true;
     for (const auto& [code, n] : errors) {
       std::printf("%s\"%s\": %ld", first ? "" : ", ", code.c_str(), n);
@@ -185,6 +327,10 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
     std::printf("  %zu ok, %.0f req/s\n", all.size(), rps);
     std::printf("  latency p50 %.1f us  p90 %.1f us  p99 %.1f us  p99.9 %.1f us\n", p50 * 1e6,
                 p90 * 1e6, p99 * 1e6, p999 * 1e6);
+    if (open_loop) {
+      std::printf("  sent late by p50 %.1f us  p99 %.1f us  max %.1f us\n", Quantile(lags, 0.5) * 1e6,
+                  Quantile(lags, 0.99) * 1e6, lags.empty() ? 0.0 : lags.back() * 1e6);
+    }
     for (const auto& [code, n] : errors) {
       std::printf("  %ld x %s (first: %s)\n", n, code.c_str(), messages[code].c_str());
     }
