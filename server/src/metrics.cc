@@ -40,6 +40,27 @@ const Buckets& BatchBuckets() {
 
 }  // namespace
 
+template <typename T>
+template <typename... Args>
+T& Metrics::Series<T>::Get(std::initializer_list<std::string_view> values, const Args&... args) {
+  // The key: the values joined by a byte no label value here holds; the
+  // buffer keeps its capacity, so a seen label set costs no allocation.
+  thread_local std::string key;
+  key.clear();
+  for (const std::string_view v : values) {
+    key.append(v);
+    key.push_back('\x1f');
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (const auto it = by_key_.find(key); it != by_key_.end()) return *it->second;
+  prometheus::Labels labels;
+  auto name = names_.begin();
+  for (const std::string_view v : values) labels.emplace(*name++, std::string(v));
+  T& metric = family_.Add(labels, args...);
+  by_key_.emplace(key, &metric);
+  return metric;
+}
+
 Metrics::Metrics()
     : registry_(std::make_shared<prometheus::Registry>()),
       solve_seconds_(prometheus::BuildHistogram()
@@ -101,40 +122,38 @@ Metrics::Metrics()
                    .Help("Requests being served")
                    .Register(*registry_)
                    .Add({});
-  for (const char* r : {"hit", "miss", "rejected"}) warm_starts_.Add({{"result", r}});
+  for (const char* r : {"hit", "miss", "rejected"}) warm_start_series_.Get({r});
 }
 
-void Metrics::ObserveSolve(const std::string& rpc, const std::string& method,
-                           const std::string& outcome, double seconds) {
-  solve_seconds_
-      .Add({{"rpc", rpc}, {"method", method}, {"outcome", outcome}}, LatencyBuckets())
-      .Observe(seconds);
+void Metrics::ObserveSolve(std::string_view rpc, std::string_view method,
+                           std::string_view outcome, double seconds) {
+  solve_series_.Get({rpc, method, outcome}, LatencyBuckets()).Observe(seconds);
 }
 
-void Metrics::ObserveIterations(const std::string& phase, int iterations) {
-  iterations_.Add({{"phase", phase}}, IterationBuckets()).Observe(iterations);
+void Metrics::ObserveIterations(std::string_view phase, int iterations) {
+  iteration_series_.Get({phase}, IterationBuckets()).Observe(iterations);
 }
 
 void Metrics::ObserveMinMargin(double margin) {
-  if (std::isfinite(margin)) min_margin_.Add({}, MarginBuckets()).Observe(margin);
+  if (std::isfinite(margin)) margin_series_.Get({}, MarginBuckets()).Observe(margin);
 }
 
-void Metrics::CountRequest(const std::string& rpc, const std::string& code) {
-  requests_.Add({{"rpc", rpc}, {"code", code}}).Increment();
+void Metrics::CountRequest(std::string_view rpc, std::string_view code) {
+  request_series_.Get({rpc, code}).Increment();
 }
 
-void Metrics::CountWarmStart(const std::string& result) {
-  warm_starts_.Add({{"result", result}}).Increment();
+void Metrics::CountWarmStart(std::string_view result) {
+  warm_start_series_.Get({result}).Increment();
 }
 
 void Metrics::CountStreamEvent() { stream_events_->Increment(); }
 
-void Metrics::ObserveBatch(const std::string& rpc, int items) {
-  batch_items_.Add({{"rpc", rpc}}, BatchBuckets()).Observe(items);
+void Metrics::ObserveBatch(std::string_view rpc, int items) {
+  batch_series_.Get({rpc}, BatchBuckets()).Observe(items);
 }
 
-void Metrics::CountItem(const std::string& rpc, const std::string& status) {
-  items_.Add({{"rpc", rpc}, {"status", status}}).Increment();
+void Metrics::CountItem(std::string_view rpc, std::string_view status) {
+  item_series_.Get({rpc, status}).Increment();
 }
 void Metrics::CountTraceEventDropped() { trace_events_dropped_->Increment(); }
 

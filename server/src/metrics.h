@@ -4,8 +4,13 @@
 #pragma once
 
 #include <functional>
+#include <initializer_list>
 #include <memory>
+#include <mutex>
 #include <string>
+#include <string_view>
+#include <unordered_map>
+#include <vector>
 
 #include <prometheus/counter.h>
 #include <prometheus/family.h>
@@ -19,17 +24,21 @@ class Metrics {
  public:
   Metrics();
 
-  void ObserveSolve(const std::string& rpc, const std::string& method,
-                    const std::string& outcome, double seconds);
-  void ObserveIterations(const std::string& phase, int iterations);
+  // Per request: each finds its series in a cache of the label sets seen
+  // (no label map built, no metric constructed: prometheus-cpp's
+  // Family::Add constructs a metric, histogram buckets and all, on every
+  // call, even for a label set it already holds).
+  void ObserveSolve(std::string_view rpc, std::string_view method, std::string_view outcome,
+                    double seconds);
+  void ObserveIterations(std::string_view phase, int iterations);
   void ObserveMinMargin(double margin);
-  void CountRequest(const std::string& rpc, const std::string& code);
-  void CountWarmStart(const std::string& result);  // hit, miss, rejected
+  void CountRequest(std::string_view rpc, std::string_view code);
+  void CountWarmStart(std::string_view result);  // hit, miss, rejected
   void CountStreamEvent();
   // Requests per SolveBatch call (or per SolveStream), and their answers'
   // statuses.
-  void ObserveBatch(const std::string& rpc, int items);
-  void CountItem(const std::string& rpc, const std::string& status);
+  void ObserveBatch(std::string_view rpc, int items);
+  void CountItem(std::string_view rpc, std::string_view status);
   // A WatchTraces event that found its watcher's queue full.
   void CountTraceEventDropped();
   void SetTraceWatchers(int watchers);
@@ -44,6 +53,24 @@ class Metrics {
   std::shared_ptr<prometheus::Registry> registry() { return registry_; }
 
  private:
+  // The series of one family by label values, found without allocating
+  // once a label set has been seen.
+  template <typename T>
+  class Series {
+   public:
+    Series(prometheus::Family<T>& family, std::initializer_list<const char*> names)
+        : family_(family), names_(names.begin(), names.end()) {}
+    // values: one per name, in order; args: the metric's (buckets) when new.
+    template <typename... Args>
+    T& Get(std::initializer_list<std::string_view> values, const Args&... args);
+
+   private:
+    prometheus::Family<T>& family_;
+    std::vector<std::string> names_;
+    std::mutex mutex_;
+    std::unordered_map<std::string, T*> by_key_;
+  };
+
   std::shared_ptr<prometheus::Registry> registry_;
   prometheus::Family<prometheus::Histogram>& solve_seconds_;
   prometheus::Family<prometheus::Histogram>& iterations_;
@@ -59,6 +86,13 @@ class Metrics {
   prometheus::Gauge* cache_bytes_;
   std::function<void()> on_scrape_;
   prometheus::Gauge* inflight_;
+  Series<prometheus::Histogram> solve_series_{solve_seconds_, {"rpc", "method", "outcome"}};
+  Series<prometheus::Histogram> iteration_series_{iterations_, {"phase"}};
+  Series<prometheus::Histogram> margin_series_{min_margin_, {}};
+  Series<prometheus::Counter> request_series_{requests_, {"rpc", "code"}};
+  Series<prometheus::Counter> warm_start_series_{warm_starts_, {"result"}};
+  Series<prometheus::Histogram> batch_series_{batch_items_, {"rpc"}};
+  Series<prometheus::Counter> item_series_{items_, {"rpc", "status"}};
 };
 
 }  // namespace graspd
