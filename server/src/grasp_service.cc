@@ -38,7 +38,7 @@ std::string Unparsable(const google::protobuf::Message& message) {
 // thread of a batch), so kept cheap: IsCancelled (microseconds in the sync
 // API) is asked at most every 200 us.
 struct CancelPoll {
-  explicit CancelPoll(grpc::ServerContext* c) : context(c) {}
+  explicit CancelPoll(grpc::ServerContextBase* c) : context(c) {}
   bool operator()() {
     if (cancelled.load(std::memory_order_relaxed)) return true;
     const int64_t now = Clock::now().time_since_epoch().count();
@@ -49,12 +49,12 @@ struct CancelPoll {
     }
     return cancelled.load(std::memory_order_relaxed);
   }
-  grpc::ServerContext* context;
+  grpc::ServerContextBase* context;
   std::atomic<int64_t> last_check{Clock::now().time_since_epoch().count()};
   std::atomic<bool> cancelled{false};
 };
 
-CallInfo FromContext(const char* rpc, grpc::ServerContext* context) {
+CallInfo FromContext(const char* rpc, grpc::ServerContextBase* context) {
   CallInfo call;
   call.rpc = rpc;
   call.peer = context->peer();
@@ -73,8 +73,19 @@ grpc::Status ToGrpc(const CallEnd& end) {
   return end.code == grpc::OK ? grpc::Status::OK : grpc::Status(end.code, end.message);
 }
 
-Outcome Undecodable(const google::protobuf::Message& message) {
+// A unary request that does not parse. A call that ended before its message
+// arrived (a load generator closing its connections at the end, a client's
+// deadline) reaches the handler without one (no buffer at all, which no
+// client sends on purpose): that is a cancellation, not bad input.
+Outcome Undecodable(grpc::ServerContextBase* context, const grpc::ByteBuffer& bytes,
+                    const google::protobuf::Message& message) {
   Outcome out;
+  if (!bytes.Valid() || context->IsCancelled()) {
+    out.refusal = Refusal::kCancelled;
+    out.label = "cancelled";
+    out.message = "the call ended before its request message arrived";
+    return out;
+  }
   out.refusal = Refusal::kUndecodable;
   out.label = "error";
   out.message = Unparsable(message);
@@ -201,7 +212,7 @@ grpc::Status GraspService::Solve(grpc::ServerContext* context, const grpc::ByteB
   InflightScope inflight(service_->metrics());
   const CallInfo call = FromContext("Solve", context);
   grasp::v1::SolveRequest request;
-  if (!ParseBytes(*bytes, &request)) return Finish(call, start, Undecodable(request));
+  if (!ParseBytes(*bytes, &request)) return Finish(call, start, Undecodable(context, *bytes, request));
   Outcome out = service_->Serve(call, request, nullptr);
   const grpc::Status status = Finish(call, start, out);
   if (status.ok()) *response = std::move(out.response);
@@ -215,7 +226,7 @@ grpc::Status GraspService::StreamIterations(grpc::ServerContext* context,
   InflightScope inflight(service_->metrics());
   CallInfo call = FromContext("StreamIterations", context);
   grasp::v1::SolveRequest request;
-  if (!ParseBytes(*bytes, &request)) return Finish(call, start, Undecodable(request));
+  if (!ParseBytes(*bytes, &request)) return Finish(call, start, Undecodable(context, *bytes, request));
   // Write blocks while the client's flow-control window is full; a reader
   // that takes nothing for --stall-timeout gets its call cancelled.
   StallWatchdog::Watch watch(&watchdog_, [context] { context->TryCancel(); });
@@ -282,7 +293,7 @@ grpc::Status GraspService::SolveBatch(grpc::ServerContext* context, const grpc::
   InflightScope inflight(service_->metrics());
   const CallInfo call = FromContext("SolveBatch", context);
   grasp::v1::SolveBatchRequest batch;
-  if (!ParseBytes(*bytes, &batch)) return Finish(call, start, Undecodable(batch));
+  if (!ParseBytes(*bytes, &batch)) return Finish(call, start, Undecodable(context, *bytes, batch));
   Outcome out;
   out.method = "batch";
   const Admission::Ticket ticket = service_->Admit(call, Admission::Pool::kUnary, &out);
