@@ -64,6 +64,7 @@ class Graspd:
             ports = json.load(f)
         self.address = f"127.0.0.1:{ports['grpc_port']}"
         self.grpc_port = ports["grpc_port"]
+        self.metrics_port = ports["metrics_port"]
 
     def stop(self):
         self.proc.send_signal(signal.SIGTERM)
@@ -86,29 +87,90 @@ def bench(graspctl, server, seconds, rpc="solve", concurrency=8, rate=0, ids=1, 
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def h2load_solve(build, server_port, requests=20000):
-    sys.path.insert(0, os.path.join(build, "python"))
-    from graspclient._proto import pb
-    from google.protobuf import json_format
-    with open(REQUEST) as f:
-        message = json_format.Parse(f.read(), pb.SolveRequest())
-    payload = message.SerializeToString()
-    framed = b"\x00" + struct.pack(">I", len(payload)) + payload  # gRPC length prefix
-    with tempfile.NamedTemporaryFile(suffix=".bin", delete=False) as f:
-        f.write(framed)
-        body = f.name
+def h2load_solve(build, server, requests=20000):
+    body = framed_body(build, REQUEST, tempfile.mktemp(suffix=".bin"))
+    before = grpc_codes(server)
     out = subprocess.run(
-        ["h2load", "-n", str(requests), "-c", "4", "-m", "8",
+        ["h2load", "-n", str(requests), "-c", "4", "-m", "2",
          "-H", "content-type: application/grpc", "-H", "te: trailers",
-         "-d", body, f"http://127.0.0.1:{server_port}/grasp.v1.GraspForceOptimizer/Solve"],
+         "-d", body, f"http://127.0.0.1:{server.grpc_port}/grasp.v1.GraspForceOptimizer/Solve"],
         capture_output=True, text=True)
     os.unlink(body)
     rps = re.search(r"finished in [\d.]+\w+, ([\d.]+) req/s", out.stdout)
     ok = re.search(r"status codes: (\d+) 2xx", out.stdout)
     if not rps:
         sys.exit("load test: h2load reported no req/s:\n" + out.stdout[-2000:] + out.stderr[-2000:])
-    return {"rps": float(rps.group(1)),
-            "2xx": int(ok.group(1)) if ok else None, "requests": requests}
+    return {"rps": float(rps.group(1)), "2xx": int(ok.group(1)) if ok else None,
+            "requests": requests, "codes": codes_since(server, before, "Solve")}
+
+
+def codes_since(server, before, rpc):
+    """gRPC codes of rpc's calls since `before` (a grpc_codes() reading)."""
+    return {code: int(n - before.get((r, code), 0)) for (r, code), n in grpc_codes(server).items()
+            if r == rpc and n - before.get((r, code), 0) > 0}
+
+
+def h2load_open_loop(build, server, rate, seconds, log_path, clients=8, streams=16):
+    """An outside open-loop generator: h2load sends rate/clients requests per
+    second on each of `clients` connections (--rps), up to `streams` in
+    flight on each, and logs every request's latency (--log-file: from when
+    h2load sent it to its response's end). h2load posts one body only, so
+    the body asks for a cold start (options.coldStart): every call is a
+    full solve from the safe initial values and a cache store, the work a
+    new grasp id costs. gRPC codes come from graspd's metrics (h2load sees
+    HTTP 200 for a refused call too)."""
+    body = framed_body(build, REQUEST, tempfile.mktemp(suffix=".bin"), cold_start=True)
+    before = grpc_codes(server)
+    cmd = ["h2load", "-c", str(clients), "-m", str(streams), "--rps", f"{rate / clients:g}",
+           "-D", f"{seconds:g}", "--warm-up-time", str(WARMUP),
+           "-H", "content-type: application/grpc", "-H", "te: trailers", "-d", body,
+           "--log-file", log_path,
+           f"http://127.0.0.1:{server.grpc_port}/grasp.v1.GraspForceOptimizer/Solve"]
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    os.unlink(body)
+    m = re.search(r"finished in [\d.]+\w+, ([\d.]+) req/s", out.stdout)
+    if not m:
+        sys.exit("load test: h2load reported no req/s:\n" + out.stdout[-2000:] + out.stderr[-2000:])
+    with open(log_path) as f:
+        latencies = sorted(int(line.split("\t")[2]) * 1e-6 for line in f if line.strip())
+    q = lambda x: latencies[min(len(latencies) - 1, int(x * len(latencies)))] if latencies else 0.0
+    cmd[cmd.index("-d") + 1] = "BODY"
+    cmd[-1] = "http://127.0.0.1:PORT/grasp.v1.GraspForceOptimizer/Solve"
+    cmd[cmd.index("--log-file") + 1] = "LOG"
+    return {"rps": float(m.group(1)), "n": len(latencies), "command": " ".join(
+                f"'{c}'" if " " in c else c for c in cmd),
+            "latency_seconds": {"p50": q(0.5), "p90": q(0.9), "p99": q(0.99), "p99_9": q(0.999)},
+            "codes": codes_since(server, before, "Solve")}
+
+
+def framed_body(build, request_path, out_path, cold_start=False):
+    """A gRPC request body for h2load -d: the 5-byte length prefix and the
+    serialized message (request_path's SolveRequest; None: an empty
+    HealthCheckRequest). Returns out_path."""
+    payload = b""
+    if request_path is not None:
+        sys.path.insert(0, os.path.join(build, "python"))
+        from graspclient._proto import pb
+        from google.protobuf import json_format
+        with open(request_path) as f:
+            message = json_format.Parse(f.read(), pb.SolveRequest())
+        if cold_start:
+            message.options.cold_start = True
+        payload = message.SerializeToString()
+    with open(out_path, "wb") as f:
+        f.write(b"\x00" + struct.pack(">I", len(payload)) + payload)
+    return out_path
+
+
+def grpc_codes(server):
+    """graspd's graspd_requests_total by (rpc, gRPC code): what h2load, which
+    sees HTTP 200 for every gRPC answer, cannot tell."""
+    import urllib.request
+    text = urllib.request.urlopen(f"http://127.0.0.1:{server.metrics_port}/metrics").read().decode()
+    codes = {}
+    for m in re.finditer(r'^graspd_requests_total\{code="([^"]+)",rpc="([^"]+)"\} (\S+)$', text, re.M):
+        codes[(m.group(2), m.group(1))] = float(m.group(3))
+    return codes
 
 
 def us(x):
@@ -168,14 +230,22 @@ def main():
         rpc = "check" if i % 2 == 0 else "solve"
         repeats[rpc].append(bench(graspctl, server.address, args.seconds, rpc=rpc, rate=half_rate))
     floor = bench(graspctl, server.address, args.seconds, rpc="check", rate=1000)
-    h2 = h2load_solve(args.build, server.grpc_port)
+    h2 = h2load_solve(args.build, server)
     rss_before_soak = rss_kib(server.proc.pid)
 
-    # Soak: many distinct ids at half of saturation; RSS sampled as it runs.
+    # The soak's own saturation: with more ids than the cache holds every
+    # call is a cold solve (~4x a warm one's server time), so half of the
+    # warm saturation above is about all of this (the first reports soaked
+    # at that rate and measured a backlog of seconds).
+    many = bench(graspctl, server.address, args.seconds, ids=args.soak_ids)
+    soak_rate = int(0.5 * many["rps"])
+    print(f"saturation with {args.soak_ids} ids: {many['rps']:.0f} req/s", file=sys.stderr)
+    # Soak: many distinct ids at half of their saturation, open loop
+    # (asynchronous sends at the scheduled times); RSS sampled as it runs.
     soak = subprocess.Popen(
         [graspctl, "bench", "--server", server.address, "--request", REQUEST,
          "--concurrency", "8", "--duration", str(args.soak_seconds), "--ids", str(args.soak_ids),
-         "--rate", str(int(0.5 * saturation)), "--json"],
+         "--rate", str(soak_rate), "--json"],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     samples = []
     t0 = time.time()
@@ -185,6 +255,11 @@ def main():
     soak_result = json.loads(soak.stdout.read().strip().splitlines()[-1])
     samples.append((time.time() - t0, rss_kib(server.proc.pid)))
     rss_end = rss_kib(server.proc.pid)
+    # The same rate from an outside open-loop generator (cold solves).
+    outside_seconds = min(args.soak_seconds, 60)
+    with tempfile.TemporaryDirectory() as tmp:
+        outside = h2load_open_loop(args.build, server, soak_rate, outside_seconds,
+                                   os.path.join(tmp, "h2load.log"))
     exit_code = server.stop()
 
     # The same measurements with the CPUs split: graspd (one worker) on CPU 0,
@@ -238,9 +313,10 @@ def main():
           f"{cpu_total:.1f} CPU-seconds spent: on 2 cores the client takes a large share, so "
           "these throughputs are lower bounds for a server with its own cores.")
     w("")
-    w(f"Outside load generator: `h2load -n {h2['requests']} -c 4 -m 8` posting a pre-framed "
+    w(f"Outside load generator: `h2load -n {h2['requests']} -c 4 -m 2` posting a pre-framed "
       f"Solve (5-byte gRPC header + message): **{h2['rps']:.0f} req/s**, "
-      f"{h2['2xx']} of {h2['requests']} with HTTP 200.")
+      f"{h2['2xx']} of {h2['requests']} with HTTP 200; gRPC codes on graspd's metrics: "
+      f"{h2['codes']}.")
     w("")
     w(f"## Latency in open loop (8 connections, fixed rate, latency from the scheduled time, "
       f"after {WARMUP} s of warm-up)")
@@ -282,11 +358,36 @@ def main():
       f"{'met' if split_median['solve'] <= 0.002 else 'missed'}).")
     w("")
     w(f"## Soak: {args.soak_seconds:g} s, {args.soak_ids} distinct grasp ids, "
-      f"{int(0.5 * saturation)} req/s")
+      f"{soak_rate} req/s (half of their saturation)")
     w("")
-    w(f"{soak_result['ok']} requests, {sum(soak_result['errors'].values())} errors, "
-      f"p99 {us(soak_result['latency_seconds']['p99'])}. The warm-start cache holds at most "
-      "10 000 entries (least recently used evicted), so with 100 000 ids RSS must level off.")
+    w(f"Saturation with {args.soak_ids} ids (closed loop, 8 connections): {many['rps']:.0f} req/s "
+      f"(one id: {saturation:.0f}): with more ids than the cache holds, every call is a cold "
+      "solve. The soak runs at half of that, open loop (`graspctl bench --rate`: asynchronous "
+      "sends at the scheduled times, latency counted from them):")
+    w("")
+    w("```sh")
+    w(f"graspctl bench --server ADDR --request tests/data/paper_wrench_margin20.json "
+      f"--concurrency 8 --duration {args.soak_seconds:g} --ids {args.soak_ids} --rate {soak_rate} --json")
+    w("```")
+    w("")
+    sq, lag = soak_result["latency_seconds"], soak_result.get("send_lag_seconds", {})
+    w("| generator | duration | rate | achieved | p50 | p90 | p99 | p99.9 | errors | sent late (p99 / max) |")
+    w("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    w(f"| graspctl bench, {args.soak_ids} ids | {args.soak_seconds:g} s | {soak_rate} | "
+      f"{soak_result['rps']:.0f} | {us(sq['p50'])} | {us(sq['p90'])} | {us(sq['p99'])} | "
+      f"{us(sq['p99_9'])} | {soak_result['errors'] or 0} | "
+      f"{us(lag.get('p99', 0))} / {us(lag.get('max', 0))} |")
+    oq = outside["latency_seconds"]
+    w(f"| h2load --rps, cold starts | {outside_seconds:g} s | {soak_rate} | {outside['rps']:.0f} | "
+      f"{us(oq['p50'])} | {us(oq['p90'])} | {us(oq['p99'])} | {us(oq['p99_9'])} | "
+      f"{ {k: v for k, v in outside['codes'].items() if k != 'OK'} or 0} | — |")
+    w("")
+    w(f"h2load (cannot vary its body, so every request carries `coldStart`: the same solve as "
+      f"a new id): `{outside['command']}`; {outside['n']} requests logged, gRPC codes on "
+      f"graspd's metrics: {outside['codes']}.")
+    w("")
+    w("The warm-start cache holds at most 10 000 entries (least recently used evicted), so "
+      "with more ids RSS must level off.")
     w("")
     w("| time | RSS |")
     w("| --- | --- |")
