@@ -103,7 +103,23 @@ void WarmStartCache::Put(const std::string& id, uint64_t fingerprint,
   const size_t bytes = EntryBytes(id, forces);
   std::lock_guard<std::mutex> lock(mutex_);
   const Clock::time_point now = now_();
-  if (auto it = index_.find(id); it != index_.end()) EraseLocked(it->second);
+  if (auto it = index_.find(id); it != index_.end()) {
+    // The id's entry again (each warm-started call stores its answer): the
+    // entry is updated where it is and moved to the front of both lists,
+    // without a node or a copy of the id allocated.
+    const LruList::iterator e = it->second;
+    if (bytes == e->bytes) {
+      e->fingerprint = fingerprint;
+      e->forces = forces;  // same size: no allocation
+      e->stored = now;
+      by_age_.splice(by_age_.end(), by_age_, e->age);
+      lru_.splice(lru_.begin(), lru_, e);
+      PurgeExpiredLocked(now);
+      NotifyLocked();
+      return;
+    }
+    EraseLocked(e);
+  }
   PurgeExpiredLocked(now);
   if (bytes <= max_bytes_) {
     lru_.push_front(Entry{id, fingerprint, forces, now, bytes, {}});

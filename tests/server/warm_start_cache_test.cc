@@ -163,5 +163,26 @@ TEST(FingerprintTest, SeesEveryInputThatShapesTheForces) {
   EXPECT_EQ(Fingerprint(a), Fingerprint(b));
 }
 
+TEST(WarmStartCacheTest, StoringAnIdAgainUpdatesItsEntryAsTheMostRecent) {
+  FakeClock clock;
+  WarmStartCache cache(2, kLots, 60);
+  cache.SetClockForTesting(clock.Hook());
+  grasp::ForceMatrix got;
+  cache.Put("a", 1, Forces(1));
+  cache.Put("b", 1, Forces(2));
+  const size_t bytes = cache.bytes();
+  clock.now += std::chrono::seconds(50);
+  cache.Put("a", 3, Forces(4));  // same size: updated in place
+  EXPECT_EQ(cache.size(), 2u);
+  EXPECT_EQ(cache.bytes(), bytes);
+  ASSERT_EQ(cache.Get("a", 3, &got), WarmStartCache::Lookup::kHit);
+  EXPECT_EQ(got, Forces(4));
+  // "a" is now both the most recently used and the most recently stored.
+  cache.Put("c", 1, Forces(3));
+  EXPECT_EQ(cache.Get("b", 1, &got), WarmStartCache::Lookup::kMiss);
+  clock.now += std::chrono::seconds(20);  // 70 s after b and the first a, 20 s after a's update
+  EXPECT_EQ(cache.Get("a", 3, &got), WarmStartCache::Lookup::kHit);
+}
+
 }  // namespace
 }  // namespace graspd
