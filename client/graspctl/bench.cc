@@ -55,7 +55,10 @@ struct OpenCall {
   grpc::health::v1::HealthCheckRequest health_request;
   grpc::health::v1::HealthCheckResponse health_response;
   Clock::time_point scheduled, sent;
+  int connection = 0;
 };
+
+constexpr long kMaxInFlightPerConnection = 32;
 
 struct OpenLoopResult {
   std::mutex mutex;
@@ -177,7 +180,8 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
         start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
     std::atomic<long> in_flight{0}, done{0};
     std::mutex idle_mutex;
-    std::condition_variable idle;
+    std::condition_variable idle, slot_freed;
+    std::vector<std::atomic<long>> per_connection(workers);
     OpenLoopResult scratch;
     OpenLoopResult& sink = record ? open : scratch;
     const auto finish = [&](OpenCall* call, const grpc::Status& status) {
@@ -197,6 +201,8 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
       } else {
         failed.fetch_add(1);
       }
+      per_connection[call->connection].fetch_sub(1);
+      slot_freed.notify_all();
       delete call;
       done.fetch_add(1);
       if (in_flight.fetch_sub(1) == 1) {
@@ -216,7 +222,17 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
         // been late because of the generator.
         if (scheduled >= end || Clock::now() >= end) break;
         std::this_thread::sleep_until(scheduled);
+        // At most kMaxInFlightPerConnection calls in flight per connection
+        // (h2load -m's role): a server far behind is not flooded without
+        // bound; a call held back here is late, which its latency (from
+        // the scheduled time) and the send lag show.
+        while (per_connection[w].load() >= kMaxInFlightPerConnection && Clock::now() < end) {
+          std::unique_lock<std::mutex> lock(idle_mutex);
+          slot_freed.wait_for(lock, std::chrono::milliseconds(1));
+        }
         auto* call = new OpenCall;
+        call->connection = w;
+        per_connection[w].fetch_add(1);
         call->scheduled = scheduled;
         call->context.set_deadline(std::chrono::system_clock::now() +
                                    std::chrono::duration_cast<std::chrono::system_clock::duration>(
