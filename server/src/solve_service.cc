@@ -134,10 +134,33 @@ void SolveService::Record(const CallInfo& call, std::chrono::steady_clock::time_
   metrics_->ObserveSolve(
       call.rpc, outcome.method, outcome.label.empty() ? "error" : outcome.label,
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
-  if (end.code != grpc::OK) {
+  long suppressed = 0;
+  if (end.code != grpc::OK && TakeFailureLine(&suppressed)) {
+    if (suppressed > 0) {
+      spdlog::warn("{} failed calls not logged (more than {} a second)", suppressed,
+                   kFailureLinesPerSecond);
+    }
     spdlog::warn("{} failed: code={} grasp_id={} peer={} message={}", call.rpc, code,
                  ForLog(outcome.response.grasp_id()), ForLog(call.peer), ForLog(end.message, 512));
   }
+}
+
+bool SolveService::TakeFailureLine(long* suppressed) {
+  if (!spdlog::should_log(spdlog::level::warn)) return false;
+  const auto now = std::chrono::steady_clock::now();
+  std::lock_guard<std::mutex> lock(log_mutex_);
+  if (now - log_window_ >= std::chrono::seconds(1)) {
+    log_window_ = now;
+    log_lines_in_window_ = 0;
+  }
+  if (log_lines_in_window_ >= kFailureLinesPerSecond) {
+    ++log_suppressed_;
+    return false;
+  }
+  ++log_lines_in_window_;
+  *suppressed = log_suppressed_;
+  log_suppressed_ = 0;
+  return true;
 }
 
 Admission::Ticket SolveService::Admit(const CallInfo& call, Admission::Pool pool,

@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <functional>
+#include <mutex>
 #include <string>
 
 #include <grpcpp/support/status_code_enum.h>
@@ -138,9 +139,22 @@ class SolveService {
   std::string ItemLimitError(const grasp::v1::SolveRequest& request) const;
   void ObserveAnswer(const grasp::SolveSummary& summary);
 
+  // At most kFailureLinesPerSecond "failed" lines a second; the rest are
+  // counted and the count logged with the next line written. Under overload
+  // every refused call failed, and a line each made the log part of the load
+  // (96 000 lines in a minute in an open-loop overload, docs/load-test.md).
+  static constexpr int kFailureLinesPerSecond = 20;
+  // Whether a failure line may be written now; *suppressed: the lines not
+  // written since the last one that was.
+  bool TakeFailureLine(long* suppressed);
+
   const Config config_;
   Metrics* metrics_;
   WarmStartCache* cache_;
+  std::mutex log_mutex_;
+  std::chrono::steady_clock::time_point log_window_{};
+  int log_lines_in_window_ = 0;
+  long log_suppressed_ = 0;
   const BearerAuth auth_;
   const int workers_;
   Admission admission_;

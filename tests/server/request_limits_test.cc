@@ -167,5 +167,37 @@ TEST_F(GraspdRequests, ClientStringsCannotForgeOrFloodTheLog) {
   EXPECT_NE(log.find("... (1048576 bytes)"), std::string::npos);
 }
 
+TEST_F(GraspdRequests, FailedCallsAreLoggedAtMostTwentyASecondAndTheRestCounted) {
+  Start();
+  SolveRequest request = LoadRequest("paper_gravity_margin0.json");
+  request.mutable_grasp()->mutable_contacts(2)->set_friction(-1);  // fails: logged
+  const auto count = [](const std::string& log, const std::string& what) {
+    size_t n = 0;
+    for (size_t at = log.find(what); at != std::string::npos; at = log.find(what, at + 1)) ++n;
+    return n;
+  };
+  const auto start = std::chrono::steady_clock::now();
+  for (int i = 0; i < 100; ++i) EXPECT_EQ(Solve(request).error_code(), grpc::INVALID_ARGUMENT);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::this_thread::sleep_for(1100ms);
+  EXPECT_EQ(Solve(request).error_code(), grpc::INVALID_ARGUMENT);
+  const std::string log = server_->Log();
+  const size_t lines = count(log, "Solve failed: code=INVALID_ARGUMENT");
+  // 20 in each second begun (the 100 calls took `seconds`), and the last.
+  EXPECT_LE(lines, 20u * (static_cast<size_t>(seconds) + 1) + 1) << log;
+  EXPECT_GE(lines, 21u) << log;
+  if (seconds < 1.0) {
+    EXPECT_NE(log.find("80 failed calls not logged (more than 20 a second)"), std::string::npos)
+        << log;
+  } else {
+    EXPECT_NE(log.find("failed calls not logged (more than 20 a second)"), std::string::npos)
+        << log;
+  }
+  EXPECT_GE(MetricValue(Metrics(),
+                        "graspd_requests_total{code=\"INVALID_ARGUMENT\",rpc=\"Solve\"}"),
+            101.0);  // counted all the same
+}
+
 }  // namespace
 }  // namespace graspd::testing
