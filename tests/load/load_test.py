@@ -234,7 +234,7 @@ def main():
     rss_before_soak = rss_kib(server.proc.pid)
 
     # The soak's own saturation: with more ids than the cache holds every
-    # call is a cold solve (~4x a warm one's server time), so half of the
+    # call is a cold solve (~41 µs of graspd time against ~12 µs warm), so half of the
     # warm saturation above is about all of this (the first reports soaked
     # at that rate and measured a backlog of seconds).
     many = bench(graspctl, server.address, args.seconds, ids=args.soak_ids)
