@@ -277,7 +277,7 @@ class PhaseOne {
           break;
         }
         ++r.steps;
-        if (step.decrement_squared < 1e-12) break;
+        if (step.decrement_squared < 1e-3) break;
         const double f0 = ValueK(h, s, kappa, t_weight);
         double alpha = 1.0;
         bool moved = false;
