@@ -491,6 +491,20 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model,
     return std::optional<double>(std::max(t, margin_of(*last)));
   };
 
+  // The largest margin by the barrier path (LargestMarginPath) from any
+  // force pressing at every contact; its end becomes *last.
+  const auto path_to_the_best = [&](PhaseOneResult* last) -> std::optional<double> {
+    const PhaseOneResult any = phase_one.Run(h0, s0, Sigma(-1.0), true, true);
+    result.iterations += any.steps;
+    if (!any.feasible) return std::nullopt;
+    PhaseOne::PathPoint end = phase_one.LargestMarginPath(any.h, any.s);
+    result.iterations += end.steps;
+    if (!end.ok) return std::nullopt;
+    last->h = std::move(end.h);
+    last->s = end.s;
+    return margin_of(*last);
+  };
+
   PhaseOneResult last;
   std::optional<double> best;
   if (!exact_best) {
@@ -501,7 +515,7 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model,
     PhaseOneResult r = phase_one.Run(h0, s0, Sigma(target), true, true);
     result.iterations += r.steps;
     if (feasibility_only && !(r.feasible && margin_of(r) > target)) {
-      r = phase_one.Run(h0, s0, Sigma(target), false);
+      r = phase_one.Run(h0, s0, Sigma(target), false, true);
       result.iterations += r.steps;
     }
     if (r.feasible && margin_of(r) > target) {
@@ -514,8 +528,11 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model,
   if (!best) best = climb(target, &last);
   if (!best) {
     // Unreachable: say how far one can get.
-    std::optional<double> from_zero = target > 0.0 ? climb(0.0, &last)
-                                                   : std::optional<double>();
+    std::optional<double> from_zero;
+    if (target > 0.0) {
+      from_zero = path_to_the_best(&last);
+      if (!from_zero || !(*from_zero > 0.0)) from_zero = climb(0.0, &last);
+    }
     if (!from_zero) {
       result.best_is_negative = true;
       result.best_margin = 0.0;
