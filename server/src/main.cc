@@ -1,4 +1,5 @@
 // graspd: the grasp force optimizer as a gRPC service.
+#include <algorithm>
 #include <malloc.h>
 #include <pthread.h>
 #include <signal.h>
@@ -196,7 +197,14 @@ int Run(const graspd::Config& config) {
       if (service.admitted() == 0 && std::chrono::system_clock::now() >= grace_end) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
-    server->Shutdown(deadline);
+    // Every handler has returned: what is left is a call whose last
+    // messages a client does not read (a watcher that stopped reading, say),
+    // which would hold Shutdown to the deadline. It gets one second.
+    auto shutdown_deadline = deadline;
+    if (service.admitted() == 0) {
+      shutdown_deadline = std::min(deadline, std::chrono::system_clock::now() + std::chrono::seconds(1));
+    }
+    server->Shutdown(shutdown_deadline);
   });
   server->Wait();
   drainer.join();

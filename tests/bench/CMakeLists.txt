@@ -2,3 +2,6 @@ add_executable(core_benchmark core_benchmark.cc)
 target_link_libraries(core_benchmark PRIVATE grasp_test_support benchmark::benchmark)
 # BM_MaxMargin measures an internal step of the core.
 target_include_directories(core_benchmark PRIVATE ${CMAKE_SOURCE_DIR}/core/src)
+
+add_executable(phase_ratios phase_ratios.cc)
+target_link_libraries(phase_ratios PRIVATE grasp_test_support)

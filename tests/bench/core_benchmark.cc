@@ -80,6 +80,21 @@ void BM_MaxMargin(benchmark::State& state) {
   state.counters["contacts"] = static_cast<double>(state.range(0));
 }
 
+// The quality alone (MaxMargin: the largest margin, certified to 1e-4) on
+// the same grasps and load as BM_Newton.
+void BM_Quality(benchmark::State& state) {
+  const Grasp g = GraspFor(static_cast<int>(state.range(0)));
+  const SolverOptions o = testing::PaperOptions();
+  double margin = 0.0;
+  for (auto _ : state) {
+    margin = MaxMargin(g, testing::PaperGravity(), o);
+    benchmark::DoNotOptimize(margin);
+  }
+  state.counters["max_margin"] = margin;
+  state.counters["contacts"] = static_cast<double>(state.range(0));
+}
+
+BENCHMARK(BM_Quality)->Arg(4)->Arg(16)->Arg(64)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_MaxMargin)->Arg(4)->Arg(16)->Arg(64)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Initial)->Arg(4)->Arg(16)->Arg(64)->Arg(256)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Newton)->Arg(4)->Arg(16)->Arg(64)->Arg(256)->Unit(benchmark::kMicrosecond);

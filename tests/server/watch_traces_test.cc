@@ -235,10 +235,9 @@ TEST(GraspdWatchTraces, SamplesAFractionOfCallsEachWhole) {
     EXPECT_EQ(sampled, (std::vector<std::string>{"s-3", "s-7", "s-11"}));
     EXPECT_EQ(ByCall(all.events()).size(), 12u);
   }
-  // The watchers end first: while test clients keep their channels open,
-  // graspd's exit can wait for its whole drain timeout after every call has
-  // ended (seen in other tests too, cause not found), which is not what this
-  // test is about.
+  // The watchers end first (a watcher that stopped reading used to hold
+  // graspd's exit to its whole drain timeout; see
+  // AWatcherThatStopsReadingDoesNotHoldTheDrain).
   EXPECT_EQ(server.Terminate(10.0), 0) << server.Log();
 }
 
@@ -293,6 +292,43 @@ TEST(GraspdWatchTraces, AWatcherThatDoesNotReadNeitherSlowsSolvesNorGrows) {
   idle->Finish();
   ASSERT_TRUE(WaitForWatchers(server, 0));
   EXPECT_EQ(server.Terminate(10.0), 0);
+}
+
+// A watcher whose client stops reading leaves events graspd cannot send
+// (the transport's window is full), so its call cannot complete after its
+// handler has returned. graspd's exit waits for no such call: once every
+// admitted call is done it gives the rest a second (it used to wait the
+// whole --drain-timeout).
+TEST(GraspdWatchTraces, AWatcherThatStopsReadingDoesNotHoldTheDrain) {
+  GraspdProcess server({"--drain-timeout=30", "--stall-timeout=600"});
+  std::string error;
+  ASSERT_TRUE(server.Start(&error)) << error;
+  auto stub = NewStub(server);
+  grpc::ClientContext context;
+  WatchTracesRequest request;
+  auto idle = stub->WatchTraces(&context, request);
+  ASSERT_TRUE(WaitForWatchers(server, 1));
+  auto planner = NewStub(server);
+  double dropped = 0;
+  for (int round = 0; round < 100 && dropped <= 0; ++round) {
+    for (int i = 0; i < 100; ++i) {
+      SolveRequest r = Request("d-" + std::to_string(i));
+      r.mutable_options()->set_cold_start(true);
+      SolveResponse response;
+      ASSERT_TRUE(Solve(planner.get(), r, &response).ok());
+    }
+    dropped = MetricValue(HttpGet(server.metrics_port(), "/metrics"),
+                          "graspd_trace_events_dropped_total");
+  }
+  ASSERT_GT(dropped, 0) << "the watcher never lagged";
+  const auto start = Clock::now();
+  EXPECT_EQ(server.Terminate(60.0), 0) << server.Log();
+  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  std::cout << "exit with a watcher that stopped reading: " << seconds * 1e3 << " ms\n";
+  // About 1 s; the old behaviour waited the whole --drain-timeout (30 s
+  // here). 10 s allows for a loaded shared machine.
+  EXPECT_LT(seconds, 10.0);
+  context.TryCancel();
 }
 
 TEST(GraspdWatchTraces, WatchersAreBounded) {
