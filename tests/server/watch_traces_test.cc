@@ -201,9 +201,8 @@ TEST(GraspdWatchTraces, SeesOtherCallersIterationsAndResultsForItsPrefix) {
   EXPECT_EQ(second_arm1.iterations(), answers["arm-1"].iterations());
   // Tracing a call changes nothing in its answer.
   EXPECT_EQ(answers["arm-2"].cost(), answers["leg-1"].cost());
-  // The watcher ends first: while test clients keep their channels open,
-  // graspd's exit can wait for its whole drain timeout after every call has
-  // ended (cause not found), which is not what this test is about.
+  // The watcher ends first (a watcher that stopped reading used to hold
+  // graspd's exit; see AWatcherThatStopsReadingDoesNotHoldTheDrain).
   watch.reset();
   EXPECT_EQ(server.Terminate(10.0), 0) << server.Log();
 }
