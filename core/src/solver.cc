@@ -333,8 +333,11 @@ void ShrinkToTheLoad(const Run& run, double start_margin, Eigen::VectorXd* x) {
   const internal::ConeSet cones(p.model, p.options, 1.0 / (1.0 - start_margin));
   if (!cones.StrictlyInside(*x)) return;
   SolverOptions shrink = p.options;
-  shrink.max_iterations = 40;
-  shrink.tolerance = 1e-3;  // a start, not an answer
+  // A start, not an answer: five steps take most of the excess force off
+  // (the start stays within 100 |f_e|); Newton at the floor does the rest,
+  // and the whole solve is faster than with 40 (median 33 vs 40 us).
+  shrink.max_iterations = 5;
+  shrink.tolerance = 1e-3;
   internal::OptimizeContext c = run.context;
   c.cones = &cones;
   c.options = &shrink;
