@@ -1,5 +1,7 @@
 #include "bench.h"
 
+#include <grpcpp/grpcpp.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -11,8 +13,6 @@
 #include <mutex>
 #include <thread>
 #include <vector>
-
-#include <grpcpp/grpcpp.h>
 
 #include "convert/grpc_status.h"
 #include "grasp/v1/grasp.grpc.pb.h"
@@ -114,7 +114,8 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
         context.set_deadline(std::chrono::system_clock::now() +
                              std::chrono::duration_cast<std::chrono::system_clock::duration>(
                                  std::chrono::duration<double>(o.remote.timeout_seconds)));
-        if (!o.remote.token.empty()) context.AddMetadata("authorization", "Bearer " + o.remote.token);
+        if (!o.remote.token.empty())
+          context.AddMetadata("authorization", "Bearer " + o.remote.token);
         // For affinity-aware proxies (HAProxy hashes the grasp id).
         if (!r.grasp().id().empty()) context.AddMetadata("x-grasp-id", r.grasp().id());
         grpc::Status status;
@@ -189,8 +190,10 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
       {
         std::lock_guard<std::mutex> lock(sink.mutex);
         if (status.ok()) {
-          sink.out.latencies.push_back(std::chrono::duration<double>(now - call->scheduled).count());
-          sink.send_lags.push_back(std::chrono::duration<double>(call->sent - call->scheduled).count());
+          sink.out.latencies.push_back(
+              std::chrono::duration<double>(now - call->scheduled).count());
+          sink.send_lags.push_back(
+              std::chrono::duration<double>(call->sent - call->scheduled).count());
         } else {
           const std::string code = grasp::convert::GrpcCodeName(status.error_code());
           if (++sink.out.errors[code] == 1) sink.out.first_message[code] = status.error_message();
@@ -216,8 +219,8 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
       auto stub = grasp::v1::GraspForceOptimizer::NewStub(channels[w]);
       auto health = grpc::health::v1::Health::NewStub(channels[w]);
       for (long k = w;; k += workers) {
-        const Clock::time_point scheduled =
-            start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(k / o.rate));
+        const Clock::time_point scheduled = start + std::chrono::duration_cast<Clock::duration>(
+                                                        std::chrono::duration<double>(k / o.rate));
         // Past the end, requests still due are not sent: they would have
         // been late because of the generator.
         if (scheduled >= end || Clock::now() >= end) break;
@@ -247,7 +250,8 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
                                  [call, &finish](grpc::Status status) { finish(call, status); });
         } else {
           call->request = request;
-          if (o.ids > 0) call->request.mutable_grasp()->set_id(base_id + "-" + std::to_string(k % o.ids));
+          if (o.ids > 0)
+            call->request.mutable_grasp()->set_id(base_id + "-" + std::to_string(k % o.ids));
           // For affinity-aware proxies (HAProxy hashes the grasp id).
           if (!call->request.grasp().id().empty()) {
             call->context.AddMetadata("x-grasp-id", call->request.grasp().id());
@@ -311,11 +315,13 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
   const double p50 = Quantile(all, 0.5), p90 = Quantile(all, 0.9), p99 = Quantile(all, 0.99),
                p999 = Quantile(all, 0.999);
   if (o.json) {
-    std::printf("{\"rpc\": \"%s\", \"concurrency\": %d, \"rate\": %.3f, \"ids\": %d, "
-                "\"warmup_seconds\": %.3f, \"seconds\": %.3f, \"ok\": %zu, \"rps\": %.1f, \"latency_seconds\": "
-                "{\"p50\": %.9f, \"p90\": %.9f, \"p99\": %.9f, \"p99_9\": %.9f}, ",
-                o.rpc.c_str(), workers, o.rate, o.ids, o.warmup_seconds, seconds, all.size(), rps, p50, p90, p99,
-                p999);
+    std::printf(
+        "{\"rpc\": \"%s\", \"concurrency\": %d, \"rate\": %.3f, \"ids\": %d, "
+        "\"warmup_seconds\": %.3f, \"seconds\": %.3f, \"ok\": %zu, \"rps\": %.1f, "
+        "\"latency_seconds\": "
+        "{\"p50\": %.9f, \"p90\": %.9f, \"p99\": %.9f, \"p99_9\": %.9f}, ",
+        o.rpc.c_str(), workers, o.rate, o.ids, o.warmup_seconds, seconds, all.size(), rps, p50, p90,
+        p99, p999);
     if (open_loop) {
       // How late the generator itself sent (open loop): near zero when the
       // latencies above are the server's.
@@ -336,16 +342,19 @@ int RunBench(const BenchOptions& o, const grasp::v1::SolveRequest& request) {
     }
     std::printf("}}\n");
   } else {
-    std::printf("rpc %s, %s, %d connections, %d grasp ids, %.1f s\n", o.rpc.c_str(),
-                o.rate > 0 ? ("open loop at " + std::to_string(static_cast<long>(o.rate)) + " req/s").c_str()
-                           : "closed loop",
-                workers, o.ids, seconds);
+    std::printf(
+        "rpc %s, %s, %d connections, %d grasp ids, %.1f s\n", o.rpc.c_str(),
+        o.rate > 0
+            ? ("open loop at " + std::to_string(static_cast<long>(o.rate)) + " req/s").c_str()
+            : "closed loop",
+        workers, o.ids, seconds);
     std::printf("  %zu ok, %.0f req/s\n", all.size(), rps);
     std::printf("  latency p50 %.1f us  p90 %.1f us  p99 %.1f us  p99.9 %.1f us\n", p50 * 1e6,
                 p90 * 1e6, p99 * 1e6, p999 * 1e6);
     if (open_loop) {
-      std::printf("  sent late by p50 %.1f us  p99 %.1f us  max %.1f us\n", Quantile(lags, 0.5) * 1e6,
-                  Quantile(lags, 0.99) * 1e6, lags.empty() ? 0.0 : lags.back() * 1e6);
+      std::printf("  sent late by p50 %.1f us  p99 %.1f us  max %.1f us\n",
+                  Quantile(lags, 0.5) * 1e6, Quantile(lags, 0.99) * 1e6,
+                  lags.empty() ? 0.0 : lags.back() * 1e6);
     }
     for (const auto& [code, n] : errors) {
       std::printf("  %ld x %s (first: %s)\n", n, code.c_str(), messages[code].c_str());

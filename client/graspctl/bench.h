@@ -16,8 +16,8 @@ struct BenchOptions {
   int concurrency = 4;        // client threads, one connection each
   double duration_seconds = 10.0;
   double warmup_seconds = 0.0;  // run first, not counted (connections, threads)
-  double rate = 0.0;          // requests/s in all; 0: closed loop
-  int ids = 1;                // distinct grasp ids cycled through; 0: as in the file
+  double rate = 0.0;            // requests/s in all; 0: closed loop
+  int ids = 1;                  // distinct grasp ids cycled through; 0: as in the file
   bool json = false;
   bool progress = true;
 };

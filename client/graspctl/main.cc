@@ -16,12 +16,12 @@
 #include <thread>
 #include <vector>
 
+#include "bench.h"
 #include "convert/conversion.h"
 #include "convert/solve_step.h"
 #include "convert/status_table.h"
 #include "grasp/cli/flags.h"
 #include "grasp/core/solver.h"
-#include "bench.h"
 #include "output.h"
 #include "remote.h"
 #include "report.h"
@@ -40,11 +40,11 @@ using grasp::convert::kExitUsage;
 struct Args {
   std::string command;
   std::string request;
-  std::string requests;  // solve --requests FILE.jsonl
+  std::string requests;   // solve --requests FILE.jsonl
   int batch_size = 1000;  // graspd's --max-batch-items default
   bool cold_start = false;
   std::string service;
-  std::string prefix;        // watch --prefix
+  std::string prefix;          // watch --prefix
   double sample_fraction = 0;  // watch --sample
   bool local = false;
   graspctl::BenchOptions bench;
@@ -70,62 +70,66 @@ class CommandLine {
     app_.formatter(formatter_);
     app_.description("graspctl solves grasp force requests offline (--local) or against graspd.");
     app_.footer(std::string("`graspctl COMMAND --help`: a command's flags.\n\n") + kExitStatus);
-    app_.option_defaults()->always_capture_default()->multi_option_policy(
-        CLI::MultiOptionPolicy::TakeLast)->group("flags");
+    app_.option_defaults()
+        ->always_capture_default()
+        ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast)
+        ->group("flags");
     app_.set_help_flag("-h,--help", "this text");
 
-    CLI::App* solve = Command(
-        "solve",
-        "solve with --local or against --server ADDR: "
-        "one SolveRequest (--request) and print a table, "
-        "or the SolveResponse as JSON with --json; or one "
-        "SolveRequest per line (--requests), sent in SolveBatch "
-        "calls of at most --batch-size items: one SolveResponse "
-        "per line, in order, and a count of statuses on stderr. "
-        "Exit then: 0 when every item is safe (OPTIMAL, "
-        "ITERATION_LIMIT), else 6 if any INTERNAL_ERROR, else 5 "
-        "if any CONE_VIOLATED, else 3 (some request refused)");
+    CLI::App* solve = Command("solve",
+                              "solve with --local or against --server ADDR: "
+                              "one SolveRequest (--request) and print a table, "
+                              "or the SolveResponse as JSON with --json; or one "
+                              "SolveRequest per line (--requests), sent in SolveBatch "
+                              "calls of at most --batch-size items: one SolveResponse "
+                              "per line, in order, and a count of statuses on stderr. "
+                              "Exit then: 0 when every item is safe (OPTIMAL, "
+                              "ITERATION_LIMIT), else 6 if any INTERNAL_ERROR, else 5 "
+                              "if any CONE_VIOLATED, else 3 (some request refused)");
     Request(solve, a);
-    solve->add_option("--requests", a->requests,
-                      "one SolveRequest (proto3 JSON) per line; '-' reads stdin")
+    solve
+        ->add_option("--requests", a->requests,
+                     "one SolveRequest (proto3 JSON) per line; '-' reads stdin")
         ->option_text("FILE.jsonl");
-    solve->add_option("--batch-size", a->batch_size,
-                      "items per SolveBatch call (graspd's --max-batch-items)")
-        ->option_text("N")->transform(grasp::cli::Number(1, std::numeric_limits<int>::max()));
+    solve
+        ->add_option("--batch-size", a->batch_size,
+                     "items per SolveBatch call (graspd's --max-batch-items)")
+        ->option_text("N")
+        ->transform(grasp::cli::Number(1, std::numeric_limits<int>::max()));
     Local(solve, a);
     solve->add_flag("--json", a->json, "print the SolveResponse as JSON");
     ColdStart(solve, a);
     Remote(solve, a);
 
-    CLI::App* stream = Command(
-        "stream",
-        "a SolveRequest (--request) with --local or against "
-        "--server ADDR: a line per iteration (phase, index, normal forces, "
-        "margins, cost), then the answer. graspd warm-starts a "
-        "grasp id it has solved before (no initial iterations "
-        "then): --cold-start shows the whole run");
+    CLI::App* stream = Command("stream",
+                               "a SolveRequest (--request) with --local or against "
+                               "--server ADDR: a line per iteration (phase, index, normal forces, "
+                               "margins, cost), then the answer. graspd warm-starts a "
+                               "grasp id it has solved before (no initial iterations "
+                               "then): --cold-start shows the whole run");
     Request(stream, a);
     Local(stream, a);
     stream->add_flag("--jsonl", a->jsonl, "print every SolveEvent as one JSON line");
-    stream->add_option("--html", a->html,
-                       "write a self-contained page with the paper's Fig. 2 plots and the "
-                       "final forces")
+    stream
+        ->add_option("--html", a->html,
+                     "write a self-contained page with the paper's Fig. 2 plots and the "
+                     "final forces")
         ->option_text("FILE.html");
     stream->add_option("--svg", a->svg, "write the same plots drawn by gnuplot")
         ->option_text("FILE.svg");
     ColdStart(stream, a);
     Remote(stream, a);
 
-    CLI::App* watch = Command(
-        "watch",
-        "other callers' traffic as graspd serves it "
-        "(WatchTraces): a line per iteration (grasp id, call, "
-        "phase, index, normal forces, margins, cost) and per "
-        "result. Runs until interrupted (exit 0) or graspd ends "
-        "the watch (draining: exit 4)");
+    CLI::App* watch = Command("watch",
+                              "other callers' traffic as graspd serves it "
+                              "(WatchTraces): a line per iteration (grasp id, call, "
+                              "phase, index, normal forces, margins, cost) and per "
+                              "result. Runs until interrupted (exit 0) or graspd ends "
+                              "the watch (draining: exit 4)");
     watch->add_option("--prefix", a->prefix, "only grasp ids starting with P")->option_text("P");
     watch->add_option("--sample", a->sample_fraction, "a fraction F of the calls (0: every call)")
-        ->option_text("F")->transform(grasp::cli::Number(0.0, 1.0, "a fraction in [0, 1]"));
+        ->option_text("F")
+        ->transform(grasp::cli::Number(0.0, 1.0, "a fraction in [0, 1]"));
     watch->add_flag("--jsonl", a->jsonl, "print every TraceEvent as one JSON line");
     Remote(watch, a);
 
@@ -142,22 +146,30 @@ class CommandLine {
     Request(bench, a);
     graspctl::BenchOptions& b = a->bench;
     bench->add_option("--rpc", b.rpc, "what each request calls")
-        ->option_text("solve|stream|check")->check(grasp::cli::OneOf({"solve", "stream", "check"}));
+        ->option_text("solve|stream|check")
+        ->check(grasp::cli::OneOf({"solve", "stream", "check"}));
     const auto whole = grasp::cli::Number(0, std::numeric_limits<int>::max());
     const auto seconds = grasp::cli::Number(0.0, std::numeric_limits<double>::max());
     bench->add_option("--concurrency", b.concurrency, "client threads, one connection each")
-        ->option_text("N")->transform(whole);
+        ->option_text("N")
+        ->transform(whole);
     bench->add_option("--duration", b.duration_seconds, "seconds of counted load")
-        ->option_text("SECONDS")->transform(seconds);
-    bench->add_option("--warmup", b.warmup_seconds,
-                      "seconds of the same load first, on the same connections, not counted")
-        ->option_text("SECONDS")->transform(seconds);
-    bench->add_option("--rate", b.rate,
-                      "requests/s in all, latency counted from each request's scheduled "
-                      "time (0: closed loop)")
-        ->option_text("REQ_PER_S")->transform(seconds);
+        ->option_text("SECONDS")
+        ->transform(seconds);
+    bench
+        ->add_option("--warmup", b.warmup_seconds,
+                     "seconds of the same load first, on the same connections, not counted")
+        ->option_text("SECONDS")
+        ->transform(seconds);
+    bench
+        ->add_option("--rate", b.rate,
+                     "requests/s in all, latency counted from each request's scheduled "
+                     "time (0: closed loop)")
+        ->option_text("REQ_PER_S")
+        ->transform(seconds);
     bench->add_option("--ids", b.ids, "distinct grasp ids cycled through (0: the file's own)")
-        ->option_text("N")->transform(whole);
+        ->option_text("N")
+        ->transform(whole);
     bench->add_flag("--json", a->json, "print the summary as JSON");
     ColdStart(bench, a);
     Remote(bench, a);
@@ -199,18 +211,22 @@ class CommandLine {
     graspctl::RemoteOptions& r = a->remote;
     const char* group = "remote flags";
     c->add_option("--server", r.server, "graspd address, e.g. 127.0.0.1:50051")
-        ->option_text("ADDR")->group(group);
+        ->option_text("ADDR")
+        ->group(group);
     c->add_option("--timeout", r.timeout_seconds, "deadline of the call")
-        ->option_text("SECONDS")->group(group)
+        ->option_text("SECONDS")
+        ->group(group)
         ->transform(grasp::cli::Number(std::numeric_limits<double>::min(),
                                        std::numeric_limits<double>::max(),
                                        "a positive number of seconds"));
     c->add_flag("--tls", r.tls, "use TLS with the system's root certificates")->group(group);
     c->add_option("--tls-ca", r.tls_ca, "use TLS with these PEM root certificates")
-        ->option_text("FILE")->group(group);
+        ->option_text("FILE")
+        ->group(group);
     c->add_option("--token-file", a->token_file,
                   "send 'authorization: Bearer <token>' (or the token in GRASPCTL_TOKEN)")
-        ->option_text("FILE")->group(group);
+        ->option_text("FILE")
+        ->group(group);
   }
 
   std::shared_ptr<grasp::cli::Formatter> formatter_ = std::make_shared<grasp::cli::Formatter>();
@@ -261,9 +277,8 @@ grasp::v1::SolveResponse SolveLocally(
         return on_event(event);
       };
     }
-    grasp::convert::Answer(request,
-                           grasp::Solve(core.grasp, core.wrench, core.options, nullptr, hooks),
-                           &response);
+    grasp::convert::Answer(
+        request, grasp::Solve(core.grasp, core.wrench, core.options, nullptr, hooks), &response);
   }
   return response;
 }
@@ -482,8 +497,8 @@ int SolveManyCommand(const Args& args, const std::vector<grasp::v1::SolveRequest
       std::cout.flush();
       if (!status.ok()) return ReportRpcError(args, status);
       if (response.responses_size() != batch.requests_size()) {
-        std::cerr << "graspctl: SolveBatch answered " << response.responses_size()
-                  << " items for " << batch.requests_size() << " requests\n";
+        std::cerr << "graspctl: SolveBatch answered " << response.responses_size() << " items for "
+                  << batch.requests_size() << " requests\n";
         return kExitTransport;
       }
       for (int j = 0; j < response.responses_size(); ++j) emit(start + j, response.responses(j));
@@ -558,8 +573,9 @@ int main(int argc, char** argv) {
   }
   if (args.request.empty() == args.requests.empty()) {
     std::cerr << "graspctl: " << args.command
-              << (args.command == "solve" ? " needs one of --request FILE.json and --requests FILE.jsonl\n"
-                                          : " needs --request FILE.json\n");
+              << (args.command == "solve"
+                      ? " needs one of --request FILE.json and --requests FILE.jsonl\n"
+                      : " needs --request FILE.json\n");
     return kExitUsage;
   }
   if (args.local == !args.remote.server.empty()) {

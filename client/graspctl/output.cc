@@ -11,9 +11,8 @@ std::string Fixed(double v, int width = 10, int precision = 4) {
   return buf;
 }
 
-void PrintForces(
-    const google::protobuf::RepeatedPtrField<grasp::v1::ContactForce>& forces,
-    std::ostream& out) {
+void PrintForces(const google::protobuf::RepeatedPtrField<grasp::v1::ContactForce>& forces,
+                 std::ostream& out) {
   out << "  contact   tangent bitangent    normal   torsion    margin\n";
   for (int i = 0; i < forces.size(); ++i) {
     const auto& f = forces[i];
@@ -30,14 +29,12 @@ void PrintTable(const grasp::v1::SolveResponse& r, std::ostream& out) {
   if (!r.message().empty()) out << " (" << r.message() << ")";
   out << "\n";
   if (r.forces_size() == 0) return;
-  out << "friction convention:  "
-      << grasp::v1::FrictionConvention_Name(r.friction_convention())
+  out << "friction convention:  " << grasp::v1::FrictionConvention_Name(r.friction_convention())
       << (r.friction_convention() == grasp::v1::PAPER ? " (eq. 1: |f_t|^2 <= mu f3^2)"
                                                       : " (|f_t| <= mu f3)")
       << "\n";
   out << "margin floor:         "
-      << (r.has_margin_floor() ? Fixed(r.margin_floor(), 0, 4) : std::string("none"))
-      << "\n";
+      << (r.has_margin_floor() ? Fixed(r.margin_floor(), 0, 4) : std::string("none")) << "\n";
   out << "initial values: " << r.initial().iterations() << " iterations, "
       << grasp::v1::Initializer_Name(r.initial().initializer())
       << (r.warm_started() ? " (warm start)" : "") << "\n";
@@ -52,15 +49,14 @@ void PrintTable(const grasp::v1::SolveResponse& r, std::ostream& out) {
   std::snprintf(buf, sizeof buf, "%.1f us", 1e6 * r.timings().total_seconds());
   out << "solve time:           " << buf << "\n";
   for (const auto& v : r.violations()) {
-    out << "detector failed at contact " << v.contact() << ": iterations "
-        << v.first_iteration() << ".." << v.last_iteration() << " ("
-        << v.count() << " times)\n";
+    out << "detector failed at contact " << v.contact() << ": iterations " << v.first_iteration()
+        << ".." << v.last_iteration() << " (" << v.count() << " times)\n";
   }
 }
 
 void PrintIterationLine(const grasp::v1::Iteration& it, std::ostream& out) {
-  out << (it.phase() == grasp::v1::INITIAL ? "initial " : "optimize") << " "
-      << it.index() << "  f3=[";
+  out << (it.phase() == grasp::v1::INITIAL ? "initial " : "optimize") << " " << it.index()
+      << "  f3=[";
   for (int i = 0; i < it.forces_size(); ++i) {
     out << (i ? " " : "") << Fixed(it.forces(i).normal(), 0, 4);
   }

@@ -49,9 +49,8 @@ grpc::Status Remote::SolveBatch(const grasp::v1::SolveBatchRequest& request,
   return grasp::v1::GraspForceOptimizer::NewStub(channel_)->SolveBatch(&context, request, response);
 }
 
-grpc::Status Remote::Stream(
-    const grasp::v1::SolveRequest& request,
-    const std::function<bool(const grasp::v1::SolveEvent&)>& on_event) {
+grpc::Status Remote::Stream(const grasp::v1::SolveRequest& request,
+                            const std::function<bool(const grasp::v1::SolveEvent&)>& on_event) {
   grpc::ClientContext context;
   Prepare(&context);
   if (!request.grasp().id().empty()) context.AddMetadata("x-grasp-id", request.grasp().id());
@@ -67,9 +66,8 @@ grpc::Status Remote::Stream(
   return reader->Finish();
 }
 
-grpc::Status Remote::Watch(
-    const grasp::v1::WatchTracesRequest& request,
-    const std::function<bool(const grasp::v1::TraceEvent&)>& on_event) {
+grpc::Status Remote::Watch(const grasp::v1::WatchTracesRequest& request,
+                           const std::function<bool(const grasp::v1::TraceEvent&)>& on_event) {
   grpc::ClientContext context;
   // A watch lasts until it is ended: no deadline, only the token.
   if (!options_.token.empty()) context.AddMetadata("authorization", "Bearer " + options_.token);
@@ -112,12 +110,17 @@ grpc::Status Remote::Health(const std::string& service, std::string* serving_sta
 }
 
 std::string DescribeError(const std::string& server, const grpc::Status& status) {
-  std::string line = std::string(grasp::convert::GrpcCodeName(status.error_code())) + ": " + status.error_message();
+  std::string line = std::string(grasp::convert::GrpcCodeName(status.error_code())) + ": " +
+                     status.error_message();
   switch (status.error_code()) {
-    case grpc::UNAVAILABLE: return "cannot reach graspd at " + server + " (" + line + ")";
-    case grpc::DEADLINE_EXCEEDED: return "no answer from " + server + " before the deadline (" + line + ")";
-    case grpc::UNAUTHENTICATED: return line + " (pass --token-file)";
-    default: return line;
+    case grpc::UNAVAILABLE:
+      return "cannot reach graspd at " + server + " (" + line + ")";
+    case grpc::DEADLINE_EXCEEDED:
+      return "no answer from " + server + " before the deadline (" + line + ")";
+    case grpc::UNAUTHENTICATED:
+      return line + " (pass --token-file)";
+    default:
+      return line;
   }
 }
 

@@ -2,24 +2,24 @@
 // deadline) and the remote calls.
 #pragma once
 
+#include <grpcpp/grpcpp.h>
+
 #include <functional>
 #include <memory>
 #include <mutex>
 #include <ostream>
 #include <string>
 
-#include <grpcpp/grpcpp.h>
-
 #include "grasp/v1/grasp.pb.h"
 
 namespace graspctl {
 
 struct RemoteOptions {
-  std::string server;   // host:port
+  std::string server;  // host:port
   double timeout_seconds = 10.0;
-  bool tls = false;     // TLS with the system's roots (or tls_ca)
-  std::string tls_ca;   // PEM roots file; implies tls
-  std::string token;    // bearer token; empty: none
+  bool tls = false;    // TLS with the system's roots (or tls_ca)
+  std::string tls_ca;  // PEM roots file; implies tls
+  std::string token;   // bearer token; empty: none
 };
 
 // The channel credentials these options ask for: TLS with the system's
@@ -31,8 +31,7 @@ class Remote {
   explicit Remote(const RemoteOptions& options);
 
   // Each returns a gRPC status; output goes to out.
-  grpc::Status Solve(const grasp::v1::SolveRequest& request,
-                     grasp::v1::SolveResponse* response);
+  grpc::Status Solve(const grasp::v1::SolveRequest& request, grasp::v1::SolveResponse* response);
   // Calls on_event for every SolveEvent; stops early if it returns false.
   grpc::Status Stream(const grasp::v1::SolveRequest& request,
                       const std::function<bool(const grasp::v1::SolveEvent&)>& on_event);

@@ -26,11 +26,20 @@ std::string HtmlEscape(const std::string& s) {
   std::string out;
   for (const char c : s) {
     switch (c) {
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '&': out += "&amp;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += c;
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '&':
+        out += "&amp;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      default:
+        out += c;
     }
   }
   return out;
@@ -65,8 +74,8 @@ std::string Subtitle(const Trace& t) {
   const auto& w = t.request.wrench();
   std::ostringstream s;
   s << ContactCount(t) << " contacts; f_e = [" << w.force().x() << ", " << w.force().y() << ", "
-    << w.force().z() << ", " << w.torque().x() << ", " << w.torque().y() << ", "
-    << w.torque().z() << "]; method "
+    << w.force().z() << ", " << w.torque().x() << ", " << w.torque().y() << ", " << w.torque().z()
+    << "]; method "
     << grasp::v1::Method_Name(t.request.options().method() == grasp::v1::METHOD_UNSPECIFIED
                                   ? grasp::v1::NEWTON
                                   : t.request.options().method())
@@ -152,7 +161,8 @@ document.body.dataset.plotsDrawn = String(drawn);
 )page";
 
 void Replace(std::string* s, const std::string& key, const std::string& value) {
-  for (size_t pos = s->find(key); pos != std::string::npos; pos = s->find(key, pos + value.size())) {
+  for (size_t pos = s->find(key); pos != std::string::npos;
+       pos = s->find(key, pos + value.size())) {
     s->replace(pos, key.size(), value);
   }
 }
@@ -177,7 +187,7 @@ bool WriteHtmlReport(const Trace& t, const std::string& path, std::string* error
        << ",\"forces\":" << Series(t, grasp::v1::OPTIMIZE, false)
        << ",\"margins\":" << Series(t, grasp::v1::OPTIMIZE, true) << ",\"floor\":"
        << (t.request.options().has_margin_floor() ? Number(t.request.options().margin_floor())
-                                                   : "null")
+                                                  : "null")
        << ",\"title\":" << JsonString(title) << "}";
   // Order matters: the library text is inserted last so that no key inside
   // it is ever replaced.
@@ -206,8 +216,8 @@ bool WriteSvgReport(const Trace& t, const std::string& path, std::string* error)
   const std::string dir = tmpl;
   const int k = ContactCount(t);
   // One data file per phase: index, then f3 and rho per finger.
-  for (const auto& [phase, name] : {std::pair{grasp::v1::INITIAL, "initial"},
-                                    std::pair{grasp::v1::OPTIMIZE, "optimize"}}) {
+  for (const auto& [phase, name] :
+       {std::pair{grasp::v1::INITIAL, "initial"}, std::pair{grasp::v1::OPTIMIZE, "optimize"}}) {
     std::ofstream out(dir + "/" + name + ".dat");
     for (const grasp::v1::Iteration& it : t.iterations) {
       if (it.phase() != phase || it.forces_size() != k) continue;
@@ -218,8 +228,8 @@ bool WriteSvgReport(const Trace& t, const std::string& path, std::string* error)
       out << " 0 " << Number(t.request.options().margin_floor()) << '\n';
     }
   }
-  std::string title = t.request.grasp().id().empty() ? "grasp force optimisation"
-                                                     : t.request.grasp().id();
+  std::string title =
+      t.request.grasp().id().empty() ? "grasp force optimisation" : t.request.grasp().id();
   for (char& c : title) {
     if (c == '"' || c == '\\') c = '_';
   }
@@ -230,10 +240,12 @@ bool WriteSvgReport(const Trace& t, const std::string& path, std::string* error)
     << "set key outside right\nset grid\nset xlabel 'iteration'\n"
     << "k = " << k << "\n"
     << "set title 'Safe initial values: normal forces'\nset ylabel 'f3'\n"
-    << "plot for [i=1:k] '" << dir << "/initial.dat' using 1:(column(i+1)) with lines lw 2 "
+    << "plot for [i=1:k] '" << dir
+    << "/initial.dat' using 1:(column(i+1)) with lines lw 2 "
        "title sprintf('contact %d', i - 1)\n"
     << "set title 'Optimisation: normal forces'\n"
-    << "plot for [i=1:k] '" << dir << "/optimize.dat' using 1:(column(i+1)) with lines lw 2 "
+    << "plot for [i=1:k] '" << dir
+    << "/optimize.dat' using 1:(column(i+1)) with lines lw 2 "
        "title sprintf('contact %d', i - 1)\n"
     << "set title 'Optimisation: safety margins (axis clipped to [-1, 1])'\n"
     << "set ylabel 'rho'\nset yrange [-1:1]\n";
@@ -242,7 +254,8 @@ bool WriteSvgReport(const Trace& t, const std::string& path, std::string* error)
     << " using 1:(column(k+i+1)) with lines lw 2 title sprintf('contact %d', i - 1), " << data
     << " using 1:(column(2*k+2)) with lines dt 2 lc 'black' title 'rho = 0'";
   if (t.request.options().has_margin_floor()) {
-    g << ", " << data << " using 1:(column(2*k+3)) with lines dt 3 lw 2 lc rgb '#b03030' title 'margin floor'";
+    g << ", " << data
+      << " using 1:(column(2*k+3)) with lines dt 3 lw 2 lc rgb '#b03030' title 'margin floor'";
   }
   g << "\nunset multiplot\n";
   const std::string script = dir + "/plot.gp";

@@ -8,8 +8,7 @@
 
 namespace graspctl {
 
-bool ReadRequest(const std::string& path, grasp::v1::SolveRequest* request,
-                 std::string* error) {
+bool ReadRequest(const std::string& path, grasp::v1::SolveRequest* request, std::string* error) {
   std::stringstream text;
   if (path == "-") {
     text << std::cin.rdbuf();

@@ -8,7 +8,6 @@
 namespace graspctl {
 
 // "-" reads standard input. On failure returns false with a one-line reason.
-bool ReadRequest(const std::string& path, grasp::v1::SolveRequest* request,
-                 std::string* error);
+bool ReadRequest(const std::string& path, grasp::v1::SolveRequest* request, std::string* error);
 
 }  // namespace graspctl

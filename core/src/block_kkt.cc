@@ -1,11 +1,10 @@
 #include "block_kkt.h"
 
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <cmath>
 #include <memory>
 #include <vector>
-
-#include <Eigen/Cholesky>
-#include <Eigen/LU>
 
 namespace grasp::internal {
 namespace {
@@ -53,11 +52,9 @@ class Eliminated {
     if constexpr (M > 0) {
       Eigen::Matrix<double, M, R> ag_t = Eigen::Matrix<double, M, R>::Zero();
       if (p.global_rows) ag_t = p.global_rows->transpose();
-      kkt.template topLeftCorner<M, M>() =
-          *p.global_hessian - s.template topLeftCorner<M, M>();
+      kkt.template topLeftCorner<M, M>() = *p.global_hessian - s.template topLeftCorner<M, M>();
       kkt.template topRightCorner<M, R>() = ag_t - s.template topRightCorner<M, R>();
-      kkt.template bottomLeftCorner<R, M>() =
-          kkt.template topRightCorner<M, R>().transpose();
+      kkt.template bottomLeftCorner<R, M>() = kkt.template topRightCorner<M, R>().transpose();
     }
     kkt.template bottomRightCorner<R, R>() = -s.template bottomRightCorner<R, R>();
     lu_.compute(kkt);
@@ -67,8 +64,8 @@ class Eliminated {
     return std::isfinite(largest) && smallest > 1e-14 * largest;
   }
 
-  void Solve(const Eigen::VectorXd& b1, const Globals& b2, const Rows& b3,
-             Eigen::VectorXd* dh, Globals* dg, Rows* nu) {
+  void Solve(const Eigen::VectorXd& b1, const Globals& b2, const Rows& b3, Eigen::VectorXd* dh,
+             Globals* dg, Rows* nu) {
     Both rhs;
     if constexpr (M > 0) rhs.template head<M>() = b2;
     rhs.template tail<R>() = b3;
@@ -85,8 +82,8 @@ class Eliminated {
 
   // Residuals of the full system at (dh, dg, nu).
   void Residual(const Eigen::VectorXd& b1, const Globals& b2, const Rows& b3,
-                const Eigen::VectorXd& dh, const Globals& dg, const Rows& nu,
-                Eigen::VectorXd* r1, Globals* r2, Rows* r3) const {
+                const Eigen::VectorXd& dh, const Globals& dg, const Rows& nu, Eigen::VectorXd* r1,
+                Globals* r2, Rows* r3) const {
     const BlockKktProblem& p = *p_;
     *r1 = b1;
     *r2 = b2;

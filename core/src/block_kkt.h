@@ -10,9 +10,8 @@
 // supported: (m, r) = (0, 6) for Newton and (2, 7) for the phase-I problem.
 #pragma once
 
-#include <vector>
-
 #include <Eigen/Core>
+#include <vector>
 
 namespace grasp::internal {
 
@@ -20,9 +19,9 @@ struct BlockKktProblem {
   const std::vector<Eigen::Matrix4d>* blocks = nullptr;  // H, k blocks
   const Eigen::VectorXd* gradient = nullptr;             // g_h, 4k
   // Optional globals (m may be 0).
-  const Eigen::MatrixXd* coupling = nullptr;  // C, 4k x m
-  const Eigen::MatrixXd* global_hessian = nullptr;  // E, m x m
-  const Eigen::VectorXd* global_gradient = nullptr; // g_g, m
+  const Eigen::MatrixXd* coupling = nullptr;         // C, 4k x m
+  const Eigen::MatrixXd* global_hessian = nullptr;   // E, m x m
+  const Eigen::VectorXd* global_gradient = nullptr;  // g_g, m
   // Equality rows.
   const Eigen::MatrixXd* rows = nullptr;         // A_h, r x 4k
   const Eigen::MatrixXd* global_rows = nullptr;  // A_g, r x m (or nullptr)

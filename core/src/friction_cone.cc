@@ -1,7 +1,6 @@
 #include "friction_cone.h"
 
 #include <Eigen/LU>
-
 #include <cmath>
 #include <limits>
 
@@ -16,8 +15,8 @@ namespace {
 double MarginFromFactors(double alpha, double beta, const double* f) {
   const double q = alpha * alpha * (f[0] * f[0] + f[1] * f[1]) + beta * beta * f[3] * f[3];
   const double lambda = f[2] - std::sqrt(q);  // eq. (3)
-  if (f[2] > 0.0) return lambda / f[2];      // eq. (4)
-  if (f[2] < 0.0) return lambda / -f[2];     // <= -1: never mistaken for safe
+  if (f[2] > 0.0) return lambda / f[2];       // eq. (4)
+  if (f[2] < 0.0) return lambda / -f[2];      // <= -1: never mistaken for safe
   return q > 0.0 ? -std::numeric_limits<double>::infinity() : -1.0;
 }
 
@@ -32,21 +31,19 @@ double ConeFactor(FrictionConvention convention, double coefficient) {
 
 }  // namespace internal
 
-double SafetyMargin(ContactModel model, FrictionConvention convention,
-                    double friction, double torsional_friction,
-                    const Eigen::Vector4d& f) {
+double SafetyMargin(ContactModel model, FrictionConvention convention, double friction,
+                    double torsional_friction, const Eigen::Vector4d& f) {
   const double alpha =
       model == ContactModel::kFrictionless ? 0.0 : internal::ConeFactor(convention, friction);
-  const double beta =
-      model == ContactModel::kSoftFinger ? internal::ConeFactor(convention, torsional_friction)
-                                         : 0.0;
+  const double beta = model == ContactModel::kSoftFinger
+                          ? internal::ConeFactor(convention, torsional_friction)
+                          : 0.0;
   return MarginFromFactors(alpha, beta, f.data());
 }
 
 namespace internal {
 
-ConeSet::ConeSet(const GraspModel& model, const SolverOptions& options,
-                 double sigma)
+ConeSet::ConeSet(const GraspModel& model, const SolverOptions& options, double sigma)
     : sigma_(sigma) {
   const int k = model.contact_count();
   blocks_.resize(k);
@@ -76,8 +73,7 @@ ConeSet::ConeSet(const GraspModel& model, const SolverOptions& options,
 
 double ConeSet::Eigenvalue(int i, const double* f) const {
   const ConeBlock& b = blocks_[i];
-  const double v0 = b.scale[0] * f[0], v1 = b.scale[1] * f[1],
-               v3 = b.scale[3] * f[3];
+  const double v0 = b.scale[0] * f[0], v1 = b.scale[1] * f[1], v3 = b.scale[3] * f[3];
   return f[kNormalSlot] - std::sqrt(v0 * v0 + v1 * v1 + v3 * v3);
 }
 
@@ -109,18 +105,20 @@ Matrix4 ConeSet::InverseP(int i, const double* f) const {
   const ConeBlock& b = blocks_[i];
   const double a = f[kNormalSlot];
   // Off-diagonal column by row (padded rows have v = 0 and scale 0).
-  const double v0 = b.scale[0] * f[0], v1 = b.scale[1] * f[1],
-               v2 = b.scale[3] * f[3];
+  const double v0 = b.scale[0] * f[0], v1 = b.scale[1] * f[1], v2 = b.scale[3] * f[3];
   const double nv = std::sqrt(v0 * v0 + v1 * v1 + v2 * v2);
   // d = a^2 - |v|^2, factored to keep its digits near the boundary.
   const double inv_a = 1.0 / a;
   const double inv_d = 1.0 / ((a - nv) * (a + nv));
   const double w = inv_a * inv_d;
   Matrix4 x;
+  // The matrix, row by row.
+  // clang-format off
   x << v0 * v0 * w, v0 * v1 * w, v0 * v2 * w, -v0 * inv_d,
        v1 * v0 * w, v1 * v1 * w, v1 * v2 * w, -v1 * inv_d,
        v2 * v0 * w, v2 * v1 * w, v2 * v2 * w, -v2 * inv_d,
        -v0 * inv_d, -v1 * inv_d, -v2 * inv_d, a * inv_d;
+  // clang-format on
   // Diagonal: 1/a on real rows, 1 on padding.
   for (int r = 0; r < 3; ++r) x(r, r) += b.real_row[r] ? inv_a : 1.0;
   return x;
@@ -229,8 +227,7 @@ double ConeSet::Cost(const Eigen::VectorXd& x) const {
   return psi;
 }
 
-void ConeSet::Gradient(const Eigen::VectorXd& x,
-                       Eigen::VectorXd* gradient) const {
+void ConeSet::Gradient(const Eigen::VectorXd& x, Eigen::VectorXd* gradient) const {
   gradient->setZero(x.size());
   for (int i = 0; i < contact_count(); ++i) {
     const ConeBlock& b = blocks_[i];
@@ -342,8 +339,7 @@ double ConeSet::Derivatives(const Eigen::VectorXd& x, Eigen::VectorXd* gradient,
           if (!b.active[sm]) continue;
           const int q = kRowOfSlot[sm];
           const double vv = q == t ? l.d_vv_diag : 0.0;
-          h(sl, sm) += mu * b.scale[sl] * b.scale[sm] *
-                       (vv + l.d_vv_outer * l.v[t] * l.v[q]);
+          h(sl, sm) += mu * b.scale[sl] * b.scale[sm] * (vv + l.d_vv_outer * l.v[t] * l.v[q]);
         }
       }
     }
@@ -351,8 +347,7 @@ double ConeSet::Derivatives(const Eigen::VectorXd& x, Eigen::VectorXd* gradient,
   return psi;
 }
 
-double ConeSet::DerivativesByTraces(const Eigen::VectorXd& x,
-                                    Eigen::VectorXd* gradient,
+double ConeSet::DerivativesByTraces(const Eigen::VectorXd& x, Eigen::VectorXd* gradient,
                                     std::vector<Matrix4>* hessian) const {
   const int k = contact_count();
   gradient->setZero(x.size());

@@ -8,10 +8,9 @@
 // barrier weight of the last row: the limit is kept like a cone.
 #pragma once
 
+#include <Eigen/Core>
 #include <array>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "grasp/core/grasp_model.h"
 #include "grasp/core/solver_options.h"
@@ -30,12 +29,12 @@ using Vector4 = Eigen::Vector4d;
 // Per-contact cone data for one tightening factor sigma = 1 / (1 - rho_min).
 struct ConeBlock {
   std::array<bool, 4> active{};
-  std::array<bool, 4> real_row{};  // rows of P_i the model has
+  std::array<bool, 4> real_row{};   // rows of P_i the model has
   Vector4 scale = Vector4::Zero();  // off-diagonal factor per slot (alpha*sigma...)
   double max_normal = 0.0;
   Vector4 force_weight = Vector4::Zero();    // diag W_p (0 on padded rows)
   Vector4 barrier_weight = Vector4::Zero();  // diag W_i (0 on padded rows)
-  double linear = 0.0;  // tr(W_p P_i) = linear * f3
+  double linear = 0.0;                       // tr(W_p P_i) = linear * f3
 };
 
 class ConeSet {

@@ -6,10 +6,9 @@
 //   d = W^-1/2 (I - Gt^+ Gt) W^-1/2 B^T z,   Gt = G W^-1/2,
 // and B^T vec(P^-1 W_i P^-1 - W_p) is minus the gradient of psi in force
 // space. So one step costs a gradient, a rank-6 projection and a scan.
+#include <Eigen/QR>
 #include <cmath>
 #include <limits>
-
-#include <Eigen/QR>
 
 #include "grasp/core/solver.h"
 #include "optimizer.h"
@@ -24,10 +23,8 @@ OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
   const int k = model.contact_count();
   const int n = model.size();
 
-  const Eigen::VectorXd w_inv_sqrt =
-      c.cones->FrobeniusWeights().cwiseSqrt().cwiseInverse();
-  const Eigen::MatrixXd gt_t =
-      (model.scaled_matrix() * w_inv_sqrt.asDiagonal()).transpose();
+  const Eigen::VectorXd w_inv_sqrt = c.cones->FrobeniusWeights().cwiseSqrt().cwiseInverse();
+  const Eigen::MatrixXd gt_t = (model.scaled_matrix() * w_inv_sqrt.asDiagonal()).transpose();
   const Eigen::HouseholderQR<Eigen::MatrixXd> qr(gt_t);
   Eigen::Matrix<double, Eigen::Dynamic, 6> q = Eigen::MatrixXd::Identity(n, 6);
   qr.householderQ().applyThisOnTheLeft(q);
@@ -54,8 +51,7 @@ OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
     c.cones->Gradient(x, &g);
     Eigen::Matrix<double, 6, 1> qz = Eigen::Matrix<double, 6, 1>::Zero();
     for (int i = 0; i < k; ++i) {
-      const Eigen::Vector4d zi =
-          -w_inv_sqrt.segment<4>(4 * i).cwiseProduct(g.segment<4>(4 * i));
+      const Eigen::Vector4d zi = -w_inv_sqrt.segment<4>(4 * i).cwiseProduct(g.segment<4>(4 * i));
       z.segment<4>(4 * i) = zi;
       qz.noalias() += q.middleRows<4>(4 * i).transpose() * zi;
     }
@@ -65,8 +61,7 @@ OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
     }
     const double scale = c.cones->MaxAbsEntry(d);
     if (!(scale > 0.0) || !std::isfinite(scale)) {
-      r.message = scale > 0.0 ? "flow direction is not finite"
-                              : "flow direction vanished";
+      r.message = scale > 0.0 ? "flow direction is not finite" : "flow direction vanished";
       break;
     }
     double step = theta / scale;
@@ -74,8 +69,8 @@ OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
     // The literal flow only keeps the normal-force limits; with a margin floor
     // it also stays strictly inside the tightened cones.
     for (int halving = 0; halving < 60; ++halving) {
-      const bool ok = c.guard_cones ? c.cones->StrictlyInside(next)
-                                    : (!has_limits || below_limits(next));
+      const bool ok =
+          c.guard_cones ? c.cones->StrictlyInside(next) : (!has_limits || below_limits(next));
       if (ok) break;
       step *= 0.5;
       next = x + step * d;

@@ -1,11 +1,10 @@
 #include "grasp/core/grasp_model.h"
 
-#include <cmath>
-#include <sstream>
-
 #include <Eigen/Geometry>
 #include <Eigen/LU>
 #include <Eigen/QR>
+#include <cmath>
+#include <sstream>
 
 #include "friction_cone.h"
 
@@ -38,34 +37,41 @@ Eigen::Vector3d AnyTangent(const Eigen::Vector3d& n) {
 
 const char* ContactModelName(ContactModel model) {
   switch (model) {
-    case ContactModel::kSoftFinger: return "SOFT_FINGER";
-    case ContactModel::kHardFinger: return "HARD_FINGER";
-    case ContactModel::kFrictionless: return "FRICTIONLESS";
+    case ContactModel::kSoftFinger:
+      return "SOFT_FINGER";
+    case ContactModel::kHardFinger:
+      return "HARD_FINGER";
+    case ContactModel::kFrictionless:
+      return "FRICTIONLESS";
   }
   return "UNKNOWN";
 }
 
 int ComponentCount(ContactModel model) {
   switch (model) {
-    case ContactModel::kSoftFinger: return 4;
-    case ContactModel::kHardFinger: return 3;
-    case ContactModel::kFrictionless: return 1;
+    case ContactModel::kSoftFinger:
+      return 4;
+    case ContactModel::kHardFinger:
+      return 3;
+    case ContactModel::kFrictionless:
+      return 1;
   }
   return 0;
 }
 
 const char* FrictionConventionName(FrictionConvention convention) {
   switch (convention) {
-    case FrictionConvention::kCoulomb: return "COULOMB";
-    case FrictionConvention::kPaper: return "PAPER";
+    case FrictionConvention::kCoulomb:
+      return "COULOMB";
+    case FrictionConvention::kPaper:
+      return "PAPER";
   }
   return "UNKNOWN";
 }
 
-bool GraspModel::Build(const Grasp& grasp, FrictionConvention convention,
-                       GraspModel* model, std::string* error) {
-  if (convention != FrictionConvention::kCoulomb &&
-      convention != FrictionConvention::kPaper) {
+bool GraspModel::Build(const Grasp& grasp, FrictionConvention convention, GraspModel* model,
+                       std::string* error) {
+  if (convention != FrictionConvention::kCoulomb && convention != FrictionConvention::kPaper) {
     *error = "options.friction_convention is not a known convention";
     return false;
   }
@@ -81,8 +87,7 @@ bool GraspModel::Build(const Grasp& grasp, FrictionConvention convention,
     const Contact& c = grasp.contacts[i];
     ContactFrame f;
     f.model = c.model;
-    if (c.model != ContactModel::kSoftFinger &&
-        c.model != ContactModel::kHardFinger &&
+    if (c.model != ContactModel::kSoftFinger && c.model != ContactModel::kHardFinger &&
         c.model != ContactModel::kFrictionless) {
       *error = Field(i, "model", "is not a known contact model");
       return false;
@@ -161,15 +166,13 @@ bool GraspModel::Build(const Grasp& grasp, FrictionConvention convention,
     }
 
     f.friction = has_friction ? c.friction : 0.0;
-    f.torsional_friction =
-        c.model == ContactModel::kSoftFinger ? c.torsional_friction : 0.0;
+    f.torsional_friction = c.model == ContactModel::kSoftFinger ? c.torsional_friction : 0.0;
     if (has_friction) f.alpha = internal::ConeFactor(convention, c.friction);
     if (c.model == ContactModel::kSoftFinger) {
       f.beta = internal::ConeFactor(convention, c.torsional_friction);
     }
     f.max_normal_force = c.max_normal_force;
-    f.active = {has_friction, has_friction, true,
-                c.model == ContactModel::kSoftFinger};
+    f.active = {has_friction, has_friction, true, c.model == ContactModel::kSoftFinger};
     model->frames_.push_back(f);
   }
 

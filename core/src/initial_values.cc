@@ -70,9 +70,8 @@ Interval Quadratic(double a, double b, double c, Interval j) {
 
 }  // namespace
 
-PaperIteration::PaperIteration(const GraspModel& model,
-                               const Vector6d& external_wrench, double epsilon,
-                               double delta0)
+PaperIteration::PaperIteration(const GraspModel& model, const Vector6d& external_wrench,
+                               double epsilon, double delta0)
     : model_(model), epsilon_(epsilon), delta0_(delta0) {
   particular_ = -model.PseudoInverseApply(external_wrench);
   Eigen::VectorXd normals = Eigen::VectorXd::Zero(model.size());
@@ -101,8 +100,7 @@ bool PaperIteration::Passes(const Eigen::VectorXd& f, double rho_d) const {
 }
 
 RayInterval PassingInterval(const GraspModel& model, const Eigen::VectorXd& av,
-                            const Eigen::VectorXd& hv, double rho_d,
-                            bool torsion_check) {
+                            const Eigen::VectorXd& hv, double rho_d, bool torsion_check) {
   const double c_cone = 1.0 - rho_d;
   Interval all;
   for (int i = 0; i < model.contact_count() && !all.empty(); ++i) {
@@ -125,8 +123,7 @@ RayInterval PassingInterval(const GraspModel& model, const Eigen::VectorXd& av,
       u0[2] = fr.beta * a[3], u1[2] = fr.beta * h[3];
     }
     const double c2 = c_cone * c_cone;
-    double qa = c2 * h[2] * h[2], qb = 2.0 * c2 * a[2] * h[2],
-           qc = c2 * a[2] * a[2];
+    double qa = c2 * h[2] * h[2], qb = 2.0 * c2 * a[2] * h[2], qc = c2 * a[2] * a[2];
     for (int j = 0; j < 3; ++j) {
       qa -= u1[j] * u1[j];
       qb -= 2.0 * u0[j] * u1[j];

@@ -9,10 +9,9 @@
 // failure, known at once instead of by looping to a cap.
 #pragma once
 
+#include <Eigen/Core>
 #include <optional>
 #include <string>
-
-#include <Eigen/Core>
 
 #include "grasp/core/grasp_model.h"
 
@@ -28,13 +27,12 @@ struct RayInterval {
   bool empty() const { return lo > hi; }
 };
 RayInterval PassingInterval(const GraspModel& model, const Eigen::VectorXd& a,
-                            const Eigen::VectorXd& h, double rho_d,
-                            bool torsion_check = true);
+                            const Eigen::VectorXd& h, double rho_d, bool torsion_check = true);
 
 class PaperIteration {
  public:
-  PaperIteration(const GraspModel& model, const Vector6d& external_wrench,
-                 double epsilon, double delta0);
+  PaperIteration(const GraspModel& model, const Vector6d& external_wrench, double epsilon,
+                 double delta0);
 
   const Eigen::VectorXd& particular() const { return particular_; }
   const Eigen::VectorXd& direction() const { return direction_; }

@@ -47,8 +47,7 @@ class PhaseOne {
   }
 
   // Barrier F = -T u - sum log det-like terms; returns +inf outside.
-  double Value(const Eigen::VectorXd& h, double s, double u, double sigma,
-               double t_weight) const {
+  double Value(const Eigen::VectorXd& h, double s, double u, double sigma, double t_weight) const {
     if (!(s > 0.0)) return kInfinity;
     double value = -t_weight * u - std::log(s);
     for (int i = 0; i < k_; ++i) {
@@ -72,9 +71,8 @@ class PhaseOne {
     return value;
   }
 
-  void Derivatives(const Eigen::VectorXd& h, double s, double u, double sigma,
-                   double t_weight, Eigen::VectorXd* g,
-                   std::vector<Eigen::Matrix4d>* blocks, Eigen::MatrixXd* c,
+  void Derivatives(const Eigen::VectorXd& h, double s, double u, double sigma, double t_weight,
+                   Eigen::VectorXd* g, std::vector<Eigen::Matrix4d>* blocks, Eigen::MatrixXd* c,
                    Eigen::Matrix2d* e, Eigen::Vector2d* gg) const {
     g->setZero(4 * k_);
     blocks->assign(k_, Eigen::Matrix4d::Identity());
@@ -102,8 +100,7 @@ class PhaseOne {
         l_ww = 2.0 / d - 4.0 * w * w / (d * d);
         hb(a, a) = -l_ww;
         const int slots[3] = {0, 1, 3};
-        double kappa[4] = {sigma * f.alpha, sigma * f.alpha, 0.0,
-                           sigma * f.beta};
+        double kappa[4] = {sigma * f.alpha, sigma * f.alpha, 0.0, sigma * f.beta};
         for (int j : slots) {
           if (!f.active[j]) continue;
           const double vj = kappa[j] * x[j];
@@ -114,8 +111,7 @@ class PhaseOne {
           for (int l : slots) {
             if (!f.active[l]) continue;
             const double vl = kappa[l] * x[l];
-            const double l_vv =
-                (j == l ? -2.0 / d : 0.0) - 4.0 * vj * vl / (d * d);
+            const double l_vv = (j == l ? -2.0 / d : 0.0) - 4.0 * vj * vl / (d * d);
             hb(j, l) = -l_vv * kappa[j] * kappa[l];
           }
         }
@@ -138,8 +134,8 @@ class PhaseOne {
   // Maximises u for the margin t (sigma = 1 / (1 - t)). With stop_on_positive
   // it returns as soon as an iterate has u > 0. A stage's gap certifies
   // u* < 0 only from a centred point.
-  PhaseOneResult Run(Eigen::VectorXd h, double s, double sigma,
-                     bool stop_on_positive, bool quick = false) const {
+  PhaseOneResult Run(Eigen::VectorXd h, double s, double sigma, bool stop_on_positive,
+                     bool quick = false) const {
     PhaseOneResult r;
     // quick: a search for any u > 0 that starts on the slacks' scale (the
     // mean normal force of the normalised h): u that far below the smallest
@@ -264,7 +260,8 @@ class PhaseOne {
         bool solved = false;
         // Where the bilinear coupling makes the system indefinite, more
         // kappa-kappa curvature restores a descent step.
-        for (double damp = 0.0; damp < 1e30 && !solved; damp = damp == 0.0 ? 1e-8 * std::abs(e(1, 1)) + 1e-300 : 100.0 * damp) {
+        for (double damp = 0.0; damp < 1e30 && !solved;
+             damp = damp == 0.0 ? 1e-8 * std::abs(e(1, 1)) + 1e-300 : 100.0 * damp) {
           e_dyn = e;
           e_dyn(1, 1) += damp;
           solved = solver.Solve(p, &step) && step.decrement_squared > 0.0 &&
@@ -304,8 +301,7 @@ class PhaseOne {
     double m = std::numeric_limits<double>::infinity();
     for (int i = 0; i < k_; ++i) {
       const double* x = h.data() + 4 * i;
-      m = std::min(m, x[kNormalSlot] -
-                          sigma * std::sqrt(TangentialSq(model_.frame(i), x)));
+      m = std::min(m, x[kNormalSlot] - sigma * std::sqrt(TangentialSq(model_.frame(i), x)));
     }
     return m;
   }
@@ -350,8 +346,8 @@ class PhaseOne {
   // Gradient and Hessian of ValueK: blocks in h, coupling to (s, kappa),
   // and the 2x2 global part.
   void DerivativesK(const Eigen::VectorXd& h, double s, double kappa, double t_weight,
-                    Eigen::VectorXd* g, std::vector<Eigen::Matrix4d>* blocks,
-                    Eigen::MatrixXd* c, Eigen::Matrix2d* e, Eigen::Vector2d* gg) const {
+                    Eigen::VectorXd* g, std::vector<Eigen::Matrix4d>* blocks, Eigen::MatrixXd* c,
+                    Eigen::Matrix2d* e, Eigen::Vector2d* gg) const {
     constexpr int kK = 1;
     g->setZero(4 * k_);
     blocks->assign(k_, Eigen::Matrix4d::Identity());
@@ -452,8 +448,7 @@ bool HomogenisedStart(const GraspModel& model, const Vector6d& rhs, Eigen::Vecto
 
 }  // namespace
 
-MaxMarginResult FindMaxMarginStart(const GraspModel& model,
-                                   const Vector6d& external_wrench,
+MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& external_wrench,
                                    double target, int max_steps, bool exact_best,
                                    bool feasibility_only) {
   MaxMarginResult result;
@@ -580,8 +575,8 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model,
 
 // Certified to 1e-4: after the climb, a force with every margin 1e-4 above
 // the best is looked for, and the climb goes on from it while one exists.
-LargestMarginResult FindLargestMargin(const GraspModel& model,
-                                      const Vector6d& external_wrench, int max_steps) {
+LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& external_wrench,
+                                      int max_steps) {
   LargestMarginResult r;
   const Vector6d rhs = -external_wrench;
   PhaseOne phase_one(model, rhs);
@@ -641,4 +636,3 @@ LargestMarginResult FindLargestMargin(const GraspModel& model,
 }
 
 }  // namespace grasp::internal
-

@@ -12,16 +12,15 @@
 // by Dinkelbach's iteration t <- min_i rho_i(h*(t)).
 #pragma once
 
-#include <string>
-
 #include <Eigen/Core>
+#include <string>
 
 #include "grasp/core/grasp_model.h"
 
 namespace grasp::internal {
 
 struct MaxMarginResult {
-  bool found = false;        // forces has every margin > target
+  bool found = false;          // forces has every margin > target
   bool limit_reached = false;  // stopped at max_steps Newton steps
   // The largest reachable smallest margin; when not best_is_exact (a start
   // was found without the full search), only a lower bound.
@@ -42,10 +41,9 @@ struct MaxMarginResult {
 // -G^+ f_e to the max-margin force, whose margins reach halfway from the
 // target to the largest margin: of the order of the load, not of the
 // homogenised search's scale.
-MaxMarginResult FindMaxMarginStart(const GraspModel& model,
-                                   const Vector6d& external_wrench,
-                                   double target, int max_steps,
-                                   bool exact_best = false, bool feasibility_only = false);
+MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& external_wrench,
+                                   double target, int max_steps, bool exact_best = false,
+                                   bool feasibility_only = false);
 
 // The largest reachable smallest margin (max over equilibrium forces of
 // min_i rho_i), certified to within 1e-4: no force has every margin above
@@ -56,7 +54,7 @@ struct LargestMarginResult {
   int iterations = 0;
   bool limit_reached = false;
 };
-LargestMarginResult FindLargestMargin(const GraspModel& model,
-                                      const Vector6d& external_wrench, int max_steps);
+LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& external_wrench,
+                                      int max_steps);
 
 }  // namespace grasp::internal

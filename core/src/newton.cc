@@ -2,11 +2,10 @@
 // and G's 6 rows are eliminated through a 6x6 system (block_kkt.h), the step
 // is cut to stay strictly inside the (tightened) cones, and the method stops
 // on the Newton-decrement certificate.
-#include <cmath>
-#include <limits>
-
 #include <Eigen/Cholesky>
 #include <Eigen/QR>
+#include <cmath>
+#include <limits>
 
 #include "block_kkt.h"
 #include "optimizer.h"
@@ -83,9 +82,8 @@ bool NullSpaceStep(const GraspModel& model, NewtonWorkspace* w, const Eigen::Vec
   return step->dh.allFinite() && std::isfinite(dec);
 }
 
-bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w,
-                const Eigen::VectorXd& x, double* cost,
-                Eigen::VectorXd* gradient, BlockKktStep* step) {
+bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w, const Eigen::VectorXd& x,
+                double* cost, Eigen::VectorXd* gradient, BlockKktStep* step) {
   w->damped = false;
   *cost = c.cones->Derivatives(x, gradient, &w->blocks);
   BlockKktProblem p;
@@ -107,7 +105,8 @@ bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w,
   // step (the line search judges it; the certificate is taken only from
   // undamped systems, see RunNewton).
   for (Eigen::Matrix4d& h : w->blocks) h.diagonal() *= 1.0 + 1e-6;
-  for (Eigen::Matrix4d& h : w->blocks) h += 1e-9 * h.diagonal().maxCoeff() * Eigen::Matrix4d::Identity();
+  for (Eigen::Matrix4d& h : w->blocks)
+    h += 1e-9 * h.diagonal().maxCoeff() * Eigen::Matrix4d::Identity();
   w->damped = true;
   return w->solver.Solve(p, step);
 }
@@ -149,8 +148,8 @@ bool HasCallback(const OptimizeContext& c) {
   return c.hooks != nullptr && static_cast<bool>(c.hooks->on_iteration);
 }
 
-bool Emit(const OptimizeContext& c, Phase phase, int index,
-          const Eigen::VectorXd& x, double step, bool last) {
+bool Emit(const OptimizeContext& c, Phase phase, int index, const Eigen::VectorXd& x, double step,
+          bool last) {
   if (c.hooks == nullptr) return true;
   if (c.hooks->should_stop && c.hooks->should_stop()) return false;
   if (!HasCallback(c)) return true;
@@ -169,8 +168,7 @@ bool Emit(const OptimizeContext& c, Phase phase, int index,
 bool MeetsCertificate(const OptimizeContext& c, double decrement, double cost) {
   // lambda^2 / 2 estimates psi - psi*: a relative suboptimality bound.
   return std::isfinite(decrement) &&
-         0.5 * decrement * decrement <=
-             c.options->tolerance * std::max(1.0, std::abs(cost));
+         0.5 * decrement * decrement <= c.options->tolerance * std::max(1.0, std::abs(cost));
 }
 
 double NewtonDecrement(const OptimizeContext& c, const Eigen::VectorXd& x) {
@@ -233,8 +231,7 @@ OptimizeResult PlainNewton(const OptimizeContext& c, NewtonWorkspace& w, Eigen::
           if (!c.cones->StrictlyInside(trial)) continue;
           double trial_cost;
           if (!NewtonStep(c, &w, trial, &trial_cost, &trial_g, &trial_step)) break;
-          const double trial_decrement =
-              std::sqrt(std::max(0.0, trial_step.decrement_squared));
+          const double trial_decrement = std::sqrt(std::max(0.0, trial_step.decrement_squared));
           if (!(trial_decrement < r.decrement)) continue;
           x.swap(trial);
           std::swap(step, trial_step);
@@ -266,8 +263,7 @@ OptimizeResult PlainNewton(const OptimizeContext& c, NewtonWorkspace& w, Eigen::
     const double slack = 1e-14 * std::max(1.0, std::abs(cost));
     double alpha = 1.0;
     bool accepted = false;
-    const bool near_optimum =
-        step.decrement_squared <= 1e-6 * std::max(1.0, std::abs(cost));
+    const bool near_optimum = step.decrement_squared <= 1e-6 * std::max(1.0, std::abs(cost));
     for (int ls = 0; ls < 80; ++ls, alpha *= 0.5) {
       trial = x + alpha * step.dh;
       if (near_optimum) ProjectOntoEquilibrium(c, &trial);
@@ -278,8 +274,7 @@ OptimizeResult PlainNewton(const OptimizeContext& c, NewtonWorkspace& w, Eigen::
         break;
       }
     }
-    if (!accepted &&
-        step.decrement_squared <= 1e-4 * std::max(1.0, std::abs(cost))) {
+    if (!accepted && step.decrement_squared <= 1e-4 * std::max(1.0, std::abs(cost))) {
       // Close to a cone's edge psi's rounding (its barrier terms carry a
       // relative error ~ eps / margin^2) can exceed the decrease a step
       // makes: then the decrement itself is the merit, as in polishing. In
@@ -412,8 +407,8 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
   }
   // The last iterate is always traced.
   const int every = c.hooks ? std::max(1, c.hooks->trace_every) : 1;
-  if (!r.cancelled && r.iterations > 0 && r.iterations % every != 0 &&
-      HasCallback(c) && !Emit(c, Phase::kOptimize, r.iterations, r.x, 0.0, true)) {
+  if (!r.cancelled && r.iterations > 0 && r.iterations % every != 0 && HasCallback(c) &&
+      !Emit(c, Phase::kOptimize, r.iterations, r.x, 0.0, true)) {
     r.cancelled = true;
   }
   return r;

@@ -3,10 +3,9 @@
 // Both work in force space, block by block: O(k) per iteration.
 #pragma once
 
+#include <Eigen/Core>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "friction_cone.h"
 #include "grasp/core/grasp_model.h"
@@ -41,14 +40,12 @@ struct OptimizeResult {
 };
 
 OptimizeResult RunNewton(const OptimizeContext& context, Eigen::VectorXd x);
-OptimizeResult RunGradientFlow(const OptimizeContext& context,
-                               Eigen::VectorXd x);
+OptimizeResult RunGradientFlow(const OptimizeContext& context, Eigen::VectorXd x);
 
 // Newton decrement of psi at x on the equilibrium set; NaN outside the cones.
 double NewtonDecrement(const OptimizeContext& context, const Eigen::VectorXd& x);
 // True when decrement^2 / 2 <= tolerance * max(1, |psi|).
-bool MeetsCertificate(const OptimizeContext& context, double decrement,
-                      double cost);
+bool MeetsCertificate(const OptimizeContext& context, double decrement, double cost);
 
 // Puts x back exactly onto G x = rhs (removes round-off drift).
 void ProjectOntoEquilibrium(const OptimizeContext& context, Eigen::VectorXd* x);
@@ -57,7 +54,7 @@ bool HasCallback(const OptimizeContext& context);
 // Called once per iterate: polls should_stop and, for every trace_every-th
 // index (or when last is set), emits a trace event. Returns false when the
 // solve must stop.
-bool Emit(const OptimizeContext& context, Phase phase, int index,
-          const Eigen::VectorXd& x, double step, bool last = false);
+bool Emit(const OptimizeContext& context, Phase phase, int index, const Eigen::VectorXd& x,
+          double step, bool last = false);
 
 }  // namespace grasp::internal

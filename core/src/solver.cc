@@ -2,13 +2,12 @@
 // iteration, or the max-margin start), optimise, summarise.
 #include "grasp/core/solver.h"
 
+#include <Eigen/Cholesky>
 #include <chrono>
 #include <cmath>
 #include <exception>
 #include <limits>
 #include <sstream>
-
-#include <Eigen/Cholesky>
 
 #include "friction_cone.h"
 #include "grasp/core/grasp_model.h"
@@ -20,34 +19,50 @@ namespace grasp {
 
 const char* MethodName(Method method) {
   switch (method) {
-    case Method::kNewton: return "NEWTON";
-    case Method::kGradientFlow: return "GRADIENT_FLOW";
-    case Method::kInitialOnly: return "INITIAL_ONLY";
+    case Method::kNewton:
+      return "NEWTON";
+    case Method::kGradientFlow:
+      return "GRADIENT_FLOW";
+    case Method::kInitialOnly:
+      return "INITIAL_ONLY";
   }
   return "UNKNOWN";
 }
 
 const char* StatusName(Status status) {
   switch (status) {
-    case Status::kOptimal: return "OPTIMAL";
-    case Status::kIterationLimit: return "ITERATION_LIMIT";
-    case Status::kInfeasibleWrench: return "INFEASIBLE_WRENCH";
-    case Status::kMarginUnreachable: return "MARGIN_UNREACHABLE";
-    case Status::kInvalidInput: return "INVALID_INPUT";
-    case Status::kCancelled: return "CANCELLED";
-    case Status::kConeViolated: return "CONE_VIOLATED";
-    case Status::kInitialLimit: return "INITIAL_LIMIT";
-    case Status::kInternalError: return "INTERNAL_ERROR";
+    case Status::kOptimal:
+      return "OPTIMAL";
+    case Status::kIterationLimit:
+      return "ITERATION_LIMIT";
+    case Status::kInfeasibleWrench:
+      return "INFEASIBLE_WRENCH";
+    case Status::kMarginUnreachable:
+      return "MARGIN_UNREACHABLE";
+    case Status::kInvalidInput:
+      return "INVALID_INPUT";
+    case Status::kCancelled:
+      return "CANCELLED";
+    case Status::kConeViolated:
+      return "CONE_VIOLATED";
+    case Status::kInitialLimit:
+      return "INITIAL_LIMIT";
+    case Status::kInternalError:
+      return "INTERNAL_ERROR";
   }
   return "UNKNOWN";
 }
 
 const char* InitializerName(Initializer initializer) {
   switch (initializer) {
-    case Initializer::kNone: return "NONE";
-    case Initializer::kPaperIteration: return "PAPER_ITERATION";
-    case Initializer::kMaxMargin: return "MAX_MARGIN";
-    case Initializer::kWarmStart: return "WARM_START";
+    case Initializer::kNone:
+      return "NONE";
+    case Initializer::kPaperIteration:
+      return "PAPER_ITERATION";
+    case Initializer::kMaxMargin:
+      return "MAX_MARGIN";
+    case Initializer::kWarmStart:
+      return "WARM_START";
   }
   return "UNKNOWN";
 }
@@ -62,8 +77,7 @@ std::string SolverOptions::Validate(int contact_count) const {
       friction_convention != FrictionConvention::kPaper) {
     return "options.friction_convention is not a known convention";
   }
-  if (initial_margin &&
-      (bad(*initial_margin) || *initial_margin < 0.0 || *initial_margin >= 1.0)) {
+  if (initial_margin && (bad(*initial_margin) || *initial_margin < 0.0 || *initial_margin >= 1.0)) {
     return "options.initial_margin must be in [0, 1)";
   }
   if (bad(epsilon) || epsilon <= 1.0) return "options.epsilon must be > 1";
@@ -87,17 +101,15 @@ std::string SolverOptions::Validate(int contact_count) const {
     }
     for (size_t i = 0; i < contact_weights.size(); ++i) {
       const ContactWeights& w = contact_weights[i];
-      if (!w.force.allFinite() || (w.force.array() <= 0.0).any() ||
-          !w.barrier.allFinite() || (w.barrier.array() <= 0.0).any()) {
+      if (!w.force.allFinite() || (w.force.array() <= 0.0).any() || !w.barrier.allFinite() ||
+          (w.barrier.array() <= 0.0).any()) {
         std::ostringstream out;
-        out << "options.contact_weights[" << i
-            << "]: weights must be finite and > 0";
+        out << "options.contact_weights[" << i << "]: weights must be finite and > 0";
         return out.str();
       }
     }
   }
-  if (margin_floor &&
-      (bad(*margin_floor) || *margin_floor < 0.0 || *margin_floor >= 1.0)) {
+  if (margin_floor && (bad(*margin_floor) || *margin_floor < 0.0 || *margin_floor >= 1.0)) {
     return "options.margin_floor must be in [0, 1)";
   }
   if (bad(tolerance) || tolerance <= 0.0 || tolerance >= 1.0) {
@@ -171,8 +183,8 @@ std::optional<SolveSummary> Prepare(const Grasp& grasp, const Wrench& wrench,
   SolverOptions& o = p->options;
   o = options;
   const double scale2 = scale * scale;
-  o.barrier_weight = options.barrier_weight ? *options.barrier_weight / scale2
-                                            : kDefaultRelativeBarrierWeight;
+  o.barrier_weight =
+      options.barrier_weight ? *options.barrier_weight / scale2 : kDefaultRelativeBarrierWeight;
   o.delta0 = options.delta0 ? *options.delta0 / scale : kDefaultRelativeDelta0;
   o.step = options.step ? *options.step / scale : kDefaultRelativeStep;
   for (ContactWeights& w : o.contact_weights) w.barrier /= scale2;
@@ -229,8 +241,8 @@ std::string RankMessage(const Problem& p) {
       << " < 6: the contacts cannot balance every wrench";
   const double residual = p.model.RangeResidual(p.fe);
   if (residual > 1e-9) {
-    out << ", and this wrench is not in the range of G (relative residual "
-        << Format(residual) << ")";
+    out << ", and this wrench is not in the range of G (relative residual " << Format(residual)
+        << ")";
   }
   return out.str();
 }
@@ -272,9 +284,8 @@ bool ClearEnough(const Run& run, const Eigen::VectorXd& f, double clearance) {
 // Newton's first steps ill-conditioned, so the corrected start must keep at
 // least half of the previous answer's clearance above the floor. Returns the
 // corrected forces when they are rejected (for the blend of step 2c).
-Eigen::VectorXd TryWarmStart(const Run& run, const ForceMatrix& warm,
-                             Eigen::VectorXd* x, double* clearance,
-                             SolveSummary* s) {
+Eigen::VectorXd TryWarmStart(const Run& run, const ForceMatrix& warm, Eigen::VectorXd* x,
+                             double* clearance, SolveSummary* s) {
   const GraspModel& model = run.problem->model;
   const int k = model.contact_count();
   if (warm.rows() != k) {
@@ -285,8 +296,8 @@ Eigen::VectorXd TryWarmStart(const Run& run, const ForceMatrix& warm,
     s->warm_start_note = "warm start is not finite";
     return {};
   }
-  Eigen::VectorXd w = Eigen::Map<const Eigen::VectorXd>(warm.data(), 4 * k) /
-                      run.problem->force_scale;
+  Eigen::VectorXd w =
+      Eigen::Map<const Eigen::VectorXd>(warm.data(), 4 * k) / run.problem->force_scale;
   for (int i = 0; i < k; ++i) {
     for (int j = 0; j < 4; ++j) {
       if (!model.frame(i).active[j]) w[4 * i + j] = 0.0;
@@ -309,8 +320,7 @@ Eigen::VectorXd TryWarmStart(const Run& run, const ForceMatrix& warm,
   return w;
 }
 
-std::optional<SolveSummary> EmitPaperIterates(const Run& run,
-                                              const internal::PaperIteration& paper,
+std::optional<SolveSummary> EmitPaperIterates(const Run& run, const internal::PaperIteration& paper,
                                               int count) {
   if (internal::HasCallback(run.context)) {
     for (int c = 1; c <= count; ++c) {
@@ -383,17 +393,17 @@ std::optional<SolveSummary> FindStart(Run* run, Eigen::VectorXd* x, SolveSummary
 
   // The max-margin start: margins above max(rho_d, floor).
   const auto target_of = [&] { return std::max(p.target, run->guarded ? run->floor : 0.0); };
-  internal::MaxMarginResult mm =
-      internal::FindMaxMarginStart(p.model, p.fe, target_of(), cap);
+  internal::MaxMarginResult mm = internal::FindMaxMarginStart(p.model, p.fe, target_of(), cap);
   s->initial.iterations = mm.iterations;
   if (mm.limit_reached) {
     std::ostringstream out;
     out << "safe initial values: the max-margin start needs more than "
-           "max_initial_iterations = " << cap << " Newton steps";
+           "max_initial_iterations = "
+        << cap << " Newton steps";
     return Fail(Status::kInitialLimit, out.str());
   }
-  if (!mm.found && p.floor_is_default && !mm.best_is_negative &&
-      mm.best_margin > 0.0 && p.target < 0.5 * mm.best_margin) {
+  if (!mm.found && p.floor_is_default && !mm.best_is_negative && mm.best_margin > 0.0 &&
+      p.target < 0.5 * mm.best_margin) {
     const double lowered = 0.5 * mm.best_margin;
     std::ostringstream w;
     w << "the default margin floor " << Format(run->floor)
@@ -415,9 +425,8 @@ std::optional<SolveSummary> FindStart(Run* run, Eigen::VectorXd* x, SolveSummary
           << " balances the wrench (are the contacts' max_normal_force limits too "
              "small for it?)";
     } else {
-      out << "no equilibrium force has every safety margin above "
-          << Format(target_of()) << ": the largest reachable smallest margin is "
-          << Format(mm.best_margin);
+      out << "no equilibrium force has every safety margin above " << Format(target_of())
+          << ": the largest reachable smallest margin is " << Format(mm.best_margin);
     }
     if (!mm.message.empty()) out << " (" << mm.message << ")";
     SolveSummary f = Fail(Status::kMarginUnreachable, out.str());
@@ -438,8 +447,8 @@ std::optional<SolveSummary> FindStart(Run* run, Eigen::VectorXd* x, SolveSummary
 // safe initial values lies in the equilibrium set, and near its safe end
 // inside every cone: take the point closest to the previous answer that is
 // inside with the clearance wanted.
-void BlendWarmStart(const Run& run, const Eigen::VectorXd& rejected,
-                    double clearance, Eigen::VectorXd* x, SolveSummary* s) {
+void BlendWarmStart(const Run& run, const Eigen::VectorXd& rejected, double clearance,
+                    Eigen::VectorXd* x, SolveSummary* s) {
   if (rejected.size() == 0 || !run.cones->StrictlyInside(*x)) return;
   for (double tau = 1.0 / 1024; tau <= 0.5; tau *= 2.0) {
     const Eigen::VectorXd blend = (1.0 - tau) * rejected + tau * *x;
@@ -472,9 +481,8 @@ internal::OptimizeResult Optimize(const Run& run, const Eigen::VectorXd& x, Solv
     s->status = Status::kOptimal;
   } else {
     s->status = Status::kIterationLimit;
-    s->message = r.message.empty()
-                     ? "stopped at max_iterations before the Newton certificate"
-                     : r.message;
+    s->message =
+        r.message.empty() ? "stopped at max_iterations before the Newton certificate" : r.message;
   }
   return r;
 }
@@ -533,10 +541,8 @@ SolveSummary SolveProblem(const Problem& problem, const SolverOptions& options,
                           const ForceMatrix* warm_start, const SolveHooks& hooks,
                           Clock::time_point t0, SolveSummary s);
 
-SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench,
-                       const SolverOptions& options,
-                       const ForceMatrix* warm_start,
-                       const SolveHooks& hooks) {
+SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
+                       const ForceMatrix* warm_start, const SolveHooks& hooks) {
   const Clock::time_point t0 = Clock::now();
   // The problem's buffers (grasp matrix, factors, frames) are reused by the
   // next solve on this thread; a solve started from a callback of another
@@ -609,7 +615,8 @@ SolveSummary SolveProblem(const Problem& problem, const SolverOptions& options,
       // (a stream then shows the initial phase again).
       SolveSummary warnings_only;
       warnings_only.warnings = s.warnings;
-      SolveSummary cold = SolveProblem(problem, options, nullptr, hooks, t0, std::move(warnings_only));
+      SolveSummary cold =
+          SolveProblem(problem, options, nullptr, hooks, t0, std::move(warnings_only));
       std::ostringstream note;
       note << "warm start abandoned (" << s.message << " after " << r.iterations
            << " steps from it); solved from the safe initial values";
@@ -654,22 +661,19 @@ double Cost(const Grasp& grasp, const Wrench& wrench, const ForceMatrix& forces,
   }
   const internal::ConeSet cones(p.model, p.options,
                                 1.0 / (1.0 - options.margin_floor.value_or(0.0)));
-  const Eigen::VectorXd x =
-      Eigen::Map<const Eigen::VectorXd>(forces.data(), 4 * k) / p.force_scale;
+  const Eigen::VectorXd x = Eigen::Map<const Eigen::VectorXd>(forces.data(), 4 * k) / p.force_scale;
   return cones.Cost(x) * p.force_scale;
 }
 
-SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
-                   const SolverOptions& options, const ForceMatrix* warm_start,
-                   const IterationCallback& callback) {
+SolveSummary Solve(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
+                   const ForceMatrix* warm_start, const IterationCallback& callback) {
   SolveHooks hooks;
   hooks.on_iteration = callback;
   return Solve(grasp, wrench, options, warm_start, hooks);
 }
 
-SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
-                   const SolverOptions& options, const ForceMatrix* warm_start,
-                   const SolveHooks& hooks) {
+SolveSummary Solve(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
+                   const ForceMatrix* warm_start, const SolveHooks& hooks) {
   try {
     return SolveImpl(grasp, wrench, options, warm_start, hooks);
   } catch (const std::exception& e) {

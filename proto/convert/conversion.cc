@@ -1,8 +1,8 @@
 #include "convert/conversion.h"
 
-#include <sstream>
-
 #include <google/protobuf/util/json_util.h>
+
+#include <sstream>
 
 #include "convert/status_table.h"
 
@@ -11,24 +11,25 @@ namespace {
 
 Eigen::Vector3d FromVec(const v1::Vec3& v) { return {v.x(), v.y(), v.z()}; }
 
-double OrDefault(double value, double fallback) {
-  return value == 0.0 ? fallback : value;
-}
+double OrDefault(double value, double fallback) { return value == 0.0 ? fallback : value; }
 
 ContactModel ModelFromProto(int model) {
   switch (model) {
     case v1::CONTACT_MODEL_UNSPECIFIED:
-    case v1::SOFT_FINGER: return ContactModel::kSoftFinger;
-    case v1::HARD_FINGER: return ContactModel::kHardFinger;
-    case v1::FRICTIONLESS: return ContactModel::kFrictionless;
-    default: return static_cast<ContactModel>(-1);  // rejected by validation
+    case v1::SOFT_FINGER:
+      return ContactModel::kSoftFinger;
+    case v1::HARD_FINGER:
+      return ContactModel::kHardFinger;
+    case v1::FRICTIONLESS:
+      return ContactModel::kFrictionless;
+    default:
+      return static_cast<ContactModel>(-1);  // rejected by validation
   }
 }
 
 }  // namespace
 
-bool FromProto(const v1::SolveRequest& request, CoreRequest* out,
-               std::string* error) {
+bool FromProto(const v1::SolveRequest& request, CoreRequest* out, std::string* error) {
   out->grasp.contacts.clear();
   out->grasp.contacts.reserve(request.grasp().contacts_size());
   for (const v1::Contact& c : request.grasp().contacts()) {
@@ -51,17 +52,27 @@ bool FromProto(const v1::SolveRequest& request, CoreRequest* out,
   s = SolverOptions();
   switch (o.method()) {
     case v1::METHOD_UNSPECIFIED:
-    case v1::NEWTON: s.method = Method::kNewton; break;
-    case v1::GRADIENT_FLOW: s.method = Method::kGradientFlow; break;
-    case v1::INITIAL_ONLY: s.method = Method::kInitialOnly; break;
+    case v1::NEWTON:
+      s.method = Method::kNewton;
+      break;
+    case v1::GRADIENT_FLOW:
+      s.method = Method::kGradientFlow;
+      break;
+    case v1::INITIAL_ONLY:
+      s.method = Method::kInitialOnly;
+      break;
     default:
       *error = "options.method is not a known method";
       return false;
   }
   switch (o.friction_convention()) {
     case v1::FRICTION_CONVENTION_UNSPECIFIED:
-    case v1::COULOMB: s.friction_convention = FrictionConvention::kCoulomb; break;
-    case v1::PAPER: s.friction_convention = FrictionConvention::kPaper; break;
+    case v1::COULOMB:
+      s.friction_convention = FrictionConvention::kCoulomb;
+      break;
+    case v1::PAPER:
+      s.friction_convention = FrictionConvention::kPaper;
+      break;
     default:
       *error = "options.friction_convention is not a known convention";
       return false;
@@ -86,8 +97,7 @@ bool FromProto(const v1::SolveRequest& request, CoreRequest* out,
     const v1::ContactWeights& w = o.contact_weights(i);
     if (w.force_size() != 4 || w.barrier_size() != 4) {
       std::ostringstream msg;
-      msg << "options.contact_weights[" << i
-          << "]: force and barrier need 4 entries each";
+      msg << "options.contact_weights[" << i << "]: force and barrier need 4 entries each";
       *error = msg.str();
       return false;
     }
@@ -118,17 +128,21 @@ void AddForces(const ForceMatrix& forces, const Eigen::VectorXd& margins,
                google::protobuf::RepeatedPtrField<v1::ContactForce>* out) {
   out->Clear();
   for (Eigen::Index i = 0; i < forces.rows(); ++i) {
-    *out->Add() = ToProto(Eigen::Vector4d(forces.row(i).transpose()),
-                          i < margins.size() ? margins[i] : 0.0);
+    *out->Add() =
+        ToProto(Eigen::Vector4d(forces.row(i).transpose()), i < margins.size() ? margins[i] : 0.0);
   }
 }
 
 v1::Initializer ToProto(Initializer i) {
   switch (i) {
-    case Initializer::kPaperIteration: return v1::PAPER_ITERATION;
-    case Initializer::kMaxMargin: return v1::MAX_MARGIN;
-    case Initializer::kWarmStart: return v1::WARM_START;
-    case Initializer::kNone: break;
+    case Initializer::kPaperIteration:
+      return v1::PAPER_ITERATION;
+    case Initializer::kMaxMargin:
+      return v1::MAX_MARGIN;
+    case Initializer::kWarmStart:
+      return v1::WARM_START;
+    case Initializer::kNone:
+      break;
   }
   return v1::INITIALIZER_UNSPECIFIED;
 }
@@ -157,9 +171,8 @@ void ToProto(const SolveSummary& s, v1::SolveResponse* r) {
   }
   r->clear_warnings();
   for (const std::string& w : s.warnings) r->add_warnings(w);
-  r->set_friction_convention(s.friction_convention == FrictionConvention::kPaper
-                                 ? v1::PAPER
-                                 : v1::COULOMB);
+  r->set_friction_convention(s.friction_convention == FrictionConvention::kPaper ? v1::PAPER
+                                                                                 : v1::COULOMB);
   if (s.margin_floor) {
     r->set_margin_floor(*s.margin_floor);
   } else {
@@ -170,8 +183,7 @@ void ToProto(const SolveSummary& s, v1::SolveResponse* r) {
   } else {
     r->clear_quality();
   }
-  AddForces(s.initial.forces, s.initial.margins,
-            r->mutable_initial()->mutable_forces());
+  AddForces(s.initial.forces, s.initial.margins, r->mutable_initial()->mutable_forces());
   r->mutable_initial()->set_iterations(s.initial.iterations);
   r->mutable_initial()->set_initializer(ToProto(s.initial.initializer));
   r->set_cost(s.cost);
@@ -190,8 +202,7 @@ void ToProto(const SolveSummary& s, v1::SolveResponse* r) {
   r->mutable_timings()->set_setup_seconds(s.setup_seconds);
   r->mutable_timings()->set_optimize_seconds(s.optimize_seconds);
   r->mutable_timings()->set_total_seconds(s.total_seconds);
-  r->set_newton_decrement(std::isfinite(s.newton_decrement) ? s.newton_decrement
-                                                            : -1.0);
+  r->set_newton_decrement(std::isfinite(s.newton_decrement) ? s.newton_decrement : -1.0);
 }
 
 void ToProto(const IterationEvent& e, v1::Iteration* it) {
@@ -211,12 +222,10 @@ ForceMatrix ForcesOf(const v1::SolveResponse& response) {
   return f;
 }
 
-bool ParseJson(const std::string& json, google::protobuf::Message* message,
-               std::string* error) {
+bool ParseJson(const std::string& json, google::protobuf::Message* message, std::string* error) {
   google::protobuf::util::JsonParseOptions options;
   options.ignore_unknown_fields = false;
-  const auto status =
-      google::protobuf::util::JsonStringToMessage(json, message, options);
+  const auto status = google::protobuf::util::JsonStringToMessage(json, message, options);
   if (!status.ok()) {
     *error = std::string(status.message());
     return false;

@@ -19,8 +19,7 @@ struct CoreRequest {
 // Applies the API's defaults (zero means default where zero is not
 // meaningful). Returns false with a message naming the field on malformed
 // input that the core cannot express (e.g. weights of the wrong length).
-bool FromProto(const v1::SolveRequest& request, CoreRequest* out,
-               std::string* error);
+bool FromProto(const v1::SolveRequest& request, CoreRequest* out, std::string* error);
 
 v1::SolveStatus ToProto(Status status);
 v1::ContactForce ToProto(const Eigen::Vector4d& force, double margin);
@@ -31,8 +30,7 @@ void ToProto(const IterationEvent& event, v1::Iteration* iteration);
 ForceMatrix ForcesOf(const v1::SolveResponse& response);
 
 // proto3 JSON mapping: lowerCamelCase names, enums by name, defaults printed.
-bool ParseJson(const std::string& json, google::protobuf::Message* message,
-               std::string* error);
+bool ParseJson(const std::string& json, google::protobuf::Message* message, std::string* error);
 std::string ToJson(const google::protobuf::Message& message, bool pretty);
 
 }  // namespace grasp::convert

@@ -9,8 +9,7 @@ constexpr std::array<StatusRow, 9> kRows = {{
     {Status::kOptimal, v1::OPTIMAL, grpc::OK, kExitOk},
     {Status::kIterationLimit, v1::ITERATION_LIMIT, grpc::OK, kExitOk},
     {Status::kInfeasibleWrench, v1::INFEASIBLE_WRENCH, grpc::FAILED_PRECONDITION, kExitRejected},
-    {Status::kMarginUnreachable, v1::MARGIN_UNREACHABLE, grpc::FAILED_PRECONDITION,
-     kExitRejected},
+    {Status::kMarginUnreachable, v1::MARGIN_UNREACHABLE, grpc::FAILED_PRECONDITION, kExitRejected},
     {Status::kInvalidInput, v1::INVALID_INPUT, grpc::INVALID_ARGUMENT, kExitRejected},
     {Status::kCancelled, v1::CANCELLED, grpc::CANCELLED, kExitTransport},
     // The literal flow's experiment: forces come back, marked unsafe.
@@ -38,9 +37,12 @@ const StatusRow& RowOf(Status status) {
 int ExitCodeOfRpcError(grpc::StatusCode code) {
   switch (code) {
     case grpc::INVALID_ARGUMENT:
-    case grpc::FAILED_PRECONDITION: return kExitRejected;
-    case grpc::INTERNAL: return kExitInternal;
-    default: return kExitTransport;
+    case grpc::FAILED_PRECONDITION:
+      return kExitRejected;
+    case grpc::INTERNAL:
+      return kExitInternal;
+    default:
+      return kExitTransport;
   }
 }
 

@@ -17,72 +17,87 @@ using grasp::cli::OneOf;
 // Every flag, bound to its Config field (whose initial value is the
 // default the help shows) and to its environment variable.
 void AddFlags(CLI::App* app, grasp::cli::Formatter* f, Config* c) {
-  app->option_defaults()->always_capture_default()->multi_option_policy(
-      CLI::MultiOptionPolicy::TakeLast)->group("flags");
+  app->option_defaults()
+      ->always_capture_default()
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast)
+      ->group("flags");
   app->set_help_flag("-h,--help", "this text");
-  const auto env = [f](CLI::Option* o, const char* variable) {
-    f->Env(o, variable);
-  };
+  const auto env = [f](CLI::Option* o, const char* variable) { f->Env(o, variable); };
   env(app->add_option("--listen", c->listen, "gRPC address (host:port; port 0 picks one)")
-          ->option_text("ADDR")->check(NonEmpty()),
+          ->option_text("ADDR")
+          ->check(NonEmpty()),
       "GRASPD_LISTEN");
   env(app->add_option("--metrics-listen", c->metrics_listen,
                       "Prometheus /metrics (and live view) address, or 'off'")
-          ->option_text("ADDR")->check(NonEmpty()),
+          ->option_text("ADDR")
+          ->check(NonEmpty()),
       "GRASPD_METRICS_LISTEN");
   env(app->add_option("--workers", c->workers, "solver threads (0: one per core)")
-          ->option_text("N")->transform(Number(0, 256)),
+          ->option_text("N")
+          ->transform(Number(0, 256)),
       "GRASPD_WORKERS");
   env(app->add_option("--max-inflight", c->max_inflight,
                       "unary calls admitted at once; more get RESOURCE_EXHAUSTED "
                       "(0: 4 per worker)")
-          ->option_text("N")->transform(Number(0, 100000)),
+          ->option_text("N")
+          ->transform(Number(0, 100000)),
       "GRASPD_MAX_INFLIGHT");
   env(app->add_option("--max-streams", c->max_streams,
                       "streams (StreamIterations, SolveStream, live view) at once, apart "
                       "from --max-inflight; more get RESOURCE_EXHAUSTED (0: 4 per worker)")
-          ->option_text("N")->transform(Number(0, 100000)),
+          ->option_text("N")
+          ->transform(Number(0, 100000)),
       "GRASPD_MAX_STREAMS");
   env(app->add_option("--max-watchers", c->max_watchers,
                       "WatchTraces calls and /live/watch pages at once; more get "
                       "RESOURCE_EXHAUSTED")
-          ->option_text("N")->transform(Number(0, 1024)),
+          ->option_text("N")
+          ->transform(Number(0, 1024)),
       "GRASPD_MAX_WATCHERS");
   env(app->add_option("--cache-capacity", c->cache_capacity,
                       "warm-start entries kept (least recently used evicted; 0: no cache)")
-          ->option_text("N")->transform(Number(0, 100000000)),
+          ->option_text("N")
+          ->transform(Number(0, 100000000)),
       "GRASPD_CACHE_CAPACITY");
   env(app->add_option("--cache-max-bytes", c->cache_max_bytes,
                       "bytes the warm-start cache may hold (least recently used evicted)")
-          ->option_text("BYTES")->transform(Number(0L, 1L << 40)),
+          ->option_text("BYTES")
+          ->transform(Number(0L, 1L << 40)),
       "GRASPD_CACHE_MAX_BYTES");
   env(app->add_option("--cache-ttl", c->cache_ttl_seconds, "seconds a warm start stays valid")
-          ->option_text("SECONDS")->transform(Number(0.0, 1e9)),
+          ->option_text("SECONDS")
+          ->transform(Number(0.0, 1e9)),
       "GRASPD_CACHE_TTL");
   env(app->add_option("--max-contacts", c->max_contacts, "largest grasp accepted")
-          ->option_text("N")->transform(Number(1, 1000000)),
+          ->option_text("N")
+          ->transform(Number(1, 1000000)),
       "GRASPD_MAX_CONTACTS");
   env(app->add_option("--max-message-bytes", c->max_message_bytes,
                       "largest request accepted (a whole SolveBatch included); larger get "
                       "RESOURCE_EXHAUSTED")
-          ->option_text("BYTES")->transform(Number(1024, 1 << 30)),
+          ->option_text("BYTES")
+          ->transform(Number(1024, 1 << 30)),
       "GRASPD_MAX_MESSAGE_BYTES");
   env(app->add_option("--max-batch-items", c->max_batch_items,
                       "requests one SolveBatch may carry; more get RESOURCE_EXHAUSTED")
-          ->option_text("N")->transform(Number(1, 1000000)),
+          ->option_text("N")
+          ->transform(Number(1, 1000000)),
       "GRASPD_MAX_BATCH_ITEMS");
   env(app->add_option("--drain-timeout", c->drain_timeout_seconds,
                       "seconds in-flight calls get to finish on SIGTERM")
-          ->option_text("SECONDS")->transform(Number(0.0, 3600.0)),
+          ->option_text("SECONDS")
+          ->transform(Number(0.0, 3600.0)),
       "GRASPD_DRAIN_TIMEOUT");
   env(app->add_option("--stall-timeout", c->stall_timeout_seconds,
                       "seconds a client may leave a stream unread, or an HTTP request "
                       "unsent, before graspd ends it")
-          ->option_text("SECONDS")->transform(Number(0.1, 3600.0)),
+          ->option_text("SECONDS")
+          ->transform(Number(0.1, 3600.0)),
       "GRASPD_STALL_TIMEOUT");
   env(app->add_option("--http-threads", c->http_threads,
                       "HTTP connections served at once on the metrics port")
-          ->option_text("N")->transform(Number(4, 4096)),
+          ->option_text("N")
+          ->transform(Number(4, 4096)),
       "GRASPD_HTTP_THREADS");
   env(app->add_option("--live-view-origins", c->live_view_origins,
                       "other origins (comma-separated, e.g. https://ops.example) whose "
@@ -165,8 +180,7 @@ std::string Usage() {
   return app.help();
 }
 
-bool ParseConfig(int argc, char** argv, Config* config, bool* exit_now,
-                 std::string* error) {
+bool ParseConfig(int argc, char** argv, Config* config, bool* exit_now, std::string* error) {
   *exit_now = false;
   CLI::App app("", "graspd");
   auto formatter = std::make_shared<grasp::cli::Formatter>();

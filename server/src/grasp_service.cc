@@ -1,13 +1,13 @@
 #include "grasp_service.h"
 
+#include <spdlog/spdlog.h>
+
 #include <atomic>
 #include <chrono>
 #include <memory>
 #include <mutex>
 #include <thread>
 #include <vector>
-
-#include <spdlog/spdlog.h>
 
 #include "convert/grpc_status.h"
 #include "convert/status_table.h"
@@ -148,14 +148,12 @@ GraspService::GraspService(SolveService* service)
           this)));
 }
 
-grpc::Status GraspService::WatchTraces(grpc::ServerContext* context,
-                                       const grpc::ByteBuffer* bytes,
+grpc::Status GraspService::WatchTraces(grpc::ServerContext* context, const grpc::ByteBuffer* bytes,
                                        grpc::ServerWriter<grasp::v1::TraceEvent>* writer) {
   const CallInfo call = FromContext("WatchTraces", context);
   // Counted, not timed: a watch lasts as long as its watcher wants.
   const auto finish = [&](grpc::Status status) {
-    service_->metrics()->CountRequest(call.rpc,
-                                      grasp::convert::GrpcCodeName(status.error_code()));
+    service_->metrics()->CountRequest(call.rpc, grasp::convert::GrpcCodeName(status.error_code()));
     if (!status.ok() && status.error_code() != grpc::CANCELLED) {
       spdlog::warn("{} failed: code={} peer={} message={}", call.rpc,
                    grasp::convert::GrpcCodeName(status.error_code()), ForLog(call.peer),
@@ -165,16 +163,16 @@ grpc::Status GraspService::WatchTraces(grpc::ServerContext* context,
   };
   grasp::v1::WatchTracesRequest request;
   if (!ParseBytes(*bytes, &request)) {
-    return finish(grpc::Status(grpc::INVALID_ARGUMENT,
-                               "request does not parse as " +
-                                   grasp::v1::WatchTracesRequest::descriptor()->full_name()));
+    return finish(grpc::Status(
+        grpc::INVALID_ARGUMENT,
+        "request does not parse as " + grasp::v1::WatchTracesRequest::descriptor()->full_name()));
   }
   if (service_->draining()) {
     return finish(grpc::Status(grpc::UNAVAILABLE, "graspd is draining; retry elsewhere"));
   }
   if (!service_->Authorized(call.authorization)) {
-    return finish(grpc::Status(grpc::UNAUTHENTICATED,
-                               "missing or wrong 'authorization: Bearer <token>'"));
+    return finish(
+        grpc::Status(grpc::UNAUTHENTICATED, "missing or wrong 'authorization: Bearer <token>'"));
   }
   TraceHub::Subscription watcher;
   const Outcome refused = service_->Watch(request, &watcher);
@@ -212,7 +210,8 @@ grpc::Status GraspService::Solve(grpc::ServerContext* context, const grpc::ByteB
   InflightScope inflight(service_->metrics());
   const CallInfo call = FromContext("Solve", context);
   grasp::v1::SolveRequest request;
-  if (!ParseBytes(*bytes, &request)) return Finish(call, start, Undecodable(context, *bytes, request));
+  if (!ParseBytes(*bytes, &request))
+    return Finish(call, start, Undecodable(context, *bytes, request));
   Outcome out = service_->Serve(call, request, nullptr);
   const grpc::Status status = Finish(call, start, out);
   if (status.ok()) *response = std::move(out.response);
@@ -226,7 +225,8 @@ grpc::Status GraspService::StreamIterations(grpc::ServerContext* context,
   InflightScope inflight(service_->metrics());
   CallInfo call = FromContext("StreamIterations", context);
   grasp::v1::SolveRequest request;
-  if (!ParseBytes(*bytes, &request)) return Finish(call, start, Undecodable(context, *bytes, request));
+  if (!ParseBytes(*bytes, &request))
+    return Finish(call, start, Undecodable(context, *bytes, request));
   // Write blocks while the client's flow-control window is full; a reader
   // that takes nothing for --stall-timeout gets its call cancelled.
   StallWatchdog::Watch watch(&watchdog_, [context] { context->TryCancel(); });
@@ -246,8 +246,8 @@ grpc::Status GraspService::StreamIterations(grpc::ServerContext* context,
       service_->metrics()->CountStreamEvent();
     } else {
       out.refusal = call.stalled() ? Refusal::kStalled : Refusal::kCancelled;
-      out.message = call.stalled() ? service_->StalledMessage()
-                                   : "client stopped reading the stream";
+      out.message =
+          call.stalled() ? service_->StalledMessage() : "client stopped reading the stream";
       out.label = call.stalled() ? "stalled" : "cancelled";
     }
   }
@@ -355,8 +355,8 @@ grpc::Status GraspService::SolveStream(
     if (service_->draining()) {
       out.refusal = Refusal::kDraining;
       out.label = "rejected";
-      out.message = "graspd is draining; reopen the stream elsewhere (" + std::to_string(index + 1) +
-                    " requests answered)";
+      out.message = "graspd is draining; reopen the stream elsewhere (" +
+                    std::to_string(index + 1) + " requests answered)";
       return Finish(call, start, out);
     }
   }

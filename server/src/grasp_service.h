@@ -8,9 +8,9 @@
 // generated handlers answer INTERNAL with none).
 #pragma once
 
-#include <string>
-
 #include <grpcpp/grpcpp.h>
+
+#include <string>
 
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "solve_service.h"

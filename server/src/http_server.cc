@@ -1,6 +1,9 @@
 #include "http_server.h"
 
+#include <CivetServer.h>
+#include <google/protobuf/struct.pb.h>
 #include <netdb.h>
+#include <spdlog/spdlog.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -9,10 +12,6 @@
 #include <cstdlib>
 #include <cstring>
 #include <thread>
-
-#include <CivetServer.h>
-#include <google/protobuf/struct.pb.h>
-#include <spdlog/spdlog.h>
 
 #include "convert/conversion.h"
 #include "convert/grpc_status.h"
@@ -29,11 +28,10 @@ bool WriteAll(mg_connection* conn, const std::string& text) {
 // headers: extra header lines, each ending in \r\n.
 void Reply(mg_connection* conn, int code, const char* reason, const char* type,
            const std::string& body, const std::string& headers = "") {
-  WriteAll(conn, "HTTP/1.1 " + std::to_string(code) + " " + reason +
-                     "\r\nContent-Type: " + type +
-                     "\r\nCache-Control: no-store\r\nContent-Length: " +
-                     std::to_string(body.size()) + "\r\n" + headers +
-                     "Connection: close\r\n\r\n" + body);
+  WriteAll(conn,
+           "HTTP/1.1 " + std::to_string(code) + " " + reason + "\r\nContent-Type: " + type +
+               "\r\nCache-Control: no-store\r\nContent-Length: " + std::to_string(body.size()) +
+               "\r\n" + headers + "Connection: close\r\n\r\n" + body);
 }
 
 // A refusal before the body has been read: civetweb's error reply, which
@@ -127,8 +125,7 @@ void AnswerPreflight(const LiveViewPolicy& policy, mg_connection* conn, const ch
 
 // The live view's origin, token-transport and token checks; false when the
 // request was refused (and answered). Nothing of a body is read before.
-bool AdmitLiveCall(const LiveViewPolicy& policy, const SolveService* service,
-                   mg_connection* conn) {
+bool AdmitLiveCall(const LiveViewPolicy& policy, const SolveService* service, mg_connection* conn) {
   const mg_request_info* info = mg_get_request_info(conn);
   if (!policy.OriginAllowed(Header(conn, "Origin"), Header(conn, "Host"))) {
     Refuse(conn, 403, "the live view answers its own pages only (and --live-view-origins)\n");
@@ -197,9 +194,9 @@ class HttpServer::LiveSolveHandler : public CivetHandler {
     bool too_large = info->content_length > static_cast<long long>(limit);
     if (too_large || !ReadBody(conn, limit, &body, &too_large)) {
       Refuse(conn, too_large ? 413 : 400,
-             too_large ? "request larger than " + std::to_string(limit) +
-                             " bytes (--max-message-bytes)\n"
-                       : std::string("request body not received\n"));
+             too_large
+                 ? "request larger than " + std::to_string(limit) + " bytes (--max-message-bytes)\n"
+                 : std::string("request body not received\n"));
       return true;
     }
     grasp::v1::SolveRequest request;
@@ -224,7 +221,8 @@ class HttpServer::LiveSolveHandler : public CivetHandler {
 
     WriteAll(conn,
              "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\nCache-Control: no-store\r\n"
-             "X-Accel-Buffering: no\r\n" + cors + "Connection: close\r\n\r\n");
+             "X-Accel-Buffering: no\r\n" +
+                 cors + "Connection: close\r\n\r\n");
     const EventSink sink = [conn, &stalled, stall_bound](const grasp::v1::SolveEvent& e) {
       const bool result = e.has_result();
       const std::string data = result ? grasp::convert::ToJson(e.result(), false)
@@ -261,7 +259,6 @@ class HttpServer::LiveSolveHandler : public CivetHandler {
   }
 
  private:
-
   const Config config_;
   SolveService* service_;
   const LiveViewPolicy policy_;
@@ -297,14 +294,17 @@ class HttpServer::LiveWatchHandler : public CivetHandler {
       const int code = refused.refusal == Refusal::kAtCapacity ? 429
                        : refused.refusal == Refusal::kDraining ? 503
                                                                : 400;
-      Reply(conn, code, code == 429 ? "Too Many Requests" : code == 503 ? "Service Unavailable"
-                                                                         : "Bad Request",
+      Reply(conn, code,
+            code == 429   ? "Too Many Requests"
+            : code == 503 ? "Service Unavailable"
+                          : "Bad Request",
             "text/plain", refused.message + "\n", cors);
       return true;
     }
-    if (!WriteAll(conn, "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\n"
-                        "Cache-Control: no-store\r\nX-Accel-Buffering: no\r\n" +
-                            cors + "Connection: close\r\n\r\n")) {
+    if (!WriteAll(conn,
+                  "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\n"
+                  "Cache-Control: no-store\r\nX-Accel-Buffering: no\r\n" +
+                      cors + "Connection: close\r\n\r\n")) {
       return true;
     }
     std::vector<TraceHub::EventPtr> events;
@@ -364,11 +364,14 @@ int HttpServer::Start(const std::string& address, std::string* error) {
   // back. No cross-origin grants beyond the live view's own
   // (civetweb's default is "*").
   const std::vector<std::string> options = {
-      "listening_ports", address,
-      "num_threads", std::to_string(config_.http_threads),
+      "listening_ports",
+      address,
+      "num_threads",
+      std::to_string(config_.http_threads),
       "request_timeout_ms",
       std::to_string(static_cast<long>(config_.stall_timeout_seconds * 1000)),
-      "access_control_allow_origin", ""};
+      "access_control_allow_origin",
+      ""};
   try {
     server_ = std::make_unique<CivetServer>(options);
   } catch (const std::exception& e) {

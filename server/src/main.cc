@@ -1,9 +1,14 @@
 // graspd: the grasp force optimizer as a gRPC service.
-#include <algorithm>
+#include <absl/synchronization/mutex.h>
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
 #include <malloc.h>
 #include <pthread.h>
 #include <signal.h>
+#include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -11,12 +16,6 @@
 #include <memory>
 #include <sstream>
 #include <thread>
-
-#include <absl/synchronization/mutex.h>
-#include <grpcpp/ext/proto_server_reflection_plugin.h>
-#include <grpcpp/grpcpp.h>
-#include <grpcpp/health_check_service_interface.h>
-#include <spdlog/spdlog.h>
 
 #include "config.h"
 #include "grasp_service.h"
@@ -87,12 +86,10 @@ int Run(const graspd::Config& config) {
   }
 
   graspd::Metrics metrics;
-  graspd::WarmStartCache cache(config.cache_capacity,
-                               static_cast<size_t>(config.cache_max_bytes),
+  graspd::WarmStartCache cache(config.cache_capacity, static_cast<size_t>(config.cache_max_bytes),
                                config.cache_ttl_seconds);
-  cache.SetObserver([&metrics](size_t entries, size_t bytes) {
-    metrics.SetCacheSize(entries, bytes);
-  });
+  cache.SetObserver(
+      [&metrics](size_t entries, size_t bytes) { metrics.SetCacheSize(entries, bytes); });
   // Expired entries go even when no request comes to push them out.
   metrics.OnScrape([&cache] { cache.PurgeExpired(); });
   graspd::SolveService solver(config, &metrics, &cache, token);
@@ -184,10 +181,9 @@ int Run(const graspd::Config& config) {
     // ones finish, then close the transport; past the drain timeout gRPC
     // cancels what is left.
     service.StartDraining();
-    const auto deadline =
-        std::chrono::system_clock::now() +
-        std::chrono::duration_cast<std::chrono::system_clock::duration>(
-            std::chrono::duration<double>(config.drain_timeout_seconds));
+    const auto deadline = std::chrono::system_clock::now() +
+                          std::chrono::duration_cast<std::chrono::system_clock::duration>(
+                              std::chrono::duration<double>(config.drain_timeout_seconds));
     // Wait until no admitted call is left, and at least 100 ms, so that a
     // call already in the transport reaches the handler and gets a clean
     // UNAVAILABLE instead of being cancelled by Shutdown. Refused calls take
@@ -202,7 +198,8 @@ int Run(const graspd::Config& config) {
     // which would hold Shutdown to the deadline. It gets one second.
     auto shutdown_deadline = deadline;
     if (service.admitted() == 0) {
-      shutdown_deadline = std::min(deadline, std::chrono::system_clock::now() + std::chrono::seconds(1));
+      shutdown_deadline =
+          std::min(deadline, std::chrono::system_clock::now() + std::chrono::seconds(1));
     }
     server->Shutdown(shutdown_deadline);
   });

@@ -98,8 +98,9 @@ Metrics::Metrics()
                         .Add({});
   trace_events_dropped_ = &prometheus::BuildCounter()
                                .Name("graspd_trace_events_dropped_total")
-                               .Help("WatchTraces events dropped because the watcher lagged "
-                                     "(its queue was full)")
+                               .Help(
+                                   "WatchTraces events dropped because the watcher lagged "
+                                   "(its queue was full)")
                                .Register(*registry_)
                                .Add({});
   trace_watchers_ = &prometheus::BuildGauge()
@@ -125,8 +126,8 @@ Metrics::Metrics()
   for (const char* r : {"hit", "miss", "rejected"}) warm_start_series_.Get({r});
 }
 
-void Metrics::ObserveSolve(std::string_view rpc, std::string_view method,
-                           std::string_view outcome, double seconds) {
+void Metrics::ObserveSolve(std::string_view rpc, std::string_view method, std::string_view outcome,
+                           double seconds) {
   solve_series_.Get({rpc, method, outcome}, LatencyBuckets()).Observe(seconds);
 }
 

@@ -1,10 +1,10 @@
 #include "solve_service.h"
 
-#include <algorithm>
-#include <cctype>
-
 #include <spdlog/fmt/fmt.h>
 #include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <cctype>
 
 #include "convert/conversion.h"
 #include "convert/grpc_status.h"
@@ -18,9 +18,12 @@ namespace {
 
 const char* MethodLabel(grasp::Method m) {
   switch (m) {
-    case grasp::Method::kNewton: return "newton";
-    case grasp::Method::kGradientFlow: return "gradient_flow";
-    case grasp::Method::kInitialOnly: return "initial_only";
+    case grasp::Method::kNewton:
+      return "newton";
+    case grasp::Method::kGradientFlow:
+      return "gradient_flow";
+    case grasp::Method::kInitialOnly:
+      return "initial_only";
   }
   return "unknown";
 }
@@ -37,23 +40,27 @@ std::string Lower(std::string s) {
 
 const char* RefusalLabel(Refusal r) {
   switch (r) {
-    case Refusal::kNone: return "ok";
+    case Refusal::kNone:
+      return "ok";
     case Refusal::kDraining:
-    case Refusal::kAtCapacity: return "rejected";
+    case Refusal::kAtCapacity:
+      return "rejected";
     case Refusal::kUnauthenticated:
     case Refusal::kUndecodable:
     case Refusal::kBadArgument:
-    case Refusal::kTooLarge: return "error";
+    case Refusal::kTooLarge:
+      return "error";
     case Refusal::kCancelled:
-    case Refusal::kDeadline: return "cancelled";
-    case Refusal::kStalled: return "stalled";
+    case Refusal::kDeadline:
+      return "cancelled";
+    case Refusal::kStalled:
+      return "stalled";
   }
   return "error";
 }
 
 // An answer that never reached the solver.
-void SetInvalid(const grasp::v1::SolveRequest& request, const std::string& message,
-                Outcome* out) {
+void SetInvalid(const grasp::v1::SolveRequest& request, const std::string& message, Outcome* out) {
   out->response.set_status(grasp::v1::INVALID_INPUT);
   out->response.set_message(message);
   out->response.set_grasp_id(request.grasp().id());
@@ -78,11 +85,11 @@ Outcome SolveService::Watch(const grasp::v1::WatchTracesRequest& request,
   const double f = request.sample_fraction();
   if (!(f >= 0 && f <= 1)) {
     return Refuse(Refusal::kBadArgument, "sample_fraction is " + fmt::format("{:g}", f) +
-                                         "; give 0 (every call) or (0, 1]");
+                                             "; give 0 (every call) or (0, 1]");
   }
   if (request.grasp_id_prefix().size() > kMaxGraspIdBytes) {
     return Refuse(Refusal::kBadArgument, "grasp_id_prefix is longer than a grasp id may be (" +
-                                         std::to_string(kMaxGraspIdBytes) + " bytes)");
+                                             std::to_string(kMaxGraspIdBytes) + " bytes)");
   }
   std::string error;
   bool draining = false;
@@ -106,16 +113,23 @@ std::string SolveService::StalledMessage() const {
 
 CallEnd SolveService::EndOf(const Outcome& outcome) {
   switch (outcome.refusal) {
-    case Refusal::kNone: break;
-    case Refusal::kDraining: return {grpc::UNAVAILABLE, outcome.message};
-    case Refusal::kUnauthenticated: return {grpc::UNAUTHENTICATED, outcome.message};
+    case Refusal::kNone:
+      break;
+    case Refusal::kDraining:
+      return {grpc::UNAVAILABLE, outcome.message};
+    case Refusal::kUnauthenticated:
+      return {grpc::UNAUTHENTICATED, outcome.message};
     case Refusal::kUndecodable:
-    case Refusal::kBadArgument: return {grpc::INVALID_ARGUMENT, outcome.message};
+    case Refusal::kBadArgument:
+      return {grpc::INVALID_ARGUMENT, outcome.message};
     case Refusal::kAtCapacity:
-    case Refusal::kTooLarge: return {grpc::RESOURCE_EXHAUSTED, outcome.message};
+    case Refusal::kTooLarge:
+      return {grpc::RESOURCE_EXHAUSTED, outcome.message};
     case Refusal::kCancelled:
-    case Refusal::kStalled: return {grpc::CANCELLED, outcome.message};
-    case Refusal::kDeadline: return {grpc::DEADLINE_EXCEEDED, outcome.message};
+    case Refusal::kStalled:
+      return {grpc::CANCELLED, outcome.message};
+    case Refusal::kDeadline:
+      return {grpc::DEADLINE_EXCEEDED, outcome.message};
   }
   const grasp::v1::SolveResponse& r = outcome.response;
   const grasp::convert::StatusRow& row = grasp::convert::RowOf(r.status());
@@ -171,7 +185,8 @@ Admission::Ticket SolveService::Admit(const CallInfo& call, Admission::Pool pool
     return {};
   }
   if (!auth_.Allows(call.authorization)) {
-    *refused = Refuse(Refusal::kUnauthenticated, "missing or wrong 'authorization: Bearer <token>'");
+    *refused =
+        Refuse(Refusal::kUnauthenticated, "missing or wrong 'authorization: Bearer <token>'");
     return {};
   }
   Admission::Ticket ticket = admission_.Admit(pool);
@@ -252,9 +267,13 @@ Outcome SolveService::Answer(const CallInfo& call, const grasp::v1::SolveRequest
   bool have_warm = false;
   if (cacheable && !request.options().cold_start() && WarmStartable(core.options.method)) {
     switch (cache_->Get(id, fingerprint, &warm)) {
-      case WarmStartCache::Lookup::kHit: have_warm = true; break;
+      case WarmStartCache::Lookup::kHit:
+        have_warm = true;
+        break;
       case WarmStartCache::Lookup::kMiss:
-      case WarmStartCache::Lookup::kStale: metrics_->CountWarmStart("miss"); break;
+      case WarmStartCache::Lookup::kStale:
+        metrics_->CountWarmStart("miss");
+        break;
     }
   }
 
@@ -308,8 +327,8 @@ Outcome SolveService::Answer(const CallInfo& call, const grasp::v1::SolveRequest
   grasp::convert::Answer(request, summary, &out.response);
   if (traced) traced.Result(out.response);  // WatchTraces: the call's last event
   out.label = Lower(grasp::StatusName(summary.status));
-  const bool answered = summary.status == grasp::Status::kOptimal ||
-                        summary.status == grasp::Status::kIterationLimit;
+  const bool answered =
+      summary.status == grasp::Status::kOptimal || summary.status == grasp::Status::kIterationLimit;
   if (answered || summary.status == grasp::Status::kConeViolated) ObserveAnswer(summary);
   // Unsafe forces are never anyone's warm start.
   if (cacheable && answered) cache_->Put(id, fingerprint, summary.forces);

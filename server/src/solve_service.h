@@ -4,12 +4,12 @@
 // translate it (to a grpc::Status, an HTTP status, an error event).
 #pragma once
 
+#include <grpcpp/support/status_code_enum.h>
+
 #include <chrono>
 #include <functional>
 #include <mutex>
 #include <string>
-
-#include <grpcpp/support/status_code_enum.h>
 
 #include "admission.h"
 #include "bearer_auth.h"
@@ -27,11 +27,11 @@ namespace graspd {
 struct CallInfo {
   const char* rpc = "Solve";
   std::string peer;
-  std::string authorization;           // the header's value, or empty
-  std::function<bool()> cancelled;     // the client went away
+  std::string authorization;        // the header's value, or empty
+  std::function<bool()> cancelled;  // the client went away
   std::function<bool()> deadline_passed;
-  std::function<bool()> stalled;       // the reader took no data for too long
-  bool read_only = false;              // neither read nor write the cache
+  std::function<bool()> stalled;  // the reader took no data for too long
+  bool read_only = false;         // neither read nor write the cache
 };
 
 // Why a call (or the rest of it) is not answered. The transports map each
@@ -85,8 +85,7 @@ class InflightScope {
 
 class SolveService {
  public:
-  SolveService(const Config& config, Metrics* metrics, WarmStartCache* cache,
-               std::string token);
+  SolveService(const Config& config, Metrics* metrics, WarmStartCache* cache, std::string token);
 
   // Admission of a call: a ticket, or (empty ticket) *refused says why.
   // Authentication comes first, then the pool: never queue beyond it.

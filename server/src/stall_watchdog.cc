@@ -4,8 +4,7 @@
 
 namespace graspd {
 
-StallWatchdog::StallWatchdog(Clock::duration bound)
-    : bound_(bound), thread_([this] { Run(); }) {}
+StallWatchdog::StallWatchdog(Clock::duration bound) : bound_(bound), thread_([this] { Run(); }) {}
 
 StallWatchdog::~StallWatchdog() {
   {

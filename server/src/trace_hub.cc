@@ -72,8 +72,7 @@ TraceHub::Subscription TraceHub::Subscribe(const std::string& prefix, double sam
     return Subscription();
   }
   if (static_cast<int>(watchers_.size()) >= max_watchers_) {
-    *error = "server at capacity (" + std::to_string(max_watchers_) +
-             " watchers, --max-watchers)";
+    *error = "server at capacity (" + std::to_string(max_watchers_) + " watchers, --max-watchers)";
     return Subscription();
   }
   auto watcher = std::make_shared<Watcher>(prefix, sample_fraction);

@@ -47,14 +47,14 @@ uint64_t Fingerprint(const grasp::Grasp& grasp) {
 WarmStartCache::WarmStartCache(int capacity, size_t max_bytes, double ttl_seconds)
     : capacity_(capacity > 0 ? static_cast<size_t>(capacity) : 0),
       max_bytes_(max_bytes),
-      ttl_(std::chrono::duration_cast<Clock::duration>(
-          std::chrono::duration<double>(ttl_seconds))) {}
+      ttl_(
+          std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(ttl_seconds))) {
+}
 
 size_t WarmStartCache::EntryBytes(const std::string& id, const grasp::ForceMatrix& forces) {
   // The id is held twice (entry and index); a list node, a hash node and an
   // age node each carry a few pointers.
-  return 2 * id.size() + static_cast<size_t>(forces.size()) * sizeof(double) +
-         sizeof(Entry) + 128;
+  return 2 * id.size() + static_cast<size_t>(forces.size()) * sizeof(double) + sizeof(Entry) + 128;
 }
 
 void WarmStartCache::SetObserver(Observer observer) {

@@ -71,8 +71,8 @@ class WarmStartCache {
   std::function<Clock::time_point()> now_ = [] { return Clock::now(); };
   Observer observer_;
   mutable std::mutex mutex_;
-  LruList lru_;                             // front: most recently used
-  std::list<LruList::iterator> by_age_;     // front: stored longest ago
+  LruList lru_;                          // front: most recently used
+  std::list<LruList::iterator> by_age_;  // front: stored longest ago
   std::unordered_map<std::string, LruList::iterator> index_;
   size_t bytes_ = 0;
 };

@@ -1,11 +1,10 @@
 // Benchmarks of the core, each for k contacts (the argument): the paper's
 // case for k = 4, evenly spread soft fingers on a sphere otherwise, gravity.
 // BM_NaiveFlow is the baseline: eq. (22) with an explicit dense projector.
+#include <benchmark/benchmark.h>
 #include <malloc.h>
 
 #include <cstdlib>
-
-#include <benchmark/benchmark.h>
 
 #include "grasp/core/grasp_model.h"
 #include "grasp/core/solver.h"
@@ -50,8 +49,8 @@ void BM_NaiveFlow(benchmark::State& state) {
   const SolveSummary init = Solve(g, testing::PaperGravity(), o);
   const Eigen::VectorXd f0 =
       Eigen::Map<const Eigen::VectorXd>(init.forces.data(), init.forces.size());
-  const testing::DenseGradientFlow dense(
-      m, 1.0, 1e-3, testing::DenseGradientFlow::Projector::kFromBasis);
+  const testing::DenseGradientFlow dense(m, 1.0, 1e-3,
+                                         testing::DenseGradientFlow::Projector::kFromBasis);
   for (auto _ : state) {
     Eigen::MatrixXd p = dense.PFromForces(f0);
     for (int it = 0; it < 300; ++it) dense.Step(&p, 0.05);

@@ -46,8 +46,8 @@ int main(int argc, char** argv) {
                                         grasp::ContactModel::kHardFinger};
   std::vector<double> start_ratio, quality_ratio;
   for (int i = 0; i < 300; ++i) {
-    const grasp::Grasp g = grasp::testing::SurfaceGrasp(static_cast<grasp::testing::Shape>(i % 3),
-                                                        k > 0 ? k : 3 + i % 7, models[i % 2], 1.0, &rng);
+    const grasp::Grasp g = grasp::testing::SurfaceGrasp(
+        static_cast<grasp::testing::Shape>(i % 3), k > 0 ? k : 3 + i % 7, models[i % 2], 1.0, &rng);
     const grasp::Wrench w = grasp::testing::RandomWrench(2.0, 0.5, &rng);
     SolverOptions o;
     SolveSummary s;
@@ -59,8 +59,9 @@ int main(int argc, char** argv) {
     o.report_quality = true;
     quality_ratio.push_back(TimeSolves(g, w, o, 5, &s) / plain);
   }
-  std::printf("k %d: %zu max-margin starts, start / Newton phase median %.2f (p90 %.2f); "
-              "%zu solves, with quality / without median %.2f (p90 %.2f)\n",
-              k, start_ratio.size(), Quantile(start_ratio, 0.5), Quantile(start_ratio, 0.9),
-              quality_ratio.size(), Quantile(quality_ratio, 0.5), Quantile(quality_ratio, 0.9));
+  std::printf(
+      "k %d: %zu max-margin starts, start / Newton phase median %.2f (p90 %.2f); "
+      "%zu solves, with quality / without median %.2f (p90 %.2f)\n",
+      k, start_ratio.size(), Quantile(start_ratio, 0.5), Quantile(start_ratio, 0.9),
+      quality_ratio.size(), Quantile(quality_ratio, 0.5), Quantile(quality_ratio, 0.9));
 }

@@ -1,8 +1,8 @@
 // Every bad input comes back as INVALID_INPUT naming the contact and field.
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <limits>
-
-#include <gtest/gtest.h>
 
 #include "grasp/core/solver.h"
 #include "support/grasps.h"
@@ -62,8 +62,7 @@ TEST(BadInput, TinyForceLimitsGiveAConsistentMessage) {
   const SolveSummary s = Solve(g, testing::PaperGravity(), o);
   EXPECT_EQ(s.status, Status::kMarginUnreachable);
   EXPECT_NE(s.message.find("max_normal_force"), std::string::npos) << s.message;
-  EXPECT_EQ(s.message.find("largest reachable smallest margin"), std::string::npos)
-      << s.message;
+  EXPECT_EQ(s.message.find("largest reachable smallest margin"), std::string::npos) << s.message;
 }
 
 TEST(BadInput, NoContacts) {

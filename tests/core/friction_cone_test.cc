@@ -1,10 +1,11 @@
 // White-box: the closed-form derivatives of psi against the general trace
 // formulas and against finite differences of the cost.
+#include "friction_cone.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 
-#include "friction_cone.h"
 #include "grasp/core/grasp_model.h"
 #include "support/grasps.h"
 
@@ -27,16 +28,15 @@ void ExpectFiniteDifferences(const ConeSet& cones, const GraspModel& m, const Ei
     cones.Gradient(xm, &gm);
     const Eigen::VectorXd column = (gp - gm) / (2 * step);
     for (int l = 0; l < 4; ++l) {
-      if (m.frame(j / 4).active[l])
-        EXPECT_NEAR(column[4 * (j / 4) + l], h1[j / 4](j % 4, l), 1e-5);
+      if (m.frame(j / 4).active[l]) EXPECT_NEAR(column[4 * (j / 4) + l], h1[j / 4](j % 4, l), 1e-5);
     }
   }
 }
 
 TEST(FrictionCone, ClosedFormDerivativesMatchTracesAndFiniteDifferences) {
   std::mt19937 rng(17);
-  for (ContactModel model : {ContactModel::kSoftFinger, ContactModel::kHardFinger,
-                             ContactModel::kFrictionless}) {
+  for (ContactModel model :
+       {ContactModel::kSoftFinger, ContactModel::kHardFinger, ContactModel::kFrictionless}) {
     for (double sigma : {1.0, 1.25}) {
       Grasp g = testing::SurfaceGrasp(testing::Shape::kSphere, 3, model, 1.0, &rng);
       g.contacts[1].max_normal_force = 3.0;
@@ -76,8 +76,8 @@ TEST(FrictionCone, ClosedFormDerivativesMatchTracesAndFiniteDifferences) {
 // closed-form derivatives against finite differences, and its value.
 TEST(FrictionCone, LogBarrierDerivativesMatchFiniteDifferences) {
   std::mt19937 rng(19);
-  for (ContactModel model : {ContactModel::kSoftFinger, ContactModel::kHardFinger,
-                             ContactModel::kFrictionless}) {
+  for (ContactModel model :
+       {ContactModel::kSoftFinger, ContactModel::kHardFinger, ContactModel::kFrictionless}) {
     Grasp g = testing::SurfaceGrasp(testing::Shape::kBox, 3, model, 1.0, &rng);
     g.contacts[2].max_normal_force = 2.5;
     GraspModel m;

@@ -27,15 +27,14 @@ TEST(GradientFlow, EveryIterateBalancesTheWrench) {
   std::string error;
   ASSERT_TRUE(GraspModel::Build(g, FrictionConvention::kPaper, &m, &error));
   int iterates = 0;
-  const SolveSummary s =
-      Solve(g, w, FlowOptions(0.0), nullptr, [&](const IterationEvent& e) {
-        if (e.phase == Phase::kOptimize) {
-          ++iterates;
-          const Vector6d r = m.Apply(Flat(e.forces)) + w.AsVector();
-          EXPECT_LE(r.norm(), 1e-9) << "iteration " << e.index;
-        }
-        return true;
-      });
+  const SolveSummary s = Solve(g, w, FlowOptions(0.0), nullptr, [&](const IterationEvent& e) {
+    if (e.phase == Phase::kOptimize) {
+      ++iterates;
+      const Vector6d r = m.Apply(Flat(e.forces)) + w.AsVector();
+      EXPECT_LE(r.norm(), 1e-9) << "iteration " << e.index;
+    }
+    return true;
+  });
   EXPECT_EQ(iterates, 300);
   EXPECT_EQ(s.iterations, 300);
   EXPECT_LE(s.equilibrium_residual, 1e-9);
@@ -45,9 +44,8 @@ TEST(GradientFlow, EveryIterateBalancesTheWrench) {
 // finger's margin turns negative during the flow, and the detector says so.
 TEST(GradientFlow, ZeroMarginStartLetsContactFourSlip) {
   bool negative = false;
-  const SolveSummary s = Solve(testing::PaperGrasp(), testing::PaperGravity(),
-                               FlowOptions(0.0), nullptr,
-                               [&](const IterationEvent& e) {
+  const SolveSummary s = Solve(testing::PaperGrasp(), testing::PaperGravity(), FlowOptions(0.0),
+                               nullptr, [&](const IterationEvent& e) {
                                  if (e.phase == Phase::kOptimize && e.margins[3] < 0)
                                    negative = true;
                                  return true;
@@ -69,12 +67,11 @@ TEST(GradientFlow, ZeroMarginStartLetsContactFourSlip) {
 // the direction of travel agrees with the paper's f_inf - f0 (the end point
 // itself is not reproducible from eq. 22 as printed; see docs/paper-notes.md).
 TEST(GradientFlow, HeadsTowardsThePapersAnswer) {
-  const SolveSummary s = Solve(testing::PaperGrasp(), testing::PaperGravity(),
-                               FlowOptions(0.2));
+  const SolveSummary s = Solve(testing::PaperGrasp(), testing::PaperGravity(), FlowOptions(0.2));
   ASSERT_TRUE(s.ok()) << s.message;
   Eigen::VectorXd paper_inf(16);
-  paper_inf << 1.0690, -0.9872, 2.0839, -0.0031, -0.0306, 3.7720, 7.2506, 0.0277,
-      0.4383, 4.1793, 9.1604, -0.0336, -3.0074, -1.5640, 6.1661, 0.0103;
+  paper_inf << 1.0690, -0.9872, 2.0839, -0.0031, -0.0306, 3.7720, 7.2506, 0.0277, 0.4383, 4.1793,
+      9.1604, -0.0336, -3.0074, -1.5640, 6.1661, 0.0103;
   const Eigen::VectorXd f0 = Flat(s.initial.forces);
   const Eigen::VectorXd ours = Flat(s.forces) - f0;
   const Eigen::VectorXd theirs = paper_inf - f0;
@@ -85,10 +82,10 @@ TEST(GradientFlow, ConstraintProjectorEqualsStructureProjector) {
   GraspModel m;
   std::string error;
   ASSERT_TRUE(GraspModel::Build(testing::PaperGrasp(), FrictionConvention::kPaper, &m, &error));
-  const testing::DenseGradientFlow literal(
-      m, 1.0, 1e-3, testing::DenseGradientFlow::Projector::kFromConstraints);
-  const testing::DenseGradientFlow basis(
-      m, 1.0, 1e-3, testing::DenseGradientFlow::Projector::kFromBasis);
+  const testing::DenseGradientFlow literal(m, 1.0, 1e-3,
+                                           testing::DenseGradientFlow::Projector::kFromConstraints);
+  const testing::DenseGradientFlow basis(m, 1.0, 1e-3,
+                                         testing::DenseGradientFlow::Projector::kFromBasis);
   EXPECT_LT((literal.projector() - basis.projector()).cwiseAbs().maxCoeff(), 1e-9);
 }
 
@@ -99,15 +96,13 @@ TEST(GradientFlow, MatchesTheLiteralDenseFlow) {
     GraspModel m;
     std::string error;
     ASSERT_TRUE(GraspModel::Build(g, FrictionConvention::kPaper, &m, &error));
-    const testing::DenseGradientFlow dense(
-        m, 1.0, 1e-3, testing::DenseGradientFlow::Projector::kFromConstraints);
+    const testing::DenseGradientFlow dense(m, 1.0, 1e-3,
+                                           testing::DenseGradientFlow::Projector::kFromConstraints);
     std::vector<Eigen::VectorXd> fast;
-    const SolveSummary s = Solve(g, w, FlowOptions(0.2), nullptr,
-                                 [&](const IterationEvent& e) {
-                                   if (e.phase == Phase::kOptimize)
-                                     fast.push_back(Flat(e.forces));
-                                   return true;
-                                 });
+    const SolveSummary s = Solve(g, w, FlowOptions(0.2), nullptr, [&](const IterationEvent& e) {
+      if (e.phase == Phase::kOptimize) fast.push_back(Flat(e.forces));
+      return true;
+    });
     ASSERT_EQ(fast.size(), 300u);
     Eigen::MatrixXd p = dense.PFromForces(Flat(s.initial.forces));
     for (int it = 0; it < 300; ++it) {
@@ -124,8 +119,8 @@ TEST(GradientFlow, MarginFloorHoldsAtEveryIterate) {
   SolverOptions o = FlowOptions(0.3);
   o.margin_floor = 0.1;
   double worst = 1.0;
-  const SolveSummary s = Solve(testing::PaperGrasp(), testing::PaperGravity(), o,
-                               nullptr, [&](const IterationEvent& e) {
+  const SolveSummary s = Solve(testing::PaperGrasp(), testing::PaperGravity(), o, nullptr,
+                               [&](const IterationEvent& e) {
                                  if (e.phase == Phase::kOptimize)
                                    worst = std::min(worst, e.margins.minCoeff());
                                  return true;

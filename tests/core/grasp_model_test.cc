@@ -1,9 +1,10 @@
+#include "grasp/core/grasp_model.h"
+
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
 #include <Eigen/QR>
 
-#include "grasp/core/grasp_model.h"
 #include "support/grasps.h"
 
 namespace grasp {
@@ -12,7 +13,8 @@ namespace {
 TEST(GraspModel, PaperGraspMatrixFollowsEquationFive) {
   GraspModel m;
   std::string error;
-  ASSERT_TRUE(GraspModel::Build(testing::PaperGrasp(), FrictionConvention::kPaper, &m, &error)) << error;
+  ASSERT_TRUE(GraspModel::Build(testing::PaperGrasp(), FrictionConvention::kPaper, &m, &error))
+      << error;
   EXPECT_EQ(m.rank(), 6);
   const ContactFrame& f = m.frame(3);
   const Eigen::MatrixXd g = m.matrix();
@@ -27,8 +29,7 @@ TEST(GraspModel, PaperGraspMatrixFollowsEquationFive) {
 TEST(GraspModel, PseudoInverseMatchesDenseAndProjectsOntoNullSpace) {
   std::mt19937 rng(3);
   for (ContactModel model : {ContactModel::kSoftFinger, ContactModel::kHardFinger}) {
-    const Grasp grasp =
-        testing::SurfaceGrasp(testing::Shape::kBox, 9, model, 40.0, &rng);
+    const Grasp grasp = testing::SurfaceGrasp(testing::Shape::kBox, 9, model, 40.0, &rng);
     GraspModel m;
     std::string error;
     ASSERT_TRUE(GraspModel::Build(grasp, FrictionConvention::kPaper, &m, &error)) << error;
@@ -46,8 +47,8 @@ TEST(GraspModel, PseudoInverseMatchesDenseAndProjectsOntoNullSpace) {
 
 TEST(GraspModel, BuildsRightHandedFramesWhenTangentsAreAbsent) {
   std::mt19937 rng(5);
-  const Grasp grasp = testing::SurfaceGrasp(testing::Shape::kSphere, 12,
-                                            ContactModel::kSoftFinger, 1.0, &rng);
+  const Grasp grasp =
+      testing::SurfaceGrasp(testing::Shape::kSphere, 12, ContactModel::kSoftFinger, 1.0, &rng);
   GraspModel m;
   std::string error;
   ASSERT_TRUE(GraspModel::Build(grasp, FrictionConvention::kPaper, &m, &error));

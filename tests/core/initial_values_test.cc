@@ -18,8 +18,7 @@ void ExpectForces(const ForceMatrix& f, const std::vector<double>& expected) {
   ASSERT_EQ(f.size(), static_cast<Eigen::Index>(expected.size()));
   for (int i = 0; i < f.rows(); ++i) {
     for (int j = 0; j < 4; ++j) {
-      EXPECT_NEAR(f(i, j), expected[4 * i + j], 1e-3)
-          << "contact " << i << " component " << j;
+      EXPECT_NEAR(f(i, j), expected[4 * i + j], 1e-3) << "contact " << i << " component " << j;
     }
   }
 }
@@ -31,8 +30,8 @@ TEST(PaperInitialValues, GravityZeroMarginTakes65Iterations) {
   EXPECT_EQ(s.initial.initializer, Initializer::kPaperIteration);
   // Section 5.1; the paper prints "-2.00636.7365" for -2.0063, 6.7365.
   ExpectForces(s.initial.forces,
-               {1.8817, -1.3927, 5.4983, -0.0063, -1.1667, 4.3946, 8.7914, 0.0143,
-                1.6005, 4.949, 10.082, -0.0173, -4.2103, -2.0063, 6.7365, 0.0117});
+               {1.8817, -1.3927, 5.4983, -0.0063, -1.1667, 4.3946, 8.7914, 0.0143, 1.6005, 4.949,
+                10.082, -0.0173, -4.2103, -2.0063, 6.7365, 0.0117});
   EXPECT_GE(s.initial.margins.minCoeff(), 0.0);
   EXPECT_EQ(s.forces, s.initial.forces);
 }
@@ -41,9 +40,8 @@ TEST(PaperInitialValues, GravityTwentyPercentMargin) {
   const SolveSummary s = Initial(testing::PaperGravity(), 0.2);
   ASSERT_EQ(s.status, Status::kOptimal) << s.message;
   ExpectForces(s.initial.forces,
-               {3.2296, -2.5268, 11.4984, -0.0063, -2.5501, 7.6842, 16.9618,
-                0.0143, 3.3656, 8.2386, 19.6768, -0.0173, -6.9826, -3.6801,
-                14.1611, 0.0117});
+               {3.2296, -2.5268, 11.4984, -0.0063, -2.5501, 7.6842, 16.9618, 0.0143, 3.3656, 8.2386,
+                19.6768, -0.0173, -6.9826, -3.6801, 14.1611, 0.0117});
   EXPECT_GE(s.initial.margins.minCoeff(), 0.2);
 }
 
@@ -52,9 +50,8 @@ TEST(PaperInitialValues, ExternalWrenchTakes75Iterations) {
   ASSERT_EQ(s.status, Status::kOptimal) << s.message;
   EXPECT_EQ(s.initial.iterations, 75);
   ExpectForces(s.initial.forces,
-               {4.3725, -3.7239, 15.6440, -0.0049, -3.3327, 10.4442, 21.7662,
-                0.018, 4.4708, 10.3838, 27.0187, -0.0177, -8.8669, -5.3194,
-                18.5655, 0.007});
+               {4.3725, -3.7239, 15.6440, -0.0049, -3.3327, 10.4442, 21.7662, 0.018, 4.4708,
+                10.3838, 27.0187, -0.0177, -8.8669, -5.3194, 18.5655, 0.007});
   EXPECT_GE(s.initial.margins.minCoeff(), 0.2);
 }
 
@@ -86,7 +83,8 @@ TEST(PaperInitialValues, ClosedFormMatchesLiteralLoop) {
         const Eigen::Vector4d f = trace[j].forces.row(i).transpose();
         const Contact& c = g.contacts[i];
         pass = pass && f[2] > 0 &&
-               SafetyMargin(c.model, FrictionConvention::kPaper, c.friction, c.torsional_friction, f) >= rho_d &&
+               SafetyMargin(c.model, FrictionConvention::kPaper, c.friction, c.torsional_friction,
+                            f) >= rho_d &&
                std::abs(f[3]) <= c.torsional_friction * f[2];
       }
       EXPECT_EQ(pass, j + 1 == trace.size()) << "trial " << trial << " j " << j;

@@ -43,7 +43,8 @@ TEST(MaxMarginStart, ProjectedNormalsLeaveContactsOutsideTheirCones) {
   const Eigen::VectorXd h = m.ProjectToNullSpace(normals);
   int outside = 0;
   for (int i = 0; i < 5; ++i) {
-    if (SafetyMargin(ContactModel::kHardFinger, FrictionConvention::kPaper, 0.5, 0, h.segment<4>(4 * i)) < 0)
+    if (SafetyMargin(ContactModel::kHardFinger, FrictionConvention::kPaper, 0.5, 0,
+                     h.segment<4>(4 * i)) < 0)
       ++outside;
   }
   EXPECT_GE(outside, 1);
@@ -79,8 +80,7 @@ TEST(MaxMarginStart, ReportsTheLargestReachableMargin) {
   o.initial_margin = 0.95;
   const SolveSummary s = Solve(FiveFingerBox(), Gravity(), o);
   ASSERT_EQ(s.status, Status::kMarginUnreachable);
-  EXPECT_NE(s.message.find("largest reachable smallest margin is"), std::string::npos)
-      << s.message;
+  EXPECT_NE(s.message.find("largest reachable smallest margin is"), std::string::npos) << s.message;
   // The reported best is itself reachable, and a bit more is not.
   EXPECT_GT(s.min_margin, 0.18);
   o.initial_margin = s.min_margin - 1e-3;
@@ -98,8 +98,7 @@ TEST(MaxMarginStart, NothingReachesAnyMarginWhenFingersCannotPull) {
   up.force = {0, 0, 1};
   const SolveSummary s = Solve(g, up, SolverOptions());
   EXPECT_EQ(s.status, Status::kMarginUnreachable);
-  EXPECT_NE(s.message.find("no force balancing the wrench lies inside every"),
-            std::string::npos)
+  EXPECT_NE(s.message.find("no force balancing the wrench lies inside every"), std::string::npos)
       << s.message;
 }
 

@@ -20,7 +20,6 @@ SolverOptions PlainOptimum() {
   return o;
 }
 
-
 Eigen::VectorXd Flat(const ForceMatrix& f) {
   return Eigen::Map<const Eigen::VectorXd>(f.data(), f.size());
 }
@@ -28,8 +27,8 @@ Eigen::VectorXd Flat(const ForceMatrix& f) {
 // ||(I - G^+ G) grad psi||, from the dense formulas, relative to the size of
 // the two terms (W_p and P^-1 W_i P^-1) that balance at the optimum.
 double ProjectedGradient(const GraspModel& m, const Eigen::VectorXd& f) {
-  const testing::DenseGradientFlow dense(
-      m, 1.0, 1e-3, testing::DenseGradientFlow::Projector::kNone);
+  const testing::DenseGradientFlow dense(m, 1.0, 1e-3,
+                                         testing::DenseGradientFlow::Projector::kNone);
   const Eigen::VectorXd g = dense.ForceGradient(f);
   return m.ProjectToNullSpace(g).norm() / dense.ForceGradientScale(f);
 }
@@ -37,8 +36,8 @@ double ProjectedGradient(const GraspModel& m, const Eigen::VectorXd& f) {
 // An independent optimiser: dense Newton over an explicit null-space basis,
 // with the Hessian by central differences of the dense gradient.
 Eigen::VectorXd DenseOptimum(const GraspModel& m, Eigen::VectorXd f) {
-  const testing::DenseGradientFlow dense(
-      m, 1.0, 1e-3, testing::DenseGradientFlow::Projector::kNone);
+  const testing::DenseGradientFlow dense(m, 1.0, 1e-3,
+                                         testing::DenseGradientFlow::Projector::kNone);
   std::vector<int> active;
   for (int i = 0; i < m.contact_count(); ++i)
     for (int j = 0; j < 4; ++j)
@@ -59,17 +58,17 @@ Eigen::VectorXd DenseOptimum(const GraspModel& m, Eigen::VectorXd f) {
     Eigen::MatrixXd h(z.cols(), z.cols());
     const double eps = 1e-6 * std::max(1.0, f.norm()) * 1e-2;
     for (int c = 0; c < z.cols(); ++c) {
-      h.col(c) = z.transpose() *
-                 (dense.ForceGradient(f + eps * z.col(c)) -
-                  dense.ForceGradient(f - eps * z.col(c))) /
-                 (2 * eps);
+      h.col(c) =
+          z.transpose() *
+          (dense.ForceGradient(f + eps * z.col(c)) - dense.ForceGradient(f - eps * z.col(c))) /
+          (2 * eps);
     }
     h = 0.5 * (h + h.transpose()).eval();
     const Eigen::VectorXd dz = -h.ldlt().solve(g);
     double t = 1.0;
     const double c0 = dense.Cost(f);
-    while (t > 1e-12 && (!inside(f + t * z * dz) ||
-                         dense.Cost(f + t * z * dz) > c0 + 1e-4 * t * g.dot(dz)))
+    while (t > 1e-12 &&
+           (!inside(f + t * z * dz) || dense.Cost(f + t * z * dz) > c0 + 1e-4 * t * g.dot(dz)))
       t *= 0.5;
     if (t <= 1e-12) break;
     f += t * z * dz;
@@ -97,8 +96,7 @@ TEST(Newton, NoFlowIterateIsCheaper) {
     flow.method = Method::kGradientFlow;
     flow.initial_margin = 0.2;
     if (floor >= 0) newton.margin_floor = flow.margin_floor = floor;
-    const SolveSummary best =
-        Solve(testing::PaperGrasp(), testing::PaperGravity(), newton);
+    const SolveSummary best = Solve(testing::PaperGrasp(), testing::PaperGravity(), newton);
     ASSERT_EQ(best.status, Status::kOptimal);
     int feasible = 0;
     Solve(testing::PaperGrasp(), testing::PaperGravity(), flow, nullptr,
@@ -118,8 +116,7 @@ TEST(Newton, AgreesWithAnIndependentDenseSolver) {
   std::mt19937 rng(11);
   int compared = 0;
   for (int trial = 0; trial < 24; ++trial) {
-    const ContactModel model =
-        trial % 2 ? ContactModel::kSoftFinger : ContactModel::kHardFinger;
+    const ContactModel model = trial % 2 ? ContactModel::kSoftFinger : ContactModel::kHardFinger;
     const testing::Shape shape = static_cast<testing::Shape>(trial % 3);
     const Grasp g = testing::SurfaceGrasp(shape, 4 + trial % 5, model, 1.0, &rng);
     const Wrench w = testing::RandomWrench(1.0, 0.3, &rng);
@@ -130,7 +127,9 @@ TEST(Newton, AgreesWithAnIndependentDenseSolver) {
     ASSERT_TRUE(GraspModel::Build(g, FrictionConvention::kPaper, &m, &error));
     const Eigen::VectorXd ours = Flat(s.forces);
     const Eigen::VectorXd theirs = DenseOptimum(m, Flat(s.initial.forces));
-    EXPECT_LT((ours - theirs).norm(), 1e-5 * ours.norm()) << "trial " << trial << " init " << InitializerName(s.initial.initializer) << " sum f3 " << s.initial.forces.col(2).sum() << " ours " << ours.norm() << " theirs " << theirs.norm();
+    EXPECT_LT((ours - theirs).norm(), 1e-5 * ours.norm())
+        << "trial " << trial << " init " << InitializerName(s.initial.initializer) << " sum f3 "
+        << s.initial.forces.col(2).sum() << " ours " << ours.norm() << " theirs " << theirs.norm();
     EXPECT_LT(ProjectedGradient(m, ours), 1e-8)
         << "trial " << trial << " decrement " << s.newton_decrement << " min margin "
         << s.min_margin << " iterations " << s.iterations << " cost " << s.cost;
@@ -144,8 +143,8 @@ TEST(Newton, MarginFloorHoldsAtEveryIterate) {
     SolverOptions o = testing::PaperOptions();
     o.margin_floor = floor;
     double worst = 1.0;
-    const SolveSummary s = Solve(testing::PaperGrasp(), testing::PaperExternalWrench(),
-                                 o, nullptr, [&](const IterationEvent& e) {
+    const SolveSummary s = Solve(testing::PaperGrasp(), testing::PaperExternalWrench(), o, nullptr,
+                                 [&](const IterationEvent& e) {
                                    if (e.phase == Phase::kOptimize)
                                      worst = std::min(worst, e.margins.minCoeff());
                                    return true;
@@ -161,14 +160,15 @@ TEST(Newton, MarginFloorHoldsAtEveryIterate) {
 TEST(Newton, BeatsThePapersPrintedAnswerWithAFloor) {
   const Grasp g = testing::PaperGrasp();
   ForceMatrix paper(4, 4);
-  paper << 1.0690, -0.9872, 2.0839, -0.0031, -0.0306, 3.7720, 7.2506, 0.0277,
-      0.4383, 4.1793, 9.1604, -0.0336, -3.0074, -1.5640, 6.1661, 0.0103;
+  paper << 1.0690, -0.9872, 2.0839, -0.0031, -0.0306, 3.7720, 7.2506, 0.0277, 0.4383, 4.1793,
+      9.1604, -0.0336, -3.0074, -1.5640, 6.1661, 0.0103;
   const double paper_cost = Cost(g, testing::PaperGravity(), paper, testing::PaperOptions());
   EXPECT_NEAR(paper_cost, 98.69, 0.01);
   double paper_min = 1.0;
   for (int i = 0; i < 4; ++i) {
-    paper_min = std::min(paper_min, SafetyMargin(ContactModel::kSoftFinger, FrictionConvention::kPaper, 0.5, 0.3,
-                                                 paper.row(i).transpose()));
+    paper_min =
+        std::min(paper_min, SafetyMargin(ContactModel::kSoftFinger, FrictionConvention::kPaper, 0.5,
+                                         0.3, paper.row(i).transpose()));
   }
   EXPECT_NEAR(paper_min, 0.0125, 5e-4);
 
@@ -188,11 +188,11 @@ TEST(Newton, NormalForceLimitsAreKept) {
   Grasp g = testing::PaperGrasp();
   for (Contact& c : g.contacts) c.max_normal_force = 30.0;
   double worst = 0.0;
-  const SolveSummary s = Solve(g, testing::PaperExternalWrench(), o, nullptr,
-                               [&](const IterationEvent& e) {
-                                 worst = std::max(worst, e.forces.col(2).maxCoeff());
-                                 return true;
-                               });
+  const SolveSummary s =
+      Solve(g, testing::PaperExternalWrench(), o, nullptr, [&](const IterationEvent& e) {
+        worst = std::max(worst, e.forces.col(2).maxCoeff());
+        return true;
+      });
   ASSERT_EQ(s.status, Status::kOptimal) << s.message;
   EXPECT_LT(worst, 30.0);
 }

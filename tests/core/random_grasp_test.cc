@@ -26,21 +26,21 @@ void CheckOptimal(const Grasp& g, const Wrench& w, const SolveSummary& s) {
   for (int i = 0; i < m.contact_count(); ++i) {
     for (int j = 0; j < 4; ++j) {
       if (!m.frame(i).active[j])
-        EXPECT_EQ(s.forces(i, j), 0.0) << ContactModelName(m.frame(i).model) << " "
-                                       << InitializerName(s.initial.initializer);
+        EXPECT_EQ(s.forces(i, j), 0.0)
+            << ContactModelName(m.frame(i).model) << " " << InitializerName(s.initial.initializer);
     }
   }
-  const testing::DenseGradientFlow dense(
-      m, 1.0, 1e-3, testing::DenseGradientFlow::Projector::kNone);
+  const testing::DenseGradientFlow dense(m, 1.0, 1e-3,
+                                         testing::DenseGradientFlow::Projector::kNone);
   // Projected gradient, relative to the size of the balancing terms. The
   // dense P^-1 W_i P^-1 carries a relative error ~ eps / rho^2 near a cone's
   // edge, which bounds what the reference can confirm.
   const Eigen::VectorXd grad = dense.ForceGradient(f);
   const double resolvable = std::max(1e-8, 100.0 * 2.2e-16 / (s.min_margin * s.min_margin));
   EXPECT_LT(m.ProjectToNullSpace(grad).norm(), resolvable * dense.ForceGradientScale(f))
-      << StatusName(s.status) << " decrement " << s.newton_decrement << " k "
-      << g.contacts.size() << " " << ContactModelName(g.contacts[0].model) << " margin "
-      << s.min_margin << " iterations " << s.iterations << " cost " << s.cost;
+      << StatusName(s.status) << " decrement " << s.newton_decrement << " k " << g.contacts.size()
+      << " " << ContactModelName(g.contacts[0].model) << " margin " << s.min_margin
+      << " iterations " << s.iterations << " cost " << s.cost;
 }
 
 TEST(RandomGrasps, EveryOutcomeIsValidOrExplained) {
@@ -52,8 +52,8 @@ TEST(RandomGrasps, EveryOutcomeIsValidOrExplained) {
     for (int shape = 0; shape < 3; ++shape) {
       for (ContactModel model : models) {
         for (int rep = 0; rep < 3; ++rep) {
-          const Grasp g = testing::SurfaceGrasp(static_cast<testing::Shape>(shape), k,
-                                                model, 0.1, &rng);
+          const Grasp g =
+              testing::SurfaceGrasp(static_cast<testing::Shape>(shape), k, model, 0.1, &rng);
           const Wrench w = testing::RandomWrench(2.0, 0.05, &rng);
           SolverOptions o = testing::PaperOptions();
           o.initial_margin = 0.1 * rep;
@@ -81,9 +81,8 @@ TEST(RandomGrasps, EveryOutcomeIsValidOrExplained) {
       }
     }
   }
-  std::cout << "optimal " << t.optimal << " (max-margin start " << t.max_margin
-            << "), unreachable " << t.unreachable << ", infeasible " << t.infeasible
-            << "\n";
+  std::cout << "optimal " << t.optimal << " (max-margin start " << t.max_margin << "), unreachable "
+            << t.unreachable << ", infeasible " << t.infeasible << "\n";
   EXPECT_GT(t.optimal, 60);
   EXPECT_GT(t.max_margin, 0);
   EXPECT_GT(t.unreachable, 0);

@@ -5,12 +5,11 @@
 // mistakes.
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <cmath>
 #include <random>
 #include <stdexcept>
 #include <vector>
-
-#include <Eigen/Geometry>
 
 #include "grasp/core/solver.h"
 #include "support/grasps.h"
@@ -33,8 +32,8 @@ std::vector<Case> RandomCases(int count, unsigned seed) {
     const auto shape = static_cast<testing::Shape>(i % 3);
     const ContactModel model = models[(i / 3) % 3];
     const int k = 3 + i % 7;
-    cases.push_back({testing::SurfaceGrasp(shape, k, model, 1.0, &rng),
-                     testing::RandomWrench(2.0, 0.5, &rng)});
+    cases.push_back(
+        {testing::SurfaceGrasp(shape, k, model, 1.0, &rng), testing::RandomWrench(2.0, 0.5, &rng)});
   }
   return cases;
 }
@@ -51,10 +50,9 @@ TEST(RobotAnswers, EveryDefaultAnswerKeepsCoulombsInequalityWithClearance) {
   for (const Case& c : RandomCases(240, 7)) {
     const SolveSummary s = Solve(c.grasp, c.wrench, SolverOptions());
     if (s.status != Status::kOptimal) {
-      EXPECT_TRUE(s.status == Status::kMarginUnreachable ||
-                  s.status == Status::kInfeasibleWrench)
-          << StatusName(s.status) << ": " << s.message << " k " << c.grasp.contacts.size()
-          << " " << ContactModelName(c.grasp.contacts[0].model);
+      EXPECT_TRUE(s.status == Status::kMarginUnreachable || s.status == Status::kInfeasibleWrench)
+          << StatusName(s.status) << ": " << s.message << " k " << c.grasp.contacts.size() << " "
+          << ContactModelName(c.grasp.contacts[0].model);
       continue;
     }
     ++answers;
@@ -103,7 +101,10 @@ TEST(RobotAnswers, AnswersDoNotDependOnUnits) {
       milli.force *= s;
       milli.torque *= s;
       const SolveSummary f = Solve(c.grasp, milli, o);
-      ASSERT_EQ(f.status, Status::kOptimal) << f.message << " base iterations " << base.iterations << " " << InitializerName(base.initial.initializer) << " k " << c.grasp.contacts.size() << " " << ContactModelName(c.grasp.contacts[0].model) << " min margin " << base.min_margin;
+      ASSERT_EQ(f.status, Status::kOptimal)
+          << f.message << " base iterations " << base.iterations << " "
+          << InitializerName(base.initial.initializer) << " k " << c.grasp.contacts.size() << " "
+          << ContactModelName(c.grasp.contacts[0].model) << " min margin " << base.min_margin;
       EXPECT_LT((f.forces - s * base.forces).norm(), 1e-6 * s * base.forces.norm());
       EXPECT_LT((f.margins - base.margins).cwiseAbs().maxCoeff(), 1e-6);
       // Lengths in mm: positions, torques and the torsional coefficient.
@@ -134,7 +135,8 @@ TEST(RobotAnswers, AnswersDoNotDependOnUnits) {
 // step (newton.cc) are what make these converge.
 TEST(RobotAnswers, EveryReachableFloorIsSolvedToTheCertificate) {
   int solved = 0;
-  for (const FrictionConvention convention : {FrictionConvention::kPaper, FrictionConvention::kCoulomb}) {
+  for (const FrictionConvention convention :
+       {FrictionConvention::kPaper, FrictionConvention::kCoulomb}) {
     SolverOptions base;
     base.friction_convention = convention;
     for (const Case& c : RandomCases(300, convention == FrictionConvention::kPaper ? 23 : 29)) {
@@ -188,7 +190,8 @@ TEST(RobotAnswers, QualityIsTheLargestMarginToOneInTenThousand) {
     start.method = Method::kInitialOnly;
     while (hi - lo > 2e-5) {
       start.initial_margin = 0.5 * (lo + hi);
-      (Solve(c.grasp, c.wrench, start).status == Status::kOptimal ? lo : hi) = *start.initial_margin;
+      (Solve(c.grasp, c.wrench, start).status == Status::kOptimal ? lo : hi) =
+          *start.initial_margin;
     }
     // Near 1 (frictionless contacts) both searches run out of digits: the
     // cones tightened by 1 / (1 - rho) become needles.
@@ -291,7 +294,7 @@ TEST(RobotAnswers, AnExplicitZeroFloorIsThePlainOptimum) {
   ASSERT_EQ(s.status, Status::kOptimal);
   EXPECT_NEAR(s.cost, 43.477, 1e-3);
   EXPECT_LT(s.min_margin, 0.01);  // the paper's cost sits on a cone's edge
-  o.margin_floor.reset();          // rho_d is then the floor
+  o.margin_floor.reset();         // rho_d is then the floor
   EXPECT_GE(Solve(testing::PaperGrasp(), testing::PaperGravity(), o).min_margin, 0.2 - 1e-9);
 }
 

@@ -1,6 +1,6 @@
-#include <cmath>
-
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 #include "grasp/core/solver.h"
 
@@ -9,8 +9,7 @@ namespace {
 
 TEST(SafetyMargin, SoftFingerFollowsEquationsThreeAndFour) {
   const Eigen::Vector4d f(0.3, -0.4, 2.0, 0.1);
-  const double lambda =
-      2.0 - std::sqrt((0.09 + 0.16) / 0.5 + 0.01 / 0.3);
+  const double lambda = 2.0 - std::sqrt((0.09 + 0.16) / 0.5 + 0.01 / 0.3);
   EXPECT_DOUBLE_EQ(SafetyMargin(ContactModel::kSoftFinger, FrictionConvention::kPaper, 0.5, 0.3, f),
                    lambda / 2.0);
 }
@@ -23,13 +22,17 @@ TEST(SafetyMargin, HardFingerIgnoresTorsion) {
 
 TEST(SafetyMargin, FrictionlessIsOneWhenPushing) {
   EXPECT_DOUBLE_EQ(
-      SafetyMargin(ContactModel::kFrictionless, FrictionConvention::kPaper, 0, 0, {0, 0, 3.0, 0}), 1.0);
+      SafetyMargin(ContactModel::kFrictionless, FrictionConvention::kPaper, 0, 0, {0, 0, 3.0, 0}),
+      1.0);
 }
 
 TEST(SafetyMargin, PullingIsNeverSafe) {
-  EXPECT_LE(SafetyMargin(ContactModel::kSoftFinger, FrictionConvention::kPaper, 0.5, 0.3, {0.1, 0, -1, 0}),
+  EXPECT_LE(SafetyMargin(ContactModel::kSoftFinger, FrictionConvention::kPaper, 0.5, 0.3,
+                         {0.1, 0, -1, 0}),
             -1.0);
-  EXPECT_LT(SafetyMargin(ContactModel::kFrictionless, FrictionConvention::kPaper, 0, 0, {0, 0, -1, 0}), 0.0);
+  EXPECT_LT(
+      SafetyMargin(ContactModel::kFrictionless, FrictionConvention::kPaper, 0, 0, {0, 0, -1, 0}),
+      0.0);
   EXPECT_TRUE(std::isinf(
       SafetyMargin(ContactModel::kSoftFinger, FrictionConvention::kPaper, 0.5, 0.3, {1, 0, 0, 0})));
 }
@@ -37,7 +40,8 @@ TEST(SafetyMargin, PullingIsNeverSafe) {
 TEST(SafetyMargin, ZeroOnTheConeBoundary) {
   // (f1^2)/mu = f3^2 with mu = 0.5: f1 = sqrt(0.5) f3.
   const Eigen::Vector4d f(std::sqrt(0.5), 0, 1.0, 0);
-  EXPECT_NEAR(SafetyMargin(ContactModel::kHardFinger, FrictionConvention::kPaper, 0.5, 0.3, f), 0.0, 1e-15);
+  EXPECT_NEAR(SafetyMargin(ContactModel::kHardFinger, FrictionConvention::kPaper, 0.5, 0.3, f), 0.0,
+              1e-15);
 }
 
 }  // namespace

@@ -61,9 +61,8 @@ TEST(WarmStart, EveryWarmStartAlongManyTrajectoriesIsOptimal) {
       ASSERT_EQ(cold.status, Status::kOptimal) << cold.message;
       if (step > 0) {
         const SolveSummary warm = Solve(g, w, o, &previous);
-        ASSERT_EQ(warm.status, Status::kOptimal)
-            << warm.message << " (id " << id << ", step " << step << "; "
-            << warm.warm_start_note << ")";
+        ASSERT_EQ(warm.status, Status::kOptimal) << warm.message << " (id " << id << ", step "
+                                                 << step << "; " << warm.warm_start_note << ")";
         EXPECT_LT((warm.forces - cold.forces).norm(), 1e-6 * cold.forces.norm());
         warm_started += warm.warm_started;
         abandoned += warm.warm_start_note.find("abandoned") != std::string::npos;
@@ -93,8 +92,8 @@ TEST(WarmStart, AWarmStartOnAConesEdgeStillReachesTheOptimum) {
     double m = 1.0;
     for (int i = 0; i < f.rows(); ++i) {
       const Contact& c = g.contacts[i];
-      m = std::min(m, SafetyMargin(c.model, FrictionConvention::kPaper, c.friction, c.torsional_friction,
-                                   f.row(i).transpose()));
+      m = std::min(m, SafetyMargin(c.model, FrictionConvention::kPaper, c.friction,
+                                   c.torsional_friction, f.row(i).transpose()));
     }
     return m;
   };
@@ -146,12 +145,11 @@ TEST(WarmStart, KeepsTheMarginFloor) {
   // The plain optimum has margins far below 0.3: not usable as it is, only
   // after moving towards the safe initial values.
   double worst = 1.0;
-  const SolveSummary s = Solve(g, testing::PaperGravity(), floored, &first.forces,
-                               [&](const IterationEvent& e) {
-                                 if (e.phase == Phase::kOptimize)
-                                   worst = std::min(worst, e.margins.minCoeff());
-                                 return true;
-                               });
+  const SolveSummary s =
+      Solve(g, testing::PaperGravity(), floored, &first.forces, [&](const IterationEvent& e) {
+        if (e.phase == Phase::kOptimize) worst = std::min(worst, e.margins.minCoeff());
+        return true;
+      });
   ASSERT_EQ(s.status, Status::kOptimal);
   if (s.warm_started) {
     EXPECT_NE(s.warm_start_note.find("moved"), std::string::npos) << s.warm_start_note;

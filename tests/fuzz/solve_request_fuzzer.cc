@@ -15,8 +15,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   grasp::v1::SolveRequest request;
   const std::string bytes(reinterpret_cast<const char*>(data), size);
   std::string error;
-  if (!request.ParseFromString(bytes) &&
-      !grasp::convert::ParseJson(bytes, &request, &error)) {
+  if (!request.ParseFromString(bytes) && !grasp::convert::ParseJson(bytes, &request, &error)) {
     return 0;
   }
   // The server's limits (scaled down so that each input runs fast).
@@ -38,8 +37,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     grasp::convert::ToProto(e, event.mutable_iteration());
     return ++events < 5000;
   };
-  const grasp::SolveSummary s =
-      grasp::Solve(core.grasp, core.wrench, core.options, nullptr, hooks);
+  const grasp::SolveSummary s = grasp::Solve(core.grasp, core.wrench, core.options, nullptr, hooks);
   grasp::convert::Answer(request, s, &response);
   if (response.status() != grasp::convert::ToProto(s.status)) std::abort();
   // Invariants of any answer.

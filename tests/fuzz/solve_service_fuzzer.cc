@@ -39,17 +39,15 @@ graspd::Config FuzzConfig() {
 struct Service {
   Service()
       : config(FuzzConfig()),
-        cache(config.cache_capacity,
-              static_cast<size_t>(config.cache_max_bytes),
+        cache(config.cache_capacity, static_cast<size_t>(config.cache_max_bytes),
               config.cache_ttl_seconds),
         service(config, &metrics, &cache, "") {
     spdlog::set_level(spdlog::level::off);  // Record logs failed calls
     // Invalid UTF-8 in a string field is refused by the parse; not worth a
     // log line per input.
     google::protobuf::SetLogHandler(nullptr);
-    cache.SetObserver([this](size_t entries, size_t bytes) {
-      metrics.SetCacheSize(entries, bytes);
-    });
+    cache.SetObserver(
+        [this](size_t entries, size_t bytes) { metrics.SetCacheSize(entries, bytes); });
   }
   graspd::Config config;
   graspd::Metrics metrics;
@@ -70,8 +68,7 @@ void Check(bool ok) {
   if (!ok) std::abort();
 }
 
-void ServeOnce(Service& s, const grasp::v1::SolveRequest& request,
-               uint8_t mode) {
+void ServeOnce(Service& s, const grasp::v1::SolveRequest& request, uint8_t mode) {
   const auto start = std::chrono::steady_clock::now();
   graspd::CallInfo call;
   call.read_only = (mode & 4) != 0;
@@ -86,8 +83,7 @@ void ServeOnce(Service& s, const grasp::v1::SolveRequest& request,
   };
   const bool stream = (mode & 1) != 0;
   call.rpc = stream ? "StreamIterations" : "Solve";
-  const graspd::Outcome outcome =
-      s.service.Serve(call, request, stream ? &sink : nullptr);
+  const graspd::Outcome outcome = s.service.Serve(call, request, stream ? &sink : nullptr);
   const graspd::CallEnd end = graspd::SolveService::EndOf(outcome);
   s.service.Record(call, start, outcome, end);
 
@@ -104,8 +100,7 @@ void ServeOnce(Service& s, const grasp::v1::SolveRequest& request,
   const grasp::v1::SolveResponse& r = outcome.response;
   Check(grasp::v1::SolveStatus_IsValid(r.status()));
   Check(r.status() != grasp::v1::SOLVE_STATUS_UNSPECIFIED);
-  if (!Succeeded(r.status()))
-    Check(!r.message().empty());  // every refusal says why
+  if (!Succeeded(r.status())) Check(!r.message().empty());  // every refusal says why
   if (end.code != grpc::OK) Check(!end.message.empty());
   if (Succeeded(r.status())) {
     Check(r.forces_size() == request.grasp().contacts_size());
@@ -121,8 +116,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   grasp::v1::SolveRequest request;
   const std::string bytes(reinterpret_cast<const char*>(data), size);
   std::string error;
-  if (!request.ParseFromString(bytes) &&
-      !grasp::convert::ParseJson(bytes, &request, &error)) {
+  if (!request.ParseFromString(bytes) && !grasp::convert::ParseJson(bytes, &request, &error)) {
     return 0;
   }
   // As in the core target: iteration counts bounded so that each input

@@ -1,10 +1,11 @@
 // Admission pools and solver slots on their own.
+#include "admission.h"
+
 #include <gtest/gtest.h>
 
 #include <atomic>
 #include <thread>
 
-#include "admission.h"
 #include "solver_slots.h"
 
 namespace graspd {
@@ -68,7 +69,7 @@ TEST(SolverSlotsTest, AHoldReleasedLetsAnotherIn) {
   SolverSlots slots(1);
   SolverSlots::Hold a(&slots), b(&slots);
   ASSERT_TRUE(a.Acquire(nullptr));
-  EXPECT_TRUE(a.Acquire(nullptr));  // held already
+  EXPECT_TRUE(a.Acquire(nullptr));               // held already
   EXPECT_FALSE(b.Acquire([] { return true; }));  // would wait: told to stop
   a.Release();
   EXPECT_TRUE(b.Acquire([] { return true; }));

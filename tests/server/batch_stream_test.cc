@@ -1,6 +1,10 @@
 // SolveBatch and SolveStream against a real graspd: statuses as data, order,
 // warm starts, quality, the documented limits, deadlines, cancellation,
 // auth and drain.
+#include <grpcpp/generic/generic_stub.h>
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
 #include <chrono>
 #include <cmath>
 #include <fstream>
@@ -9,10 +13,6 @@
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <gtest/gtest.h>
-#include <grpcpp/generic/generic_stub.h>
-#include <grpcpp/grpcpp.h>
 
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "graspd_process.h"
@@ -141,9 +141,9 @@ TEST(GraspdBatch, MixedItemsAreDataInOrder) {
   const std::string metrics = HttpGet(server.process().metrics_port(), "/metrics");
   EXPECT_EQ(MetricValue(metrics, "graspd_batch_items_total{rpc=\"SolveBatch\",status=\"OPTIMAL\"}"),
             196);
-  EXPECT_EQ(MetricValue(metrics,
-                        "graspd_batch_items_total{rpc=\"SolveBatch\",status=\"INVALID_INPUT\"}"),
-            2);
+  EXPECT_EQ(
+      MetricValue(metrics, "graspd_batch_items_total{rpc=\"SolveBatch\",status=\"INVALID_INPUT\"}"),
+      2);
   EXPECT_EQ(MetricValue(metrics, "graspd_batch_items_count{rpc=\"SolveBatch\"}"), 1);
   EXPECT_EQ(MetricValue(metrics, "graspd_batch_items_sum{rpc=\"SolveBatch\"}"), 200);
   EXPECT_EQ(MetricValue(metrics, "graspd_requests_total{code=\"OK\",rpc=\"SolveBatch\"}"), 1);
@@ -292,8 +292,9 @@ TEST(GraspdStream, WarmStartsAlongATrajectoryInOrder) {
   EXPECT_FALSE(answers[0].warm_started());
   EXPECT_GE(warm, 2 * ticks / 3);
   const std::string metrics = HttpGet(server.process().metrics_port(), "/metrics");
-  EXPECT_EQ(MetricValue(metrics, "graspd_batch_items_total{rpc=\"SolveStream\",status=\"OPTIMAL\"}"),
-            ticks - 1);
+  EXPECT_EQ(
+      MetricValue(metrics, "graspd_batch_items_total{rpc=\"SolveStream\",status=\"OPTIMAL\"}"),
+      ticks - 1);
   EXPECT_EQ(MetricValue(metrics, "graspd_requests_total{code=\"OK\",rpc=\"SolveStream\"}"), 1);
 }
 
@@ -402,7 +403,8 @@ TEST(GraspdBatchAndStream, DrainRefusesNewCallsAndEndsOpenStreams) {
   ASSERT_TRUE(stream->Write(Feasible("before")));
   SolveResponse answer;
   ASSERT_TRUE(stream->Read(&answer));
-  auto exit_code = std::async(std::launch::async, [&server] { return server.process().Terminate(60.0); });
+  auto exit_code =
+      std::async(std::launch::async, [&server] { return server.process().Terminate(60.0); });
   // Wait until graspd refuses new batches as draining.
   SolveBatchRequest batch;
   *batch.add_requests() = Feasible("during");

@@ -1,7 +1,7 @@
 // The bearer token check.
-#include <gtest/gtest.h>
-
 #include "bearer_auth.h"
+
+#include <gtest/gtest.h>
 
 namespace graspd {
 namespace {

@@ -31,8 +31,7 @@ class ConfigTest : public ::testing::Test {
   }
   void TearDown() override {
     for (const std::string& name : set_) unsetenv(name.c_str());
-    for (const auto& [name, value] : saved_)
-      setenv(name.c_str(), value.c_str(), 1);
+    for (const auto& [name, value] : saved_) setenv(name.c_str(), value.c_str(), 1);
   }
 
   void SetEnv(const std::string& name, const std::string& value) {
@@ -41,16 +40,15 @@ class ConfigTest : public ::testing::Test {
   }
 
   // Parses graspd's flags; *error gets the message on failure.
-  bool Parse(std::initializer_list<std::string> flags, Config* config,
-             std::string* error, bool* exit_now = nullptr) {
+  bool Parse(std::initializer_list<std::string> flags, Config* config, std::string* error,
+             bool* exit_now = nullptr) {
     std::vector<std::string> args = {"graspd"};
     args.insert(args.end(), flags.begin(), flags.end());
     std::vector<char*> argv;
     for (std::string& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
     bool exit = false;
-    const bool ok = ParseConfig(static_cast<int>(args.size()), argv.data(),
-                                config, &exit, error);
+    const bool ok = ParseConfig(static_cast<int>(args.size()), argv.data(), config, &exit, error);
     if (exit_now != nullptr) *exit_now = exit;
     return ok;
   }
@@ -96,8 +94,7 @@ TEST_F(ConfigTest, TheFlagWinsOverTheVariable) {
   SetEnv("GRASPD_LIVE_VIEW", "true");
   Config config;
   std::string error;
-  ASSERT_TRUE(Parse({"--cache-ttl=5", "--workers", "2", "--live-view=false"},
-                    &config, &error))
+  ASSERT_TRUE(Parse({"--cache-ttl=5", "--workers", "2", "--live-view=false"}, &config, &error))
       << error;
   EXPECT_EQ(config.cache_ttl_seconds, 5);
   EXPECT_EQ(config.workers, 2);
@@ -149,11 +146,10 @@ TEST_F(ConfigTest, BadFlagsAreRefusedNamingTheFlag) {
     std::vector<char*> argv;
     for (std::string& a : args) argv.push_back(a.data());
     bool exit_now = false;
-    EXPECT_FALSE(ParseConfig(static_cast<int>(args.size()), argv.data(),
-                             &config, &exit_now, &error))
+    EXPECT_FALSE(
+        ParseConfig(static_cast<int>(args.size()), argv.data(), &config, &exit_now, &error))
         << flags[0];
-    EXPECT_NE(error.find(named), std::string::npos)
-        << flags[0] << ": " << error;
+    EXPECT_NE(error.find(named), std::string::npos) << flags[0] << ": " << error;
   }
 }
 
@@ -189,8 +185,7 @@ TEST_F(ConfigTest, HelpExitsAndShowsTheConfigsDefaults) {
   EXPECT_EQ(help, Usage());
   const Config defaults;
   for (const std::string& shown :
-       {"(default " + defaults.listen + ")",
-        "(default " + defaults.metrics_listen + ")",
+       {"(default " + defaults.listen + ")", "(default " + defaults.metrics_listen + ")",
         "(default " + std::to_string(defaults.cache_capacity) + ")",
         "(default " + std::to_string(defaults.cache_max_bytes) + ")",
         "(default " + defaults.log_level + ")", std::string("[GRASPD_LISTEN]"),

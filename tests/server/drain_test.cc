@@ -1,11 +1,11 @@
 // Drain under refused traffic: calls refused while draining are not work
 // to wait for, so graspd exits as soon as its admitted calls are done.
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
 #include <atomic>
 #include <chrono>
 #include <thread>
-
-#include <gtest/gtest.h>
-#include <grpcpp/grpcpp.h>
 
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "graspd_process.h"
@@ -45,8 +45,7 @@ TEST(GraspdDrainTraffic, RefusedCallsDoNotHoldTheDrain) {
   client.join();
   EXPECT_EQ(code, 0) << server.Log();
   EXPECT_GT(ok.load(), 0);
-  std::cout << "drain with a call every 50 ms and nothing in flight: " << seconds * 1e3
-            << " ms\n";
+  std::cout << "drain with a call every 50 ms and nothing in flight: " << seconds * 1e3 << " ms\n";
   // Required: at most about 1 s with nothing in flight (about 0.2 s here);
   // the old behaviour waited the whole --drain-timeout (30 s here). 5 s
   // allows for a loaded shared machine.

@@ -31,8 +31,7 @@ std::string ReadAll(const std::string& path) {
 
 }  // namespace
 
-GraspdProcess::GraspdProcess(std::vector<std::string> extra_args)
-    : args_(std::move(extra_args)) {
+GraspdProcess::GraspdProcess(std::vector<std::string> extra_args) : args_(std::move(extra_args)) {
   char tmpl[] = "/tmp/graspd-test-XXXXXX";
   const char* d = mkdtemp(tmpl);
   dir_ = d ? d : "/tmp";

@@ -1,4 +1,6 @@
 // graspd end to end: a real server on loopback, driven over gRPC.
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
 #include <sys/wait.h>
 
 #include <atomic>
@@ -7,17 +9,14 @@
 #include <sstream>
 #include <thread>
 
-#include <gtest/gtest.h>
-#include <grpcpp/grpcpp.h>
-
 #include "convert/conversion.h"
 #include "grasp/core/solver.h"
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "graspd_process.h"
-#include "requests.h"
-#include "shared_graspd.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpc/reflection/v1alpha/reflection.grpc.pb.h"
+#include "requests.h"
+#include "shared_graspd.h"
 
 namespace graspd::testing {
 namespace {
@@ -95,8 +94,7 @@ TEST_F(GraspdTest, PaperCasesMatchTheLocalSolve) {
 TEST_F(GraspdTest, SecondSolveIsWarmStarted) {
   SolveRequest request = LoadRequest("paper_wrench_margin20.json");
   request.mutable_grasp()->set_id("warm-start-test");
-  const double hits_before =
-      MetricValue(Metrics(), "graspd_warm_starts_total{result=\"hit\"}");
+  const double hits_before = MetricValue(Metrics(), "graspd_warm_starts_total{result=\"hit\"}");
   SolveResponse first, second;
   ASSERT_TRUE(Solve(request, &first).ok());
   EXPECT_FALSE(first.warm_started());
@@ -216,16 +214,15 @@ TEST_F(GraspdTest, BadInputGetsTheRightCodes) {
   const std::vector<Case> cases = {
       {[](SolveRequest* r) { r->mutable_grasp()->mutable_contacts(2)->set_friction(-1); },
        grpc::INVALID_ARGUMENT, "contact 2: friction"},
-      {[](SolveRequest* r) {
-         r->mutable_grasp()->mutable_contacts(1)->mutable_normal()->Clear();
-       },
+      {[](SolveRequest* r) { r->mutable_grasp()->mutable_contacts(1)->mutable_normal()->Clear(); },
        grpc::INVALID_ARGUMENT, "contact 1: normal is zero"},
       {[](SolveRequest* r) {
          r->mutable_grasp()->mutable_contacts(0)->mutable_position()->set_x(std::nan(""));
        },
        grpc::INVALID_ARGUMENT, "contact 0: position"},
       {[](SolveRequest* r) {
-         r->mutable_grasp()->mutable_contacts(3)->set_model(static_cast<grasp::v1::ContactModel>(42));
+         r->mutable_grasp()->mutable_contacts(3)->set_model(
+             static_cast<grasp::v1::ContactModel>(42));
        },
        grpc::INVALID_ARGUMENT, "contact 3: model"},
       {[](SolveRequest* r) { r->mutable_grasp()->clear_contacts(); }, grpc::INVALID_ARGUMENT,
@@ -235,11 +232,13 @@ TEST_F(GraspdTest, BadInputGetsTheRightCodes) {
       {[](SolveRequest* r) { r->mutable_options()->set_initial_margin(0.99); },
        grpc::FAILED_PRECONDITION, "MARGIN_UNREACHABLE"},
       {[](SolveRequest* r) {
-         for (auto& c : *r->mutable_grasp()->mutable_contacts()) c.set_model(grasp::v1::FRICTIONLESS);
+         for (auto& c : *r->mutable_grasp()->mutable_contacts())
+           c.set_model(grasp::v1::FRICTIONLESS);
        },
        grpc::FAILED_PRECONDITION, "INFEASIBLE_WRENCH"},
       {[](SolveRequest* r) {
-         for (int i = 0; i < 1100; ++i) *r->mutable_grasp()->add_contacts() = r->grasp().contacts(0);
+         for (int i = 0; i < 1100; ++i)
+           *r->mutable_grasp()->add_contacts() = r->grasp().contacts(0);
        },
        grpc::INVALID_ARGUMENT, "at most 1024"},
   };
@@ -249,8 +248,7 @@ TEST_F(GraspdTest, BadInputGetsTheRightCodes) {
     SolveResponse response;
     const grpc::Status status = Solve(request, &response);
     EXPECT_EQ(status.error_code(), c.code) << c.needle << ": " << status.error_message();
-    EXPECT_NE(status.error_message().find(c.needle), std::string::npos)
-        << status.error_message();
+    EXPECT_NE(status.error_message().find(c.needle), std::string::npos) << status.error_message();
   }
   // Over the message size limit (4 MiB).
   SolveRequest huge = LoadRequest("paper_gravity_margin0.json");
@@ -363,8 +361,8 @@ TEST(GraspdTls, ServesOverTls) {
   const std::string key = dir + "/graspd_tls.key", cert = dir + "/graspd_tls.crt";
   const std::string cmd =
       "openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=localhost "
-      "-addext subjectAltName=DNS:localhost -keyout " + key + " -out " + cert +
-      " > /dev/null 2>&1";
+      "-addext subjectAltName=DNS:localhost -keyout " +
+      key + " -out " + cert + " > /dev/null 2>&1";
   if (std::system(cmd.c_str()) != 0) GTEST_SKIP() << "openssl is not available";
   GraspdProcess server({"--tls-cert=" + cert, "--tls-key=" + key});
   std::string error;

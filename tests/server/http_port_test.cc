@@ -1,13 +1,12 @@
 // graspd's HTTP port against hostile clients: chunked bodies over the
 // limit, bodies without a token, other origins, and many idle or half-sent
 // connections beside /metrics.
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <fstream>
 #include <thread>
-
-#include <gtest/gtest.h>
 
 #include "convert/conversion.h"
 #include "graspd_process.h"
@@ -26,10 +25,9 @@ std::string SmallSolveBody() {
 }
 
 std::string Post(int port, const std::string& headers, const std::string& body) {
-  return HttpExchange(port, "POST /live/solve HTTP/1.1\r\nHost: 127.0.0.1:" +
-                                std::to_string(port) + "\r\n" + headers +
-                                "Content-Length: " + std::to_string(body.size()) + "\r\n\r\n" +
-                                body);
+  return HttpExchange(
+      port, "POST /live/solve HTTP/1.1\r\nHost: 127.0.0.1:" + std::to_string(port) + "\r\n" +
+                headers + "Content-Length: " + std::to_string(body.size()) + "\r\n\r\n" + body);
 }
 
 std::string Hex(size_t n) {
@@ -48,8 +46,9 @@ TEST(GraspdHttp, ChunkedBodyOverTheLimitIsRefused) {
   ASSERT_TRUE(server.Start(&error)) << error;
   const int fd = ConnectLoopback(server.metrics_port());
   ASSERT_GE(fd, 0);
-  ASSERT_TRUE(SendAll(fd, "POST /live/solve HTTP/1.1\r\nHost: 127.0.0.1\r\n"
-                          "Transfer-Encoding: chunked\r\n\r\n"));
+  ASSERT_TRUE(SendAll(fd,
+                      "POST /live/solve HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+                      "Transfer-Encoding: chunked\r\n\r\n"));
   // Up to 8 MiB in 64 KiB chunks; graspd answers (and closes) past 64 KiB.
   const std::string chunk = "10000\r\n" + std::string(65536, ' ') + "\r\n";
   for (int i = 0; i < 128 && SendAll(fd, chunk); ++i) {
@@ -87,12 +86,13 @@ TEST(GraspdHttp, TokenIsCheckedBeforeTheBodyIsRead) {
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
   EXPECT_EQ(StatusLine(response), "HTTP/1.1 401 Unauthorized") << response;
   EXPECT_LT(seconds, 30.0);
-  std::cout << "401 (and the connection closed) without reading the body: " << seconds * 1e3 << " ms\n";
-  EXPECT_EQ(StatusLine(Post(server.metrics_port(), "Authorization: Bearer wrong\r\n",
-                            SmallSolveBody())),
-            "HTTP/1.1 401 Unauthorized");
-  const std::string ok = Post(server.metrics_port(), "Authorization: Bearer s3cret-token\r\n",
-                              SmallSolveBody());
+  std::cout << "401 (and the connection closed) without reading the body: " << seconds * 1e3
+            << " ms\n";
+  EXPECT_EQ(
+      StatusLine(Post(server.metrics_port(), "Authorization: Bearer wrong\r\n", SmallSolveBody())),
+      "HTTP/1.1 401 Unauthorized");
+  const std::string ok =
+      Post(server.metrics_port(), "Authorization: Bearer s3cret-token\r\n", SmallSolveBody());
   EXPECT_EQ(StatusLine(ok), "HTTP/1.1 200 OK") << ok;
   EXPECT_NE(ok.find("event: result"), std::string::npos);
   EXPECT_EQ(server.Terminate(20.0), 0) << server.Log();
@@ -109,8 +109,8 @@ TEST(GraspdHttp, OtherOriginsAreRefusedUnlessConfigured) {
   EXPECT_EQ(StatusLine(evil), "HTTP/1.1 403 Forbidden") << evil;
   EXPECT_EQ(evil.find("Access-Control-Allow-Origin"), std::string::npos);
   // The live view's own page, and clients that send no Origin.
-  const std::string own = Post(port, "Origin: http://127.0.0.1:" + std::to_string(port) + "\r\n",
-                               body);
+  const std::string own =
+      Post(port, "Origin: http://127.0.0.1:" + std::to_string(port) + "\r\n", body);
   EXPECT_EQ(StatusLine(own), "HTTP/1.1 200 OK") << own;
   EXPECT_EQ(own.find("Access-Control-Allow-Origin"), std::string::npos);
   EXPECT_EQ(StatusLine(Post(port, "", body)), "HTTP/1.1 200 OK");
@@ -119,15 +119,14 @@ TEST(GraspdHttp, OtherOriginsAreRefusedUnlessConfigured) {
   EXPECT_EQ(StatusLine(ops), "HTTP/1.1 200 OK") << ops;
   EXPECT_NE(ops.find("Access-Control-Allow-Origin: http://ops.example\r\n"), std::string::npos);
   // Preflights likewise.
-  const std::string preflight = "OPTIONS /live/solve HTTP/1.1\r\nHost: 127.0.0.1\r\n"
-                                "Access-Control-Request-Method: POST\r\nOrigin: ";
-  const std::string ops_preflight =
-      HttpExchange(port, preflight + "http://ops.example\r\n\r\n");
+  const std::string preflight =
+      "OPTIONS /live/solve HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+      "Access-Control-Request-Method: POST\r\nOrigin: ";
+  const std::string ops_preflight = HttpExchange(port, preflight + "http://ops.example\r\n\r\n");
   EXPECT_EQ(StatusLine(ops_preflight), "HTTP/1.1 204 No Content") << ops_preflight;
   EXPECT_NE(ops_preflight.find("Access-Control-Allow-Origin: http://ops.example"),
             std::string::npos);
-  const std::string evil_preflight =
-      HttpExchange(port, preflight + "http://evil.example\r\n\r\n");
+  const std::string evil_preflight = HttpExchange(port, preflight + "http://evil.example\r\n\r\n");
   EXPECT_EQ(StatusLine(evil_preflight), "HTTP/1.1 403 Forbidden") << evil_preflight;
   // No other page of the port grants "*" either.
   for (const char* path : {"/metrics", "/live"}) {
@@ -150,12 +149,12 @@ TEST(GraspdHttp, WithTlsTheTokenIsStillTakenFromLoopback) {
   ASSERT_EQ(std::system(cmd.c_str()), 0) << "openssl is needed";
   const std::string token_file = dir + "/graspd_http_tls_token";
   std::ofstream(token_file) << "s3cret-token\n";
-  GraspdProcess server({"--live-view", "--tls-cert=" + cert, "--tls-key=" + key,
-                        "--auth-token-file=" + token_file});
+  GraspdProcess server(
+      {"--live-view", "--tls-cert=" + cert, "--tls-key=" + key, "--auth-token-file=" + token_file});
   std::string error;
   ASSERT_TRUE(server.Start(&error)) << error;
-  const std::string ok = Post(server.metrics_port(), "Authorization: Bearer s3cret-token\r\n",
-                              SmallSolveBody());
+  const std::string ok =
+      Post(server.metrics_port(), "Authorization: Bearer s3cret-token\r\n", SmallSolveBody());
   EXPECT_EQ(StatusLine(ok), "HTTP/1.1 200 OK") << ok;
   EXPECT_EQ(server.Terminate(20.0), 0) << server.Log();
 }

@@ -1,7 +1,7 @@
 // Who may drive the live view: origins, and tokens over plain HTTP.
-#include <gtest/gtest.h>
-
 #include "live_view_policy.h"
+
+#include <gtest/gtest.h>
 
 namespace graspd {
 namespace {

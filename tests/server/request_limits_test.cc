@@ -1,12 +1,12 @@
 // What graspd does with requests that are malformed, oversized or hostile:
 // undecodable bodies, long grasp ids, ids that try to forge log lines, and
 // a cache that must stay within its bounds.
-#include <chrono>
-#include <thread>
-
-#include <gtest/gtest.h>
 #include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <thread>
 
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "graspd_process.h"
@@ -80,7 +80,8 @@ class GraspdRequests : public ::testing::Test {
 TEST_F(GraspdRequests, UndecodableBodiesAreInvalidArgument) {
   Start();
   // An impossible tag, and a length-delimited field cut short.
-  for (const std::string bytes : {std::string("\xff\xff\xff\xff\xff", 5), std::string("\x0a\x05" "ab")}) {
+  for (const std::string bytes : {std::string("\xff\xff\xff\xff\xff", 5), std::string("\x0a\x05"
+                                                                                      "ab")}) {
     for (const char* method : {"/grasp.v1.GraspForceOptimizer/Solve",
                                "/grasp.v1.GraspForceOptimizer/StreamIterations"}) {
       const grpc::Status status = RawCall(channel_, method, bytes);
@@ -93,9 +94,9 @@ TEST_F(GraspdRequests, UndecodableBodiesAreInvalidArgument) {
   std::string good;
   ASSERT_TRUE(LoadRequest("paper_gravity_margin0.json").SerializeToString(&good));
   EXPECT_TRUE(RawCall(channel_, "/grasp.v1.GraspForceOptimizer/Solve", good).ok());
-  EXPECT_GE(MetricValue(Metrics(),
-                        "graspd_requests_total{code=\"INVALID_ARGUMENT\",rpc=\"Solve\"}"),
-            2.0);
+  EXPECT_GE(
+      MetricValue(Metrics(), "graspd_requests_total{code=\"INVALID_ARGUMENT\",rpc=\"Solve\"}"),
+      2.0);
 }
 
 TEST_F(GraspdRequests, GraspIdsAreLimitedTo256Bytes) {
@@ -107,8 +108,8 @@ TEST_F(GraspdRequests, GraspIdsAreLimitedTo256Bytes) {
     request.mutable_grasp()->set_id(std::string(size, 'b'));
     const grpc::Status status = Solve(request);
     EXPECT_EQ(status.error_code(), grpc::INVALID_ARGUMENT);
-    EXPECT_EQ(status.error_message(), "grasp.id is " + std::to_string(size) +
-                                          " bytes; this server accepts at most 256");
+    EXPECT_EQ(status.error_message(),
+              "grasp.id is " + std::to_string(size) + " bytes; this server accepts at most 256");
   }
 }
 
@@ -194,9 +195,9 @@ TEST_F(GraspdRequests, FailedCallsAreLoggedAtMostTwentyASecondAndTheRestCounted)
     EXPECT_NE(log.find("failed calls not logged (more than 20 a second)"), std::string::npos)
         << log;
   }
-  EXPECT_GE(MetricValue(Metrics(),
-                        "graspd_requests_total{code=\"INVALID_ARGUMENT\",rpc=\"Solve\"}"),
-            101.0);  // counted all the same
+  EXPECT_GE(
+      MetricValue(Metrics(), "graspd_requests_total{code=\"INVALID_ARGUMENT\",rpc=\"Solve\"}"),
+      101.0);  // counted all the same
 }
 
 }  // namespace

@@ -1,9 +1,9 @@
 #include "requests.h"
 
+#include <gtest/gtest.h>
+
 #include <fstream>
 #include <sstream>
-
-#include <gtest/gtest.h>
 
 #include "convert/conversion.h"
 

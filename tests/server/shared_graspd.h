@@ -2,12 +2,12 @@
 // drained at the end), and a stub on it for every test.
 #pragma once
 
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
 #include <chrono>
 #include <memory>
 #include <string>
-
-#include <gtest/gtest.h>
-#include <grpcpp/grpcpp.h>
 
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "graspd_process.h"

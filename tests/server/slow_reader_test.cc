@@ -1,15 +1,14 @@
 // Clients that stop reading, and many streams at once, against a real
 // graspd: neither may keep a Solve from being answered, and a stalled
 // reader's call is ended after --stall-timeout.
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <chrono>
 #include <memory>
 #include <thread>
-
-#include <gtest/gtest.h>
-#include <grpcpp/grpcpp.h>
 
 #include "convert/conversion.h"
 #include "grasp/v1/grasp.grpc.pb.h"
@@ -44,8 +43,10 @@ int OpenIdleLiveReader(int port) {
   const int fd = ConnectLoopback(port, 4096);
   if (fd < 0) return -1;
   const std::string body = grasp::convert::ToJson(LongFlow(), false);
-  SendAll(fd, "POST /live/solve HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
-              "Content-Length: " + std::to_string(body.size()) + "\r\n\r\n" + body);
+  SendAll(fd,
+          "POST /live/solve HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+          "Content-Length: " +
+              std::to_string(body.size()) + "\r\n\r\n" + body);
   return fd;
 }
 
@@ -55,8 +56,7 @@ bool WaitUntilStreamsStall(int metrics_port) {
   double last = -2;
   const auto until = Clock::now() + 60s;
   while (Clock::now() < until) {
-    const double now =
-        MetricValue(HttpGet(metrics_port, "/metrics"), "graspd_stream_events_total");
+    const double now = MetricValue(HttpGet(metrics_port, "/metrics"), "graspd_stream_events_total");
     if (now > 0 && now == last) return true;
     last = now;
     std::this_thread::sleep_for(1s);
@@ -147,9 +147,8 @@ TEST(GraspdSlowReaders, AStalledReaderIsEndedAfterTheStallTimeout) {
   close(fd);
   SolveResponse response;
   double seconds = 0;
-  EXPECT_TRUE(TimedSolve(stub.get(), LoadRequest("paper_gravity_margin0.json"), &response,
-                         &seconds)
-                  .ok());
+  EXPECT_TRUE(
+      TimedSolve(stub.get(), LoadRequest("paper_gravity_margin0.json"), &response, &seconds).ok());
   EXPECT_EQ(server.Terminate(20.0), 0) << server.Log();
 }
 
@@ -157,8 +156,8 @@ TEST(GraspdSlowReaders, AStalledReaderIsEndedAfterTheStallTimeout) {
 // the rest itself, with its own message (never gRPC's "Server Threadpool
 // Exhausted"), and Solve keeps its own capacity.
 TEST(GraspdAdmission, ManyStreamsCannotStarveSolve) {
-  GraspdProcess server({"--workers=2", "--max-streams=8", "--max-inflight=8",
-                        "--stall-timeout=300"});
+  GraspdProcess server(
+      {"--workers=2", "--max-streams=8", "--max-inflight=8", "--stall-timeout=300"});
   std::string error;
   ASSERT_TRUE(server.Start(&error)) << error;
   std::vector<std::unique_ptr<GraspForceOptimizer::Stub>> stubs;

@@ -1,14 +1,15 @@
 // The SolveService without a transport: outcomes for answers, refusals
 // (auth, draining, capacity, cancellation) and item limits; warm starts
 // through the cache; the metrics it keeps.
+#include "solve_service.h"
+
+#include <gtest/gtest.h>
+
 #include <fstream>
 #include <sstream>
 #include <string>
 
-#include <gtest/gtest.h>
-
 #include "convert/conversion.h"
-#include "solve_service.h"
 
 namespace graspd {
 namespace {

@@ -1,11 +1,11 @@
 // The stall watchdog on its own: a write blocked past the bound is
 // cancelled, once; short writes and finished streams never are.
+#include "stall_watchdog.h"
+
 #include <gtest/gtest.h>
 
 #include <atomic>
 #include <thread>
-
-#include "stall_watchdog.h"
 
 namespace graspd {
 namespace {

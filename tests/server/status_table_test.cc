@@ -1,10 +1,11 @@
 // The status table: every grasp.v1 status has one row, core and proto
 // statuses map to each other, and gRPC codes and exit codes are those the
 // API documents.
+#include "convert/status_table.h"
+
 #include <gtest/gtest.h>
 
 #include "convert/conversion.h"
-#include "convert/status_table.h"
 
 namespace grasp::convert {
 namespace {

@@ -112,7 +112,7 @@ TEST(WarmStartCacheTest, PurgingKeepsTheFreshAmongTheExpired) {
   clock.now += std::chrono::seconds(40);
   cache.Put("young", 1, Forces(2));
   ASSERT_EQ(cache.Get("old", 1, &got), WarmStartCache::Lookup::kHit);  // most recently used
-  clock.now += std::chrono::seconds(30);  // old 70 s, young 30 s
+  clock.now += std::chrono::seconds(30);                               // old 70 s, young 30 s
   cache.PurgeExpired();
   EXPECT_EQ(cache.size(), 1u);
   EXPECT_EQ(cache.Get("young", 1, &got), WarmStartCache::Lookup::kHit);

@@ -2,10 +2,10 @@
 // another's. Methods whose answer is defined by their start (a bounded
 // gradient flow, the initial values) are never warm-started, and a warm
 // start never makes a Newton answer worse.
-#include <chrono>
-
-#include <gtest/gtest.h>
 #include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
+#include <chrono>
 
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "graspd_process.h"
@@ -79,8 +79,8 @@ TEST_F(GraspdWarmStartPolicy, AWarmStartNeverMakesAnAnswerWorse) {
       const SolveResponse cold = Solve(cold_request);
       Poison(request);
       const SolveResponse warm = Solve(request);
-      const std::string where = std::string(name) + " max_iterations " +
-                                std::to_string(max_iterations);
+      const std::string where =
+          std::string(name) + " max_iterations " + std::to_string(max_iterations);
       if (cold.status() == grasp::v1::OPTIMAL) {
         EXPECT_EQ(warm.status(), grasp::v1::OPTIMAL) << where;
       }

@@ -1,6 +1,9 @@
 // WatchTraces against a real graspd: other callers' iterations and results,
 // prefix filtering and sampling, a watcher that does not read, the watcher
 // bound, authentication and drain.
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -11,9 +14,6 @@
 #include <set>
 #include <thread>
 #include <vector>
-
-#include <gtest/gtest.h>
-#include <grpcpp/grpcpp.h>
 
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "graspd_process.h"

@@ -1,9 +1,8 @@
 #include "dense_flow.h"
 
-#include <vector>
-
 #include <Eigen/LU>
 #include <Eigen/QR>
+#include <vector>
 
 namespace grasp::testing {
 namespace {
@@ -28,9 +27,8 @@ Layout MakeLayout(const GraspModel& m) {
 
 }  // namespace
 
-DenseGradientFlow::DenseGradientFlow(const GraspModel& model,
-                                     double force_weight, double barrier_weight,
-                                     Projector projector)
+DenseGradientFlow::DenseGradientFlow(const GraspModel& model, double force_weight,
+                                     double barrier_weight, Projector projector)
     : model_(model), wp_(force_weight), wi_(barrier_weight) {
   const Layout l = MakeLayout(model);
   const int k = model.contact_count();
@@ -139,8 +137,7 @@ Eigen::VectorXd DenseGradientFlow::ForcesFromP(const Eigen::MatrixXd& p) const {
 
 void DenseGradientFlow::Step(Eigen::MatrixXd* p, double theta) const {
   const Eigen::MatrixXd x = p->inverse();
-  const Eigen::MatrixXd m =
-      wi_ * x * x - wp_ * Eigen::MatrixXd::Identity(n_, n_);
+  const Eigen::MatrixXd m = wi_ * x * x - wp_ * Eigen::MatrixXd::Identity(n_, n_);
   const Eigen::Map<const Eigen::VectorXd> v(m.data(), n_ * n_);
   const Eigen::VectorXd y = projector_ * v;
   const double scale = y.cwiseAbs().maxCoeff();
@@ -149,8 +146,7 @@ void DenseGradientFlow::Step(Eigen::MatrixXd* p, double theta) const {
 
 Eigen::VectorXd DenseGradientFlow::ForceGradient(const Eigen::VectorXd& f) const {
   const Eigen::MatrixXd x = PFromForces(f).inverse();
-  const Eigen::MatrixXd m =
-      wp_ * Eigen::MatrixXd::Identity(n_, n_) - wi_ * x * x;
+  const Eigen::MatrixXd m = wp_ * Eigen::MatrixXd::Identity(n_, n_) - wi_ * x * x;
   const Eigen::Map<const Eigen::VectorXd> v(m.data(), n_ * n_);
   return basis_.transpose() * v;
 }

@@ -23,8 +23,8 @@ class DenseGradientFlow {
     kNone,
   };
 
-  DenseGradientFlow(const GraspModel& model, double force_weight,
-                    double barrier_weight, Projector projector);
+  DenseGradientFlow(const GraspModel& model, double force_weight, double barrier_weight,
+                    Projector projector);
 
   int dimension() const { return n_; }
   Eigen::MatrixXd PFromForces(const Eigen::VectorXd& f) const;

@@ -4,8 +4,8 @@
 
 namespace grasp::testing {
 namespace {
-Contact Soft(const Eigen::Vector3d& r, const Eigen::Vector3d& n,
-             const Eigen::Vector3d& t, const Eigen::Vector3d& b) {
+Contact Soft(const Eigen::Vector3d& r, const Eigen::Vector3d& n, const Eigen::Vector3d& t,
+             const Eigen::Vector3d& b) {
   Contact c;
   c.position = r;
   c.normal = n;
@@ -21,12 +21,11 @@ Contact Soft(const Eigen::Vector3d& r, const Eigen::Vector3d& n,
 Grasp PaperGrasp() {
   Grasp g;
   g.contacts = {
-      Soft({-35.3553, 0, 35.3553}, {0.7071, 0, -0.7071}, {0.7071, 0, 0.7071},
-           {0, -1, 0}),
+      Soft({-35.3553, 0, 35.3553}, {0.7071, 0, -0.7071}, {0.7071, 0, 0.7071}, {0, -1, 0}),
       Soft({0, 50, 0}, {0, -1, 0}, {1, 0, 0}, {0, 0, 1}),
       Soft({-25.0, -43.3013, 0}, {0.5, 0.866, 0}, {-0.866, 0.5, 0}, {0, 0, 1}),
-      Soft({30.6186, 17.6777, 35.3553}, {-0.6124, -0.3536, -0.7071},
-           {0.6124, 0.3536, -0.7071}, {0.5, -0.866, 0}),
+      Soft({30.6186, 17.6777, 35.3553}, {-0.6124, -0.3536, -0.7071}, {0.6124, 0.3536, -0.7071},
+           {0.5, -0.866, 0}),
   };
   return g;
 }
@@ -44,8 +43,7 @@ Wrench PaperExternalWrench() {
   return w;
 }
 
-Grasp SurfaceGrasp(Shape shape, int k, ContactModel model, double radius,
-                   std::mt19937* rng) {
+Grasp SurfaceGrasp(Shape shape, int k, ContactModel model, double radius, std::mt19937* rng) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   std::uniform_real_distribution<double> mu(0.3, 1.0);
   Grasp g;

@@ -19,8 +19,7 @@ enum class Shape { kSphere, kBox, kCylinder };
 
 // k contacts spread over the surface of a shape of size ~radius, with inward
 // normals and no tangents given (the core builds the frames).
-Grasp SurfaceGrasp(Shape shape, int k, ContactModel model, double radius,
-                   std::mt19937* rng);
+Grasp SurfaceGrasp(Shape shape, int k, ContactModel model, double radius, std::mt19937* rng);
 // k soft fingers evenly spread on a sphere (Fibonacci lattice), like the
 // paper's but with any k.
 Grasp SphereGrasp(int k, double radius = 50.0);

@@ -77,10 +77,8 @@ inline CLI::Validator OneOf(std::vector<std::string> words) {
 // A value that is not empty.
 inline CLI::Validator NonEmpty() {
   return CLI::Validator(
-      [](std::string& s) -> std::string {
-        return s.empty() ? "needs a value" : std::string();
-      },
-      "", "non-empty");
+      [](std::string& s) -> std::string { return s.empty() ? "needs a value" : std::string(); }, "",
+      "non-empty");
 }
 
 // Help in graspd's and graspctl's form, generated from the parser:
@@ -106,9 +104,7 @@ class Formatter : public CLI::Formatter {
     env_.emplace_back(option, std::move(variable));
     return option;
   }
-  const std::vector<std::pair<CLI::Option*, std::string>>& env() const {
-    return env_;
-  }
+  const std::vector<std::pair<CLI::Option*, std::string>>& env() const { return env_; }
 
   std::string make_help(const CLI::App* app, std::string name,
                         CLI::AppFormatMode mode) const override {
@@ -135,8 +131,7 @@ class Formatter : public CLI::Formatter {
   std::string make_subcommand(const CLI::App* sub) const override {
     std::ostringstream out;
     CLI::detail::format_help(out, sub->get_display_name(true),
-                             Wrap(sub->get_description(), kWidth - kColumn),
-                             kColumn);
+                             Wrap(sub->get_description(), kWidth - kColumn), kColumn);
     return out.str();
   }
 
@@ -161,9 +156,7 @@ class Formatter : public CLI::Formatter {
   }
 
   // A flag takes no value (--live-view; --live-view=false is accepted too).
-  static bool IsFlag(const CLI::Option* opt) {
-    return opt->get_expected_max() == 0;
-  }
+  static bool IsFlag(const CLI::Option* opt) { return opt->get_expected_max() == 0; }
 
   // Words into lines of at most `width` characters (a longer word alone).
   static std::string Wrap(const std::string& text, size_t width) {
@@ -205,8 +198,7 @@ inline bool ApplyEnvironment(const Formatter& formatter, std::string* error) {
       const std::string prefix = option->get_name() + ": ";
       if (why.rfind(prefix, 0) == 0) why = why.substr(prefix.size());
       if (flag) why = "needs true or false, not '" + value + "'";
-      *error = variable + "='" + value + "': " + why + " (" +
-               option->get_name() + ")";
+      *error = variable + "='" + value + "': " + why + " (" + option->get_name() + ")";
       return false;
     }
   }

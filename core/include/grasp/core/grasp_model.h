@@ -6,11 +6,10 @@
 // algorithm keeps them at zero.
 #pragma once
 
+#include <Eigen/Core>
 #include <array>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "grasp/core/types.h"
 
@@ -33,8 +32,8 @@ class GraspModel {
  public:
   // Validates the grasp. On failure returns false and sets *error to a
   // message naming the contact index and the field.
-  static bool Build(const Grasp& grasp, FrictionConvention convention,
-                    GraspModel* model, std::string* error);
+  static bool Build(const Grasp& grasp, FrictionConvention convention, GraspModel* model,
+                    std::string* error);
 
   FrictionConvention convention() const { return convention_; }
   // Multiplies every normal-force limit (a solve works in units of the load).
@@ -72,10 +71,10 @@ class GraspModel {
   std::vector<ContactFrame> frames_;
   Eigen::Matrix<double, 6, Eigen::Dynamic> g_;
   Eigen::Matrix<double, 6, Eigen::Dynamic> scaled_g_;  // D G
-  Vector6d row_scale_ = Vector6d::Ones();             // diagonal of D
-  Eigen::Matrix<double, Eigen::Dynamic, 6> q_;  // orthonormal basis of range(G^T)
-  Eigen::Matrix<double, 6, 6> r_inv_t_;        // maps scaled w to Q coordinates
-  Eigen::VectorXd active_;  // 1 on active slots, 0 on inactive ones
+  Vector6d row_scale_ = Vector6d::Ones();              // diagonal of D
+  Eigen::Matrix<double, Eigen::Dynamic, 6> q_;         // orthonormal basis of range(G^T)
+  Eigen::Matrix<double, 6, 6> r_inv_t_;                // maps scaled w to Q coordinates
+  Eigen::VectorXd active_;                             // 1 on active slots, 0 on inactive ones
   double length_scale_ = 1.0;
   int rank_ = 0;
   FrictionConvention convention_ = FrictionConvention::kCoulomb;

@@ -1,12 +1,11 @@
 // What a solve reports: an explicit status, the forces, and how it got there.
 #pragma once
 
+#include <Eigen/Core>
 #include <functional>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "grasp/core/types.h"
 
@@ -47,11 +46,11 @@ enum class Phase { kInitial, kOptimize };
 // One iterate, for tracing (the paper's Fig. 2 and 3).
 struct IterationEvent {
   Phase phase = Phase::kInitial;
-  int index = 0;          // 1-based within the phase
-  ForceMatrix forces;     // k x 4
+  int index = 0;       // 1-based within the phase
+  ForceMatrix forces;  // k x 4
   Eigen::VectorXd margins;
-  double cost = 0.0;      // psi at this iterate (NaN where undefined)
-  double step = 0.0;      // step length actually taken
+  double cost = 0.0;  // psi at this iterate (NaN where undefined)
+  double step = 0.0;  // step length actually taken
 };
 
 // Return false to cancel the solve; it then ends with Status::kCancelled.
@@ -112,8 +111,8 @@ struct SolveSummary {
   // -1 stands for -1 and below). Set on MARGIN_UNREACHABLE too.
   std::optional<double> max_margin;
 
-  double cost = 0.0;  // psi of the problem solved (cones tightened by the floor)
-  int iterations = 0; // optimisation iterations
+  double cost = 0.0;   // psi of the problem solved (cones tightened by the floor)
+  int iterations = 0;  // optimisation iterations
   double min_margin = 0.0;
   double equilibrium_residual = 0.0;  // ||G f + f_e||
   bool warm_started = false;
@@ -126,9 +125,7 @@ struct SolveSummary {
   double total_seconds = 0.0;
 
   // An answer a robot may apply: balanced and inside every cone.
-  bool ok() const {
-    return status == Status::kOptimal || status == Status::kIterationLimit;
-  }
+  bool ok() const { return status == Status::kOptimal || status == Status::kIterationLimit; }
 };
 
 }  // namespace grasp

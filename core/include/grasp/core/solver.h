@@ -16,15 +16,12 @@ namespace grasp {
 // corrected onto the new equilibrium and used when strictly inside the
 // (tightened) cones; otherwise the solve starts cold. callback: optional
 // trace of every iterate of both phases.
-SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
-                   const SolverOptions& options,
-                   const ForceMatrix* warm_start = nullptr,
-                   const IterationCallback& callback = {});
+SolveSummary Solve(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
+                   const ForceMatrix* warm_start = nullptr, const IterationCallback& callback = {});
 
 // The same, with tracing decimation and a cancellation poll.
-SolveSummary Solve(const Grasp& grasp, const Wrench& wrench,
-                   const SolverOptions& options, const ForceMatrix* warm_start,
-                   const SolveHooks& hooks);
+SolveSummary Solve(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
+                   const ForceMatrix* warm_start, const SolveHooks& hooks);
 
 // The grasp's quality for a wrench: max over equilibrium forces of min_i
 // rho_i, in options.friction_convention, to 1e-4 (see
@@ -45,8 +42,7 @@ double Cost(const Grasp& grasp, const Wrench& wrench, const ForceMatrix& forces,
 // sqrt(1/mu), sqrt(1/mu_t)). Frictionless: 1 whenever f3 > 0. For f3 <= 0
 // the margin is negative (lambda / |f3|, or -infinity at f3 = 0), so
 // "rho > 0" alone is the detector.
-double SafetyMargin(ContactModel model, FrictionConvention convention,
-                    double friction, double torsional_friction,
-                    const Eigen::Vector4d& force);
+double SafetyMargin(ContactModel model, FrictionConvention convention, double friction,
+                    double torsional_friction, const Eigen::Vector4d& force);
 
 }  // namespace grasp

@@ -2,11 +2,10 @@
 // paper's default, and Validate() names the first field out of range.
 #pragma once
 
+#include <Eigen/Core>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "grasp/core/types.h"
 
@@ -24,8 +23,8 @@ const char* MethodName(Method method);
 // torsion] row order of the friction matrix P_i of eq. (2). Only the entries
 // a contact model has are used.
 struct ContactWeights {
-  Eigen::Vector4d force = Eigen::Vector4d::Ones();           // diag of W_p,i
-  Eigen::Vector4d barrier = Eigen::Vector4d::Constant(1e-3); // diag of W_i,i
+  Eigen::Vector4d force = Eigen::Vector4d::Ones();            // diag of W_p,i
+  Eigen::Vector4d barrier = Eigen::Vector4d::Constant(1e-3);  // diag of W_i,i
 };
 
 // The default margin floor of a Newton solve that sets neither margin_floor
@@ -51,8 +50,8 @@ struct SolverOptions {
   // Safe initial values (section 3).
   // rho_d in [0, 1); absent: 0 for the iteration, and no floor implied.
   std::optional<double> initial_margin;
-  double epsilon = 1.1;            // growth factor, > 1
-  std::optional<double> delta0;    // > 0, a force; absent: 0.004 F
+  double epsilon = 1.1;          // growth factor, > 1
+  std::optional<double> delta0;  // > 0, a force; absent: 0.004 F
   // Cap on the initial phase: eq. (13)'s count, or the max-margin start's
   // Newton steps; 0 means 10000. Beyond it the solve ends with
   // Status::kInitialLimit.
@@ -62,8 +61,8 @@ struct SolverOptions {
   // theta of eq. (22), gradient flow only, > 0: a force (the step's largest
   // entry); absent: 0.01 F.
   std::optional<double> step;
-  int max_iterations = 0;   // 0: 300 for the flow, 100 for Newton
-  double force_weight = 1.0;     // W_p = force_weight * I, > 0
+  int max_iterations = 0;     // 0: 300 for the flow, 100 for Newton
+  double force_weight = 1.0;  // W_p = force_weight * I, > 0
   // W_i = barrier_weight * I, > 0, in force^2; absent: 4e-5 F^2.
   std::optional<double> barrier_weight;
   // Optional per-contact diagonal weights; when non-empty, one per contact,

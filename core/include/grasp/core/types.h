@@ -1,11 +1,10 @@
 // Input types of the grasp force optimizer: contacts, grasps and wrenches.
 #pragma once
 
+#include <Eigen/Core>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 namespace grasp {
 
@@ -54,7 +53,7 @@ struct Contact {
   double friction = 0.0;
   // Soft fingers, > 0: gamma_i, a length, under kCoulomb; mu_t,i under kPaper.
   double torsional_friction = 0.0;
-  double max_normal_force = 0.0;    // upper limit on f3; 0 means none
+  double max_normal_force = 0.0;  // upper limit on f3; 0 means none
 };
 
 struct Grasp {
