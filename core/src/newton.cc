@@ -359,11 +359,12 @@ PathResult FollowCentralPath(const OptimizeContext& c, NewtonWorkspace& w, Eigen
       if (step.decrement_squared <= 0.25 * mu) break;
       double alpha = 1.0;
       bool accepted = false;
-      for (int ls = 0; ls < 60 && !accepted; ++ls, alpha *= 0.5) {
+      for (int ls = 0; ls < 60; ++ls, alpha *= 0.5) {
         trial = *x + alpha * step.dh;
         ProjectOntoEquilibrium(c, &trial);
         accepted = cones.StrictlyInside(trial) &&
                    cones.Cost(trial) <= cost - 0.25 * alpha * step.decrement_squared;
+        if (accepted) break;
       }
       if (!accepted) break;
       x->swap(trial);

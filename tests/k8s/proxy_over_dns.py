@@ -55,8 +55,12 @@ def main(proxy, stats_url, containers):
         print(("PASS " if ok else "FAIL ") + what, flush=True)
         results.append(bool(ok))
 
-    up = wait_for(stats_url, lambda s: sum(v[0] == "UP" for v in s.values()) == len(containers),
-                  f"{len(containers)} replicas UP")
+    # A slot whose address just resolved shows UP before its first health
+    # check has run (check status INI): wait for the checks themselves.
+    up = wait_for(stats_url,
+                  lambda s: sum(v[0] == "UP" and v[1] == "L7OK" for v in s.values())
+                  == len(containers),
+                  f"{len(containers)} replicas UP by their health checks")
     live = {n: v for n, v in up.items() if v[0] == "UP"}
     check(f"the proxy found the {len(containers)} replicas by DNS, each UP by the gRPC health "
           f"check: {sorted((n, v[1]) for n, v in live.items())}",

@@ -115,14 +115,16 @@ class HAProxy:
         rows = [dict(zip(header, line.split())) for line in lines[2:] if line.strip()]
         return {r["srv_name"]: int(r["srv_op_state"]) for r in rows}
 
-    def wait_for(self, predicate, what, timeout=60):
+    def wait_for(self, predicate, what, timeout=60, of=None):
+        """Polls `of` (server_status by default) until predicate holds."""
+        of = of or self.server_status
         deadline = time.monotonic() + timeout
         while True:
             if self.proc.poll() is not None:
                 raise RuntimeError(f"haproxy exited with {self.proc.returncode}:\n"
                                    + open(self.log_path).read())
             try:
-                status = self.server_status()
+                status = of()
                 if predicate(status):
                     return status
             except (OSError, IndexError, KeyError):
@@ -172,7 +174,10 @@ def stack():
         proxy = HAProxy([r.address for r in replicas], tmp)
         stack.callback(proxy.stop)
         names = {f"graspd-{n}": r for n, r in enumerate(replicas, 1)}
-        proxy.wait_for(lambda s: s == {n: "UP" for n in names}, "all three replicas UP")
+        # UP by their health checks, not only by the initial state (check
+        # status INI until the first check has run).
+        proxy.wait_for(lambda s: s == {n: ("UP", "L7OK") for n in names},
+                       "all three replicas UP by their health checks", of=proxy.check_status)
         yield proxy, names, reference
 
 
