@@ -23,6 +23,11 @@ target_link_libraries(core_tests PRIVATE grasp_test_support GTest::gtest_main)
 target_include_directories(core_tests PRIVATE ${CMAKE_SOURCE_DIR}/core/src)
 gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60)
 
+# Its own binary: it counts malloc, which it replaces.
+add_executable(allocation_tests core/allocation_test.cc)
+target_link_libraries(allocation_tests PRIVATE grasp_test_support GTest::gtest_main)
+gtest_discover_tests(allocation_tests DISCOVERY_TIMEOUT 60)
+
 add_subdirectory(client)
 
 if(GRASPD_BUILD_BENCHMARKS)
