@@ -28,6 +28,42 @@ struct PhaseOneResult {
   int steps = 0;
 };
 
+// One barrier Newton system of the phase-I shape (4x4 blocks in h, two
+// globals, G's rows and the normalisation), with its buffers kept from one
+// iteration to the next.
+struct BarrierSystem {
+  Eigen::VectorXd g;  // gradient in h
+  std::vector<Eigen::Matrix4d> blocks;
+  Eigen::MatrixXd c;   // coupling of h to the globals
+  Eigen::Matrix2d e;   // the globals' Hessian
+  Eigen::Vector2d gg;  // the globals' gradient
+  BlockKktStep step;
+
+  // The step, with `damp` added to the second global's curvature; false
+  // when the system is singular.
+  bool Solve(const Eigen::MatrixXd& rows, const Eigen::MatrixXd& global_rows, double damp = 0.0) {
+    e_dynamic_ = e;
+    e_dynamic_(1, 1) += damp;
+    gg_dynamic_ = gg;
+    BlockKktProblem p;
+    p.blocks = &blocks;
+    p.gradient = &g;
+    p.coupling = &c;
+    p.global_hessian = &e_dynamic_;
+    p.global_gradient = &gg_dynamic_;
+    p.rows = &rows;
+    p.global_rows = &global_rows;
+    return solver_.Solve(p, &step);
+  }
+  // The step's directional derivative g . dh + gg . dg.
+  double Slope() const { return g.dot(step.dh) + gg.dot(step.dg); }
+
+ private:
+  Eigen::MatrixXd e_dynamic_;  // the solver takes dynamic matrices
+  Eigen::VectorXd gg_dynamic_;
+  BlockKktSolver solver_;
+};
+
 class PhaseOne {
  public:
   PhaseOne(const GraspModel& model, const Vector6d& rhs)
@@ -151,28 +187,13 @@ class PhaseOne {
       t_start = degree_ / scale;
     }
     double u = MinEigenvalue(h, sigma) - scale;
-    Eigen::VectorXd g;
-    std::vector<Eigen::Matrix4d> blocks;
-    Eigen::MatrixXd c;
-    Eigen::Matrix2d e;
-    Eigen::Vector2d gg;
-    BlockKktStep step;
-    BlockKktSolver solver;
+    BarrierSystem sys;
     for (double t_weight = t_start; t_weight < 1e13; t_weight *= 10.0) {
       bool centred = false;  // the gap below bounds u* only on the central path
       for (int inner = 0; inner < 60; ++inner) {
-        Derivatives(h, s, u, sigma, t_weight, &g, &blocks, &c, &e, &gg);
-        BlockKktProblem p;
-        p.blocks = &blocks;
-        p.gradient = &g;
-        p.coupling = &c;
-        Eigen::MatrixXd e_dyn = e;
-        Eigen::VectorXd gg_dyn = gg;
-        p.global_hessian = &e_dyn;
-        p.global_gradient = &gg_dyn;
-        p.rows = &rows_;
-        p.global_rows = &global_rows_;
-        if (!solver.Solve(p, &step)) break;
+        Derivatives(h, s, u, sigma, t_weight, &sys.g, &sys.blocks, &sys.c, &sys.e, &sys.gg);
+        if (!sys.Solve(rows_, global_rows_)) break;
+        const BlockKktStep& step = sys.step;
         ++r.steps;
         if (step.decrement_squared < kCentred) {
           centred = true;
@@ -234,38 +255,20 @@ class PhaseOne {
       kappa = std::max(kappa, std::sqrt(TangentialSq(model_.frame(i), x)) / x[kNormalSlot]);
     }
     kappa = 1.05 * kappa + 1e-3;
-    Eigen::VectorXd g;
-    std::vector<Eigen::Matrix4d> blocks;
-    Eigen::MatrixXd c;
-    Eigen::Matrix2d e;
-    Eigen::Vector2d gg;
-    BlockKktStep step;
-    BlockKktSolver solver;
-    Eigen::MatrixXd e_dyn(2, 2);
-    Eigen::VectorXd gg_dyn(2), hn;
-    const double path_degree = PathDegree();
+    BarrierSystem sys;
+    const BlockKktStep& step = sys.step;
+    Eigen::VectorXd hn;
     bool stop = false;
-    for (double t_weight = path_degree / std::max(kappa, 1e-3); !stop; t_weight *= 10.0) {
+    for (double t_weight = degree_ / std::max(kappa, 1e-3); !stop; t_weight *= 10.0) {
       for (int inner = 0; inner < 50; ++inner) {
-        DerivativesK(h, s, kappa, t_weight, &g, &blocks, &c, &e, &gg);
-        BlockKktProblem p;
-        p.blocks = &blocks;
-        p.gradient = &g;
-        p.coupling = &c;
-        p.rows = &rows_;
-        p.global_rows = &global_rows_;
-        p.global_hessian = &e_dyn;
-        p.global_gradient = &gg_dyn;
-        gg_dyn = gg;
+        DerivativesK(h, s, kappa, t_weight, &sys.g, &sys.blocks, &sys.c, &sys.e, &sys.gg);
         bool solved = false;
         // Where the bilinear coupling makes the system indefinite, more
         // kappa-kappa curvature restores a descent step.
         for (double damp = 0.0; damp < 1e30 && !solved;
-             damp = damp == 0.0 ? 1e-8 * std::abs(e(1, 1)) + 1e-300 : 100.0 * damp) {
-          e_dyn = e;
-          e_dyn(1, 1) += damp;
-          solved = solver.Solve(p, &step) && step.decrement_squared > 0.0 &&
-                   g.dot(step.dh) + gg.dot(step.dg) < 0.0;
+             damp = damp == 0.0 ? 1e-8 * std::abs(sys.e(1, 1)) + 1e-300 : 100.0 * damp) {
+          solved = sys.Solve(rows_, global_rows_, damp) && step.decrement_squared > 0.0 &&
+                   sys.Slope() < 0.0;
         }
         // Deep on the path the system loses its digits: the point so far
         // is the answer (the caller certifies it).
@@ -283,7 +286,7 @@ class PhaseOne {
           const double sn = s + alpha * step.dg[kS];
           const double kn = kappa + alpha * step.dg[1];
           const double fn = ValueK(hn, sn, kn, t_weight);
-          if (fn <= f0 + 0.25 * alpha * (g.dot(step.dh) + gg.dot(step.dg))) {
+          if (fn <= f0 + 0.25 * alpha * sys.Slope()) {
             h.swap(hn), s = sn, kappa = kn;
             moved = true;
             break;
@@ -291,7 +294,7 @@ class PhaseOne {
         }
         if (!moved) break;
       }
-      if (path_degree / t_weight < 1e-9 || t_weight > 1e15) break;
+      if (degree_ / t_weight < 1e-9 || t_weight > 1e15) break;
     }
     r.h = std::move(h), r.s = s, r.kappa = kappa, r.ok = true;
     return r;
@@ -308,16 +311,6 @@ class PhaseOne {
 
  private:
   static constexpr double kInfinity = std::numeric_limits<double>::infinity();
-
-  double PathDegree() const {
-    double degree = 1.0;
-    for (int i = 0; i < k_; ++i) {
-      const ContactFrame& f = model_.frame(i);
-      degree += f.model == ContactModel::kFrictionless ? 1.0 : 2.0;
-      if (f.max_normal_force > 0.0) degree += 1.0;
-    }
-    return degree;
-  }
 
   double ValueK(const Eigen::VectorXd& h, double s, double kappa, double t_weight) const {
     if (!(s > 0.0) || !(kappa > 0.0)) return kInfinity;
@@ -446,6 +439,24 @@ bool HomogenisedStart(const GraspModel& model, const Vector6d& rhs, Eigen::Vecto
   return true;
 }
 
+// The largest margin's barrier path (LargestMarginPath), started from any
+// force pressing at every contact: margins above -1, by the quick search
+// and then the full one. *pressing is false where no such force exists.
+PhaseOne::PathPoint PathFromAPressingForce(const PhaseOne& phase_one, const Eigen::VectorXd& h0,
+                                           double s0, bool* pressing, int* steps) {
+  PhaseOneResult any = phase_one.Run(h0, s0, Sigma(-1.0), true, true);
+  *steps += any.steps;
+  if (!any.feasible) {
+    any = phase_one.Run(h0, s0, Sigma(-1.0), false);
+    *steps += any.steps;
+  }
+  *pressing = any.feasible;
+  if (!any.feasible) return {};
+  PhaseOne::PathPoint end = phase_one.LargestMarginPath(any.h, any.s);
+  *steps += end.steps;
+  return end;
+}
+
 }  // namespace
 
 MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& external_wrench,
@@ -486,14 +497,11 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     return std::optional<double>(std::max(t, margin_of(*last)));
   };
 
-  // The largest margin by the barrier path (LargestMarginPath) from any
-  // force pressing at every contact; its end becomes *last.
+  // The largest margin by the barrier path; its end becomes *last.
   const auto path_to_the_best = [&](PhaseOneResult* last) -> std::optional<double> {
-    const PhaseOneResult any = phase_one.Run(h0, s0, Sigma(-1.0), true, true);
-    result.iterations += any.steps;
-    if (!any.feasible) return std::nullopt;
-    PhaseOne::PathPoint end = phase_one.LargestMarginPath(any.h, any.s);
-    result.iterations += end.steps;
+    bool pressing = false;
+    PhaseOne::PathPoint end =
+        PathFromAPressingForce(phase_one, h0, s0, &pressing, &result.iterations);
     if (!end.ok) return std::nullopt;
     last->h = std::move(end.h);
     last->s = end.s;
@@ -573,8 +581,9 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
   return result;
 }
 
-// Certified to 1e-4: after the climb, a force with every margin 1e-4 above
-// the best is looked for, and the climb goes on from it while one exists.
+// The barrier path's best (Dinkelbach climbs where the path fails),
+// certified to 1e-4: a force with every margin 1e-4 above the best is looked
+// for, and the climb goes on from it while one exists.
 LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& external_wrench,
                                       int max_steps) {
   LargestMarginResult r;
@@ -584,20 +593,13 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
   double s0 = 0.0;
   std::optional<double> path_best;
   if (HomogenisedStart(model, rhs, &h0, &s0)) {
-    // Any force pressing at every contact (margins above -1) starts the
-    // path; where none exists the answer is -1.
-    PhaseOneResult any = phase_one.Run(h0, s0, Sigma(-1.0), true, true);
-    r.iterations += any.steps;
-    if (!any.feasible) {
-      any = phase_one.Run(h0, s0, Sigma(-1.0), false);
-      r.iterations += any.steps;
-    }
-    if (!any.feasible) {
+    bool pressing = false;
+    const PhaseOne::PathPoint end =
+        PathFromAPressingForce(phase_one, h0, s0, &pressing, &r.iterations);
+    if (!pressing) {  // no force presses at every contact
       r.margin = -1.0;
       return r;
     }
-    const PhaseOne::PathPoint end = phase_one.LargestMarginPath(any.h, any.s);
-    r.iterations += end.steps;
     if (end.ok) path_best = Margins(model, end.h / end.s).minCoeff();
   }
   double best = -1.0;

@@ -8,8 +8,9 @@
 // cones tightened by 1 / (1 - t) admit a force iff the phase-I problem
 //   max u  s.t.  P_i(h; t) >= u I  for every contact
 // has u* > 0; it is solved by a log-barrier Newton method through the same
-// O(k) block elimination as the optimizer. The largest margin is then found
-// by Dinkelbach's iteration t <- min_i rho_i(h*(t)).
+// O(k) block elimination as the optimizer. The largest margin is found by
+// one barrier path over (h, s, kappa = 1 - margin), with Dinkelbach's
+// iteration t <- min_i rho_i(h*(t)) where that path fails.
 #pragma once
 
 #include <Eigen/Core>
