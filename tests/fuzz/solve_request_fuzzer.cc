@@ -9,15 +9,12 @@
 
 #include "convert/conversion.h"
 #include "convert/solve_step.h"
+#include "fuzz_input.h"
 #include "grasp/core/solver.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   grasp::v1::SolveRequest request;
-  const std::string bytes(reinterpret_cast<const char*>(data), size);
-  std::string error;
-  if (!request.ParseFromString(bytes) && !grasp::convert::ParseJson(bytes, &request, &error)) {
-    return 0;
-  }
+  if (!ParseFuzzInput(data, size, &request)) return 0;
   // The server's limits (scaled down so that each input runs fast).
   if (request.grasp().contacts_size() > 64) return 0;
   grasp::convert::CoreRequest core;

@@ -18,6 +18,7 @@
 #include <string>
 
 #include "convert/conversion.h"
+#include "fuzz_input.h"
 #include "solve_service.h"
 #include "warm_start_cache.h"
 
@@ -114,11 +115,7 @@ void ServeOnce(Service& s, const grasp::v1::SolveRequest& request, uint8_t mode)
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   grasp::v1::SolveRequest request;
-  const std::string bytes(reinterpret_cast<const char*>(data), size);
-  std::string error;
-  if (!request.ParseFromString(bytes) && !grasp::convert::ParseJson(bytes, &request, &error)) {
-    return 0;
-  }
+  if (!ParseFuzzInput(data, size, &request)) return 0;
   // As in the core target: iteration counts bounded so that each input
   // runs fast (the service's own bounds are the contacts and the deadline).
   if (request.options().max_iterations() > 2000) {
