@@ -1,9 +1,9 @@
 // Over random grasps (spheres, boxes, cylinders; soft and hard fingers; the
 // default options: Coulomb, the default floor), in each solve's own
 // timings: the max-margin start's time against the Newton phase's, and a
-// solve with report_quality against the same solve without. Prints medians
-// and 90th percentiles; the ratios are the readable part on a shared
-// machine.
+// solve with report_quality against the same solve without, and the time
+// of MaxMargin (the quality alone). Prints medians and 90th percentiles; the
+// ratios are the readable part on a shared machine.
 //
 //   build/tests/bench/phase_ratios [k]   (k = 0: 3..9 contacts in turn)
 #include <algorithm>
@@ -44,7 +44,7 @@ int main(int argc, char** argv) {
   std::mt19937 rng(5);
   const grasp::ContactModel models[] = {grasp::ContactModel::kSoftFinger,
                                         grasp::ContactModel::kHardFinger};
-  std::vector<double> start_ratio, quality_ratio;
+  std::vector<double> start_ratio, quality_ratio, quality_seconds;
   for (int i = 0; i < 300; ++i) {
     const grasp::Grasp g = grasp::testing::SurfaceGrasp(
         static_cast<grasp::testing::Shape>(i % 3), k > 0 ? k : 3 + i % 7, models[i % 2], 1.0, &rng);
@@ -58,10 +58,16 @@ int main(int argc, char** argv) {
     }
     o.report_quality = true;
     quality_ratio.push_back(TimeSolves(g, w, o, 5, &s) / plain);
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int r = 0; r < 5; ++r) grasp::MaxMargin(g, w, SolverOptions());
+    quality_seconds.push_back(
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / 5);
   }
   std::printf(
       "k %d: %zu max-margin starts, start / Newton phase median %.2f (p90 %.2f); "
-      "%zu solves, with quality / without median %.2f (p90 %.2f)\n",
+      "%zu solves, with quality / without median %.2f (p90 %.2f); MaxMargin alone median "
+      "%.0f us (p90 %.0f)\n",
       k, start_ratio.size(), Quantile(start_ratio, 0.5), Quantile(start_ratio, 0.9),
-      quality_ratio.size(), Quantile(quality_ratio, 0.5), Quantile(quality_ratio, 0.9));
+      quality_ratio.size(), Quantile(quality_ratio, 0.5), Quantile(quality_ratio, 0.9),
+      1e6 * Quantile(quality_seconds, 0.5), 1e6 * Quantile(quality_seconds, 0.9));
 }
