@@ -26,7 +26,9 @@ void RunSolve(benchmark::State& state, Method method) {
   int iterations = 0;
   for (auto _ : state) {
     const SolveSummary s = Solve(g, w, o);
-    if (!s.ok()) state.SkipWithError(s.message.c_str());
+    // The paper's literal flow may end outside a cone (CONE_VIOLATED): that
+    // is its answer, and its time is what is measured.
+    if (!s.ok() && s.status != Status::kConeViolated) state.SkipWithError(s.message.c_str());
     iterations = s.iterations + s.initial.iterations;
     benchmark::DoNotOptimize(s.forces.data());
   }

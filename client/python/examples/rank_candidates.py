@@ -96,7 +96,7 @@ def main(argv=None) -> int:
     print("statuses: " + ", ".join(f"{k} {v}" for k, v in counts.most_common()))
     margins = np.array([s.quality.max_margin for s in solutions if s.quality is not None])
     if margins.size:
-        print(f"quality (max margin): {np.sum(margins >= 0)} can hold the load, "
+        print(f"quality (max margin): {np.sum(margins > 0)} can hold the load, "
               f"median {np.median(margins):.4f}, max {margins.max():.4f}")
     best = best_candidate(solutions)
     if best < 0:
