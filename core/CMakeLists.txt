@@ -5,6 +5,7 @@ add_library(grasp_core
   src/gradient_flow.cc
   src/grasp_model.cc
   src/initial_values.cc
+  src/dual_certificate.cc
   src/max_margin.cc
   src/newton.cc
   src/solver.cc

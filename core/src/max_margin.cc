@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "block_kkt.h"
+#include "dual_certificate.h"
 #include "friction_cone.h"
 #include "initial_values.h"
 
@@ -581,9 +582,10 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
   return result;
 }
 
-// The barrier path's best (Dinkelbach climbs where the path fails),
-// certified to 1e-4: a force with every margin 1e-4 above the best is looked
-// for, and the climb goes on from it while one exists.
+// The barrier path's best (Dinkelbach climbs where the path fails), then
+// probes at best + 1e-4: each ends with a proof (done) or a force above it
+// (the new best). Where no probe decides, the primal search for a force
+// 1e-4 above the best, and the climb goes on from it while one exists.
 LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& external_wrench,
                                       int max_steps) {
   LargestMarginResult r;
@@ -600,7 +602,11 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
       r.margin = -1.0;
       return r;
     }
-    if (end.ok) path_best = Margins(model, end.h / end.s).minCoeff();
+    if (end.ok) {
+      r.witness = end.h / end.s;
+      r.witness -= model.PseudoInverseApply(model.Apply(r.witness) - rhs);
+      path_best = Margins(model, r.witness).minCoeff();
+    }
   }
   double best = -1.0;
   if (path_best) {
@@ -621,7 +627,22 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
       best = climb.best_margin;
     }
   }
+  const auto done = [&](double margin) {
+    r.margin = margin;
+    r.limit_reached = r.iterations > max_steps;
+    return r;
+  };
   constexpr double kResolution = 1e-4;
+  for (int round = 0; round < 40 && best + kResolution < 1.0; ++round) {
+    MarginProbe probe = ProbeMargin(model, rhs, best + kResolution, &r.iterations);
+    if (probe.outcome == MarginProbe::Outcome::kUnreachable) {
+      r.proof = probe.y;
+      return done(best);
+    }
+    if (probe.outcome != MarginProbe::Outcome::kReached) break;
+    best = probe.reached_margin;
+    r.witness = std::move(probe.forces);
+  }
   for (int round = 0; round < 20 && best + kResolution < 1.0; ++round) {
     const MaxMarginResult above = FindMaxMarginStart(model, external_wrench, best + kResolution,
                                                      max_steps, false, /*feasibility_only=*/true);
@@ -631,10 +652,9 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
         FindMaxMarginStart(model, external_wrench, above.best_margin, max_steps, true);
     r.iterations += again.iterations;
     best = std::max({best, above.best_margin, again.best_margin});
+    r.witness.resize(0);  // the climbs keep their force to themselves
   }
-  r.margin = best;
-  r.limit_reached = r.iterations > max_steps;
-  return r;
+  return done(best);
 }
 
 }  // namespace grasp::internal

@@ -14,6 +14,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <optional>
 #include <string>
 
 #include "grasp/core/grasp_model.h"
@@ -52,6 +53,10 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
 // the same over cones widened (negative margins) down to -1, and -1 below.
 struct LargestMarginResult {
   double margin = -1.0;
+  // When known: an equilibrium force (G f = -f_e) whose smallest margin is
+  // `margin`, and a y (dual_certificate.h) proving margin + 1e-4 out of reach.
+  Eigen::VectorXd witness;
+  std::optional<Vector6d> proof;
   int iterations = 0;
   bool limit_reached = false;
 };

@@ -1,0 +1,279 @@
+#include "dual_certificate.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Householder>
+#include <Eigen/QR>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include "friction_cone.h"
+
+namespace grasp::internal {
+namespace {
+
+using Vector5d = Eigen::Matrix<double, 5, 1>;
+using Matrix6d = Eigen::Matrix<double, 6, 6>;
+
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
+constexpr int kTangentSlots[3] = {0, 1, 3};
+
+// The weights of the dual cone's axis-free part for one contact:
+// (1 - m) / alpha on the tangential slots, (1 - m) / beta on the torsion,
+// 0 where the slot is inactive (its force is zero, so its z is free).
+Eigen::Vector4d DualWeights(const ContactFrame& f, double kappa) {
+  Eigen::Vector4d w = Eigen::Vector4d::Zero();
+  if (f.model == ContactModel::kFrictionless) return w;
+  if (f.active[0]) w[0] = w[1] = kappa / f.alpha;
+  if (f.active[3]) w[3] = kappa / f.beta;
+  return w;
+}
+
+// One contact's dual-cone barrier in x = (v, u): z = a x + c, with
+// axis = z3 - u and the weighted tangential part t = w .* z.
+struct ContactTerm {
+  Eigen::Matrix<double, 4, 5> a;  // dz / dv
+  Eigen::Vector4d c;              // z at v = 0
+  Eigen::Vector4d w;
+  bool frictionless = false;
+};
+
+class DualPhaseOne {
+ public:
+  DualPhaseOne(const GraspModel& model, const Vector6d& rhs, double kappa) {
+    const Vector6d r = model.ScaleRows(rhs);
+    // y = y0 + N v spans the plane r . y = -1: y0 = -r / |r|^2, N an
+    // orthonormal basis of r's complement.
+    const Eigen::HouseholderQR<Vector6d> qr(r);
+    const Matrix6d q = qr.householderQ();
+    n_ = q.rightCols<5>();
+    y0_ = -r / r.squaredNorm();
+    const auto& g = model.scaled_matrix();
+    terms_.resize(model.contact_count());
+    for (int i = 0; i < model.contact_count(); ++i) {
+      const auto gi = g.middleCols<4>(4 * i);
+      ContactTerm& t = terms_[i];
+      t.a = gi.transpose() * n_;
+      t.c = gi.transpose() * y0_;
+      t.frictionless = model.frame(i).model == ContactModel::kFrictionless;
+      t.w = DualWeights(model.frame(i), kappa);
+      degree_ += t.frictionless ? 1.0 : 2.0;
+    }
+  }
+
+  Vector6d Y(const Vector5d& v) const { return y0_ + n_ * v; }
+
+  // The smallest axis slack min_i (z3 - |w .* z_t|) at v (u = 0).
+  double SmallestSlack(const Vector5d& v) const {
+    double m = kInfinity;
+    for (const ContactTerm& t : terms_) {
+      const Eigen::Vector4d z = t.a * v + t.c;
+      m = std::min(m, z[kNormalSlot] - Tangential(t, z));
+    }
+    return m;
+  }
+
+  // Barrier -T u - sum log(axis^2 - |t|^2) (- log axis, frictionless);
+  // +inf outside.
+  double Value(const Vector5d& v, double u, double weight) const {
+    double value = -weight * u;
+    for (const ContactTerm& t : terms_) {
+      const Eigen::Vector4d z = t.a * v + t.c;
+      const double axis = z[kNormalSlot] - u;
+      if (!(axis > 0.0)) return kInfinity;
+      const double d = t.frictionless ? axis : axis * axis - TangentialSq(t, z);
+      if (!(d > 0.0)) return kInfinity;
+      value -= std::log(d);
+    }
+    return value;
+  }
+
+  // Gradient and Hessian of Value in (v, u).
+  void Derivatives(const Vector5d& v, double u, double weight, Vector6d* grad,
+                   Matrix6d* hess) const {
+    grad->setZero();
+    hess->setZero();
+    (*grad)[5] = -weight;
+    for (const ContactTerm& t : terms_) {
+      const Eigen::Vector4d z = t.a * v + t.c;
+      const double axis = z[kNormalSlot] - u;
+      // The rows of dq/dx, q = (w .* z_t, axis): the axis row last.
+      Eigen::Matrix<double, 4, 6> l = Eigen::Matrix<double, 4, 6>::Zero();
+      Eigen::Vector4d q = Eigen::Vector4d::Zero();
+      int rows = 0;
+      if (!t.frictionless) {
+        for (int j : kTangentSlots) {
+          if (t.w[j] == 0.0) continue;
+          l.row(rows).head<5>() = t.w[j] * t.a.row(j);
+          q[rows++] = t.w[j] * z[j];
+        }
+      }
+      l.row(rows).head<5>() = t.a.row(kNormalSlot);
+      l(rows, 5) = -1.0;
+      q[rows] = axis;
+      const int m = rows + 1;
+      if (t.frictionless) {
+        // -log(axis)
+        *grad += -(1.0 / axis) * l.row(rows).transpose();
+        *hess += (1.0 / (axis * axis)) * l.row(rows).transpose() * l.row(rows);
+        continue;
+      }
+      // -log(d), d = axis^2 - |q_t|^2: grad_q = -dd / d with
+      // dd = (-2 q_t, 2 axis); hess_q = -diag(-2.., 2) / d + dd dd^T / d^2.
+      const double d = axis * axis - q.head(rows).squaredNorm();
+      Eigen::Vector4d dd = Eigen::Vector4d::Zero();
+      dd.head(rows) = -2.0 * q.head(rows);
+      dd[rows] = 2.0 * axis;
+      Eigen::Matrix4d hq = Eigen::Matrix4d::Zero();
+      for (int j = 0; j < rows; ++j) hq(j, j) = 2.0 / d;
+      hq(rows, rows) = -2.0 / d;
+      hq.topLeftCorner(m, m) += dd.head(m) * dd.head(m).transpose() / (d * d);
+      const auto lm = l.topRows(m);
+      *grad += -(lm.transpose() * dd.head(m)) / d;
+      *hess += lm.transpose() * hq.topLeftCorner(m, m) * lm;
+    }
+  }
+
+  // The primal force the barrier's point yields: f_i = -grad_z phi_i / T,
+  // inside K_m whatever the point; it balances lambda r at the centre.
+  void PrimalForce(const Vector5d& v, double u, double weight, Eigen::VectorXd* f) const {
+    f->setZero(4 * static_cast<int>(terms_.size()));
+    for (size_t i = 0; i < terms_.size(); ++i) {
+      const ContactTerm& t = terms_[i];
+      const Eigen::Vector4d z = t.a * v + t.c;
+      const double axis = z[kNormalSlot] - u;
+      double* fi = f->data() + 4 * i;
+      if (t.frictionless) {
+        fi[kNormalSlot] = 1.0 / (axis * weight);
+        continue;
+      }
+      const double scale = 2.0 / ((axis * axis - TangentialSq(t, z)) * weight);
+      for (int j : kTangentSlots) fi[j] = -scale * t.w[j] * t.w[j] * z[j];
+      fi[kNormalSlot] = scale * axis;
+    }
+  }
+
+  double degree() const { return degree_; }
+
+ private:
+  static double TangentialSq(const ContactTerm& t, const Eigen::Vector4d& z) {
+    return t.w.cwiseProduct(z).squaredNorm();  // w is 0 on the normal slot
+  }
+  static double Tangential(const ContactTerm& t, const Eigen::Vector4d& z) {
+    return t.frictionless ? 0.0 : std::sqrt(std::max(0.0, TangentialSq(t, z)));
+  }
+
+  Eigen::Matrix<double, 6, 5> n_;
+  Vector6d y0_;
+  std::vector<ContactTerm> terms_;
+  double degree_ = 0.0;
+};
+
+}  // namespace
+
+bool CertifiesUnreachable(const GraspModel& model, const Vector6d& rhs, double margin,
+                          const Vector6d& y) {
+  const Vector6d r = model.ScaleRows(rhs);
+  if (!(r.dot(y) < 0.0) || !(margin < 1.0)) return false;
+  const double kappa = 1.0 - margin;
+  const auto& g = model.scaled_matrix();
+  for (int i = 0; i < model.contact_count(); ++i) {
+    const Eigen::Vector4d z = g.middleCols<4>(4 * i).transpose() * y;
+    const Eigen::Vector4d w = DualWeights(model.frame(i), kappa);
+    double tangential_sq = 0.0;
+    for (int j : kTangentSlots) tangential_sq += w[j] * z[j] * w[j] * z[j];
+    const double tangential = std::sqrt(tangential_sq);
+    // Inside the closed dual cone with room for the rounding of G^T y.
+    const double room = 1e-12 * (std::abs(z[kNormalSlot]) + tangential);
+    if (!(z[kNormalSlot] - tangential > room)) return false;
+  }
+  return true;
+}
+
+MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double margin, int* steps) {
+  MarginProbe probe;
+  if (!(margin < 1.0) || !(model.ScaleRows(rhs).squaredNorm() > 0.0)) return probe;
+  for (const ContactFrame& f : model.frames()) {
+    if (f.max_normal_force > 0.0) return probe;
+    if (f.model == ContactModel::kFrictionless) continue;
+    if (!(f.alpha > 0.0) || (f.active[3] && !(f.beta > 0.0))) return probe;
+  }
+  const DualPhaseOne phase(model, rhs, 1.0 - margin);
+  Vector5d v = Vector5d::Zero();
+  // Start on the slacks' scale: u that far below the smallest slack, the
+  // barrier weight where its pull on u (degree / scale) balances T.
+  double scale = 0.0;
+  const Vector6d y0 = phase.Y(v);
+  for (int i = 0; i < model.contact_count(); ++i) {
+    scale += std::abs(model.scaled_matrix().col(4 * i + kNormalSlot).dot(y0));
+  }
+  scale = std::max(scale / model.contact_count(), 1e-300);
+  double u = phase.SmallestSlack(v) - scale;
+
+  // A force from the point: scaled onto the load, put back exactly onto the
+  // equilibrium, then its margins measured.
+  Eigen::VectorXd f;
+  const Vector6d r = model.ScaleRows(rhs);
+  const auto try_force = [&](double weight) {
+    phase.PrimalForce(v, u, weight, &f);
+    const double lambda = r.dot(model.scaled_matrix() * f) / r.squaredNorm();
+    if (!(lambda > 0.0)) return false;
+    f /= lambda;
+    f -= model.PseudoInverseApply(model.Apply(f) - rhs);
+    // Forces far above the load balance it only to their own rounding.
+    const Vector6d residual = model.ScaleRows(model.Apply(f) - rhs);
+    if (!(residual.norm() <= 1e-9 * r.norm())) return false;
+    const double reached = Margins(model, f).minCoeff();
+    if (!(reached > margin)) return false;
+    probe.outcome = MarginProbe::Outcome::kReached;
+    probe.forces = f;
+    probe.reached_margin = reached;
+    return true;
+  };
+
+  Vector6d grad, dx;
+  Matrix6d hess;
+  for (double weight = phase.degree() / scale; weight < 1e14 / scale; weight *= 10.0) {
+    bool centred = false;
+    for (int inner = 0; inner < 50; ++inner) {
+      phase.Derivatives(v, u, weight, &grad, &hess);
+      const Eigen::LDLT<Matrix6d> ldlt(hess);
+      if (ldlt.info() != Eigen::Success) return probe;
+      dx = -ldlt.solve(grad);
+      if (!dx.allFinite()) return probe;
+      ++*steps;
+      const double decrement_sq = -grad.dot(dx);
+      if (!(decrement_sq > 1e-10)) {
+        centred = true;
+        break;
+      }
+      const double f0 = phase.Value(v, u, weight);
+      double alpha = 1.0;
+      bool moved = false;
+      for (int ls = 0; ls < 60; ++ls, alpha *= 0.5) {
+        const Vector5d vn = v + alpha * dx.head<5>();
+        const double un = u + alpha * dx[5];
+        if (phase.Value(vn, un, weight) <= f0 - 0.25 * alpha * decrement_sq) {
+          v = vn, u = un;
+          moved = true;
+          break;
+        }
+      }
+      if (!moved) return probe;
+      if (u > 0.0) {
+        probe.y = phase.Y(v);
+        if (CertifiesUnreachable(model, rhs, margin, probe.y)) {
+          probe.outcome = MarginProbe::Outcome::kUnreachable;
+        }
+        return probe;
+      }
+    }
+    // Near the centre the point's force balances a multiple of the load.
+    if (try_force(weight)) return probe;
+    // From a centred point, u* <= u + degree / T: no interior proof.
+    if (centred && u + phase.degree() / weight < 0.0) return probe;
+  }
+  return probe;
+}
+
+}  // namespace grasp::internal

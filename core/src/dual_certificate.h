@@ -1,0 +1,49 @@
+// Probing a margin from the dual side: either a proof that no equilibrium
+// force has every safety margin at or above it, or a force that does.
+//
+// With K_m the cones tightened to margin m (|D f_t| <= (1 - m) f3) and
+// G f = r the equilibrium, a y in R^6 with
+//   z_i = G_i^T y in K_m^* for every contact, and r . y < 0
+// contradicts any such force: r . y = sum_i z_i . f_i >= 0 (Farkas). The
+// dual cone is K_m^* = {z : (1 - m) |D^-1 z_t| <= z3}. Finding y is a
+// phase-I problem in six variables (y on the plane r . y = -1, and a shift
+// u of every dual cone along its axis), solved by a log-barrier Newton
+// method whose systems are 6 x 6 whatever the number of contacts. A proof
+// is checked exactly before it is returned, and a force is put back onto
+// the equilibrium and its margins measured, so neither can be wrong by
+// more than rounding.
+#pragma once
+
+#include <Eigen/Core>
+
+#include "grasp/core/grasp_model.h"
+
+namespace grasp::internal {
+
+// The outcome of one probe at a margin m. The barrier's own point also
+// yields a primal force: -grad of the dual-cone barrier lies inside K_m,
+// and at a centred point those forces balance a multiple of the load. So a
+// probe ends either with a proof (m is out of reach) or with an
+// equilibrium force whose every margin is above m, whichever it meets
+// first.
+struct MarginProbe {
+  enum class Outcome { kUnreachable, kReached, kUndecided };
+  Outcome outcome = Outcome::kUndecided;
+  Vector6d y = Vector6d::Zero();  // kUnreachable: the proof, in the balanced rows
+  Eigen::VectorXd forces;         // kReached: G f = rhs, every margin > m
+  double reached_margin = 0.0;    // kReached: min_i rho_i of forces
+};
+
+// Undecided where neither was found: with no normal-force limits, that is
+// where a subset of the contacts can squeeze the object among themselves
+// above the margin (every proof then sits on the dual cones' boundary, out
+// of the barrier's reach). Contacts with a normal-force limit are not
+// handled (undecided). *steps counts Newton steps whatever the outcome.
+MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double margin, int* steps);
+
+// The exact check of such a proof (closed dual cones, r . y < 0, with a
+// relative allowance for the rounding of G^T y).
+bool CertifiesUnreachable(const GraspModel& model, const Vector6d& rhs, double margin,
+                          const Vector6d& y);
+
+}  // namespace grasp::internal

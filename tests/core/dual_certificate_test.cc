@@ -1,0 +1,149 @@
+// The quality's two sides, each checked by an independent computation: a
+// force that reaches it (equilibrium and margins recomputed here from the
+// public SafetyMargin), and a y that proves 1e-4 above it out of reach
+// (checked against forces sampled inside the tightened cones, not by the
+// dual-cone formula the proof was found with).
+#include "dual_certificate.h"
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "grasp/core/grasp_model.h"
+#include "grasp/core/solver.h"
+#include "max_margin.h"
+#include "support/grasps.h"
+
+namespace grasp {
+namespace {
+
+struct Case {
+  Grasp grasp;
+  Wrench wrench;
+};
+
+std::vector<Case> Cases(int count, unsigned seed) {
+  std::mt19937 rng(seed);
+  const ContactModel models[] = {ContactModel::kSoftFinger, ContactModel::kHardFinger,
+                                 ContactModel::kFrictionless};
+  std::vector<Case> cases;
+  for (int i = 0; i < count; ++i) {
+    const auto shape = static_cast<testing::Shape>(i % 3);
+    const int k = 3 + i % 7;
+    cases.push_back({testing::SurfaceGrasp(shape, k, models[(i / 3) % 3], 1.0, &rng),
+                     testing::RandomWrench(2.0, 0.5, &rng)});
+  }
+  return cases;
+}
+
+Vector6d Rhs(const Wrench& w) {
+  Vector6d f;
+  f << w.force, w.torque;
+  return -f;
+}
+
+double SmallestMargin(const GraspModel& m, const Eigen::VectorXd& forces) {
+  double smallest = 1.0;
+  for (int i = 0; i < m.contact_count(); ++i) {
+    const ContactFrame& f = m.frame(i);
+    smallest = std::min(smallest, SafetyMargin(f.model, m.convention(), f.friction,
+                                               f.torsional_friction, forces.segment<4>(4 * i)));
+  }
+  return smallest;
+}
+
+// A force inside contact i's cone tightened to `margin`, drawn at random
+// (on its boundary half of the time: the proof must hold there too).
+Eigen::Vector4d SampleInCone(const ContactFrame& f, FrictionConvention convention, double margin,
+                             std::mt19937* rng) {
+  std::normal_distribution<double> normal;
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  Eigen::Vector4d x = Eigen::Vector4d::Zero();
+  x[2] = 1.0;
+  if (f.model == ContactModel::kFrictionless) return x;
+  for (int j : {0, 1, 3}) {
+    if (f.active[j]) x[j] = normal(*rng);
+  }
+  // Scale the tangential part until the margin is exactly `margin`, then
+  // maybe pull it inside: rho = 1 - |D x_t| / x3 is linear in the scale.
+  const double at_one =
+      1.0 - SafetyMargin(f.model, convention, f.friction, f.torsional_friction, x);
+  if (at_one > 0.0) {
+    const double scale = (1.0 - margin) / at_one * (unit(*rng) < 0.5 ? 1.0 : unit(*rng));
+    for (int j : {0, 1, 3}) x[j] *= scale;
+  }
+  return x;
+}
+
+TEST(MarginProbe, NeverProvesAReachedMarginUnreachable) {
+  int checked = 0;
+  for (const Case& c : Cases(120, 5)) {
+    GraspModel m;
+    std::string error;
+    if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error) || m.rank() < 6) {
+      continue;
+    }
+    // A start the phase-I search found at a margin: the probe just below
+    // its smallest margin must not call it out of reach.
+    SolverOptions o;
+    o.method = Method::kInitialOnly;
+    o.initial_margin = 0.05;
+    const SolveSummary s = Solve(c.grasp, c.wrench, o);
+    if (s.status != Status::kOptimal) continue;
+    const double reached = s.initial.margins.minCoeff();
+    int steps = 0;
+    for (double below : {1e-3, 1e-6}) {
+      const internal::MarginProbe probe =
+          internal::ProbeMargin(m, Rhs(c.wrench), reached - below, &steps);
+      EXPECT_NE(probe.outcome, internal::MarginProbe::Outcome::kUnreachable)
+          << "k " << m.contact_count() << " reached " << reached;
+    }
+    ++checked;
+  }
+  EXPECT_GE(checked, 40);
+}
+
+TEST(LargestMargin, EveryQualityIsWitnessedByAForceAndMostByAProof) {
+  std::mt19937 rng(11);
+  int witnessed = 0, proved = 0, compared = 0;
+  for (const Case& c : Cases(150, 71)) {
+    GraspModel m;
+    std::string error;
+    if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error) || m.rank() < 6) {
+      continue;
+    }
+    const Vector6d rhs = Rhs(c.wrench);
+    Vector6d fe = -rhs;
+    const internal::LargestMarginResult r = internal::FindLargestMargin(m, fe, 10000);
+    if (r.margin <= -1.0 || r.margin + 1e-4 >= 1.0) continue;
+    ++compared;
+    if (r.witness.size() == m.size()) {
+      ++witnessed;
+      const Vector6d residual = m.Apply(r.witness) - rhs;
+      EXPECT_LE(residual.norm(), 1e-8 * (1.0 + rhs.norm()));
+      EXPECT_NEAR(SmallestMargin(m, r.witness), r.margin, 1e-9);
+    }
+    if (!r.proof) continue;
+    ++proved;
+    // Sum_i z_i . f_i = y . (G f) for any forces; for forces inside the
+    // cones tightened to margin + 1e-4 every term must be >= 0, while an
+    // equilibrium force would make the sum y . rhs < 0.
+    const Vector6d y = *r.proof;
+    EXPECT_LT(y.dot(m.ScaleRows(rhs)), 0.0);
+    for (int i = 0; i < m.contact_count(); ++i) {
+      const Eigen::Vector4d z = m.scaled_matrix().middleCols<4>(4 * i).transpose() * y;
+      for (int sample = 0; sample < 200; ++sample) {
+        const Eigen::Vector4d f = SampleInCone(m.frame(i), m.convention(), r.margin + 1e-4, &rng);
+        ASSERT_GE(z.dot(f), -1e-12 * z.norm() * f.norm()) << "contact " << i;
+      }
+    }
+  }
+  EXPECT_GE(compared, 60);
+  // Every quality here comes from the path or a probe, both with a force.
+  EXPECT_GE(witnessed, compared * 9 / 10);
+  EXPECT_GE(proved, compared / 2);
+  std::printf("%d qualities: %d witnessed, %d proved by a y\n", compared, witnessed, proved);
+}
+
+}  // namespace
+}  // namespace grasp
