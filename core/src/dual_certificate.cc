@@ -171,6 +171,22 @@ class DualPhaseOne {
 
 }  // namespace
 
+double ProvedMargin(const GraspModel& model, const Vector6d& rhs, const Vector6d& y) {
+  const auto& g = model.scaled_matrix();
+  double lowest = -1.0;
+  for (int i = 0; i < model.contact_count(); ++i) {
+    const Eigen::Vector4d z = g.middleCols<4>(4 * i).transpose() * y;
+    // (1 - m) |D^-1 z_t| <= z3 with the weights at 1 - m = 1.
+    const Eigen::Vector4d w = DualWeights(model.frame(i), 1.0);
+    const double tangential = w.cwiseProduct(z).norm();
+    if (!(z[kNormalSlot] > 0.0)) return 1.0;
+    if (tangential > 0.0) lowest = std::max(lowest, 1.0 - z[kNormalSlot] / tangential);
+  }
+  // Nudged up so that the exact check passes at the value itself.
+  lowest += 1e-9;
+  return lowest < 1.0 && CertifiesUnreachable(model, rhs, lowest, y) ? lowest : 1.0;
+}
+
 bool CertifiesUnreachable(const GraspModel& model, const Vector6d& rhs, double margin,
                           const Vector6d& y) {
   const Vector6d r = model.ScaleRows(rhs);

@@ -41,6 +41,10 @@ struct MarginProbe {
 // handled (undecided). *steps counts Newton steps whatever the outcome.
 MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double margin, int* steps);
 
+// The lowest margin y proves out of reach (>= every contact's
+// 1 - z3 / |D^-1 z_t|); 1 or more when y proves nothing.
+double ProvedMargin(const GraspModel& model, const Vector6d& rhs, const Vector6d& y);
+
 // The exact check of such a proof (closed dual cones, r . y < 0, with a
 // relative allowance for the rounding of G^T y).
 bool CertifiesUnreachable(const GraspModel& model, const Vector6d& rhs, double margin,

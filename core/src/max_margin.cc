@@ -266,8 +266,11 @@ class PhaseOne {
         bool solved = false;
         // Where the bilinear coupling makes the system indefinite, more
         // kappa-kappa curvature restores a descent step.
-        for (double damp = 0.0; damp < 1e30 && !solved;
-             damp = damp == 0.0 ? 1e-8 * std::abs(sys.e(1, 1)) + 1e-300 : 100.0 * damp) {
+        // It takes about kappa-kappa's own size where it is needed at all;
+        // past 1e4 times that no step has helped (each try is a solve).
+        const double curvature = std::abs(sys.e(1, 1)) + 1e-300;
+        for (double damp = 0.0; damp <= 1e4 * curvature && !solved;
+             damp = damp == 0.0 ? 1e-4 * curvature : 100.0 * damp) {
           solved = sys.Solve(rows_, global_rows_, damp) && step.decrement_squared > 0.0 &&
                    sys.Slope() < 0.0;
         }
@@ -633,16 +636,26 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
     return r;
   };
   constexpr double kResolution = 1e-4;
-  for (int round = 0; round < 40 && best + kResolution < 1.0; ++round) {
-    MarginProbe probe = ProbeMargin(model, rhs, best + kResolution, &r.iterations);
+  // Probes gallop up from the best (steps growing 4x while forces are
+  // found), then bisect between the best force and the lowest margin a
+  // proof covers.
+  double proved = 1.0, reach = kResolution;
+  for (int round = 0; round < 40 && best + kResolution < std::min(proved, 1.0); ++round) {
+    const double m = std::min(best + reach, 0.5 * (best + proved));
+    const double probed = std::max(m, best + kResolution);
+    MarginProbe probe = ProbeMargin(model, rhs, probed, &r.iterations);
     if (probe.outcome == MarginProbe::Outcome::kUnreachable) {
+      proved = std::min({proved, probed, ProvedMargin(model, rhs, probe.y)});
       r.proof = probe.y;
-      return done(best);
+      continue;
     }
     if (probe.outcome != MarginProbe::Outcome::kReached) break;
     best = probe.reached_margin;
     r.witness = std::move(probe.forces);
+    reach *= 4.0;
   }
+  if (proved <= best + kResolution) return done(best);
+  r.proof.reset();
   for (int round = 0; round < 20 && best + kResolution < 1.0; ++round) {
     const MaxMarginResult above = FindMaxMarginStart(model, external_wrench, best + kResolution,
                                                      max_steps, false, /*feasibility_only=*/true);
