@@ -249,33 +249,39 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
 
   Vector6d grad, dx;
   Matrix6d hess;
+  // One damped Newton step on the barrier at `weight`; false when none
+  // can be taken. *decrement_sq is the step's lambda^2 (0: at the centre).
+  const auto newton_step = [&](double weight, double* decrement_sq) {
+    phase.Derivatives(v, u, weight, &grad, &hess);
+    const Eigen::LDLT<Matrix6d> ldlt(hess);
+    if (ldlt.info() != Eigen::Success) return false;
+    dx = -ldlt.solve(grad);
+    if (!dx.allFinite()) return false;
+    ++*steps;
+    *decrement_sq = -grad.dot(dx);
+    if (!(*decrement_sq > 0.0)) {
+      *decrement_sq = 0.0;
+      return true;
+    }
+    const double f0 = phase.Value(v, u, weight);
+    double alpha = 1.0;
+    for (int ls = 0; ls < 60; ++ls, alpha *= 0.5) {
+      const Vector5d vn = v + alpha * dx.head<5>();
+      const double un = u + alpha * dx[5];
+      if (phase.Value(vn, un, weight) <= f0 - 0.25 * alpha * *decrement_sq) {
+        v = vn, u = un;
+        return true;
+      }
+    }
+    return false;
+  };
+
+  int stages_without_proof = 0;
   for (double weight = phase.degree() / scale; weight < 1e14 / scale; weight *= 10.0) {
     bool centred = false;
     for (int inner = 0; inner < 50; ++inner) {
-      phase.Derivatives(v, u, weight, &grad, &hess);
-      const Eigen::LDLT<Matrix6d> ldlt(hess);
-      if (ldlt.info() != Eigen::Success) return probe;
-      dx = -ldlt.solve(grad);
-      if (!dx.allFinite()) return probe;
-      ++*steps;
-      const double decrement_sq = -grad.dot(dx);
-      if (!(decrement_sq > 1e-10)) {
-        centred = true;
-        break;
-      }
-      const double f0 = phase.Value(v, u, weight);
-      double alpha = 1.0;
-      bool moved = false;
-      for (int ls = 0; ls < 60; ++ls, alpha *= 0.5) {
-        const Vector5d vn = v + alpha * dx.head<5>();
-        const double un = u + alpha * dx[5];
-        if (phase.Value(vn, un, weight) <= f0 - 0.25 * alpha * decrement_sq) {
-          v = vn, u = un;
-          moved = true;
-          break;
-        }
-      }
-      if (!moved) return probe;
+      double decrement_sq = 0.0;
+      if (!newton_step(weight, &decrement_sq)) return probe;
       if (u > 0.0) {
         probe.y = phase.Y(v);
         if (CertifiesUnreachable(model, rhs, margin, probe.y)) {
@@ -283,11 +289,25 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
         }
         return probe;
       }
+      if (decrement_sq < 1e-10) {
+        centred = true;
+        break;
+      }
     }
-    // Near the centre the point's force balances a multiple of the load.
+    // From a centred point, u* <= u + degree / T: no proof exists, and the
+    // point's force balances a multiple lambda ~ -u* of the load. That
+    // multiple can be small (forces far above the load), so the centre is
+    // first polished until the force's imbalance is far below it.
+    if (!centred || !(u + phase.degree() / weight < 0.0)) {
+      if (try_force(weight)) return probe;
+      continue;
+    }
+    for (int polish = 0; polish < 6; ++polish) {
+      double decrement_sq = 0.0;
+      if (!newton_step(weight, &decrement_sq) || decrement_sq < 1e-28) break;
+    }
     if (try_force(weight)) return probe;
-    // From a centred point, u* <= u + degree / T: no interior proof.
-    if (centred && u + phase.degree() / weight < 0.0) return probe;
+    if (++stages_without_proof == 3) return probe;
   }
   return probe;
 }
