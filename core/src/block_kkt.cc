@@ -46,7 +46,9 @@ class Eliminated {
       }
       const Columns b = BlockColumns(i);
       z_[i].noalias() = inverse_[i] * b;
-      s.noalias() += b.transpose() * z_[i];
+      // Coefficient-wise: at 9 x 4 x 9 (phase-I) Eigen's operator* would
+      // take its general matrix product, packing and all, for every block.
+      s.noalias() += b.transpose().lazyProduct(z_[i]);
     }
     Reduced kkt = Reduced::Zero();
     if constexpr (M > 0) {
