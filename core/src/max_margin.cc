@@ -548,10 +548,17 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     result.best_margin = *from_zero;
     // Within a few 1e-4 of the largest margin the barrier path started at
     // the target can stop short; the climb from 0 then ends above the
-    // target, and its force is a start: a reachable target is never
-    // refused.
+    // target, and its force is a start. Where the path also stops short, a
+    // probe at the target decides: a proof stands behind the refusal, a
+    // force is the start. A reachable target is never refused.
     if (!(*from_zero > target) || !(Margins(model, last.h / last.s).minCoeff() > target)) {
-      return result;
+      MarginProbe probe = ProbeMargin(model, rhs, target, &result.iterations);
+      result.refusal_proved = probe.outcome == MarginProbe::Outcome::kUnreachable;
+      if (probe.outcome != MarginProbe::Outcome::kReached) return result;
+      last.h = std::move(probe.forces);
+      last.s = 1.0;
+      result.best_margin = probe.reached_margin;
+      from_zero = probe.reached_margin;
     }
     best = from_zero;
   }

@@ -32,6 +32,8 @@ struct MaxMarginResult {
   // from the target to the best.
   double start_margin = 0.0;
   bool best_is_negative = false;  // no force is inside every cone
+  // Not found, and a y (dual_certificate.h) proves the target out of reach.
+  bool refusal_proved = false;
   Eigen::VectorXd forces;
   int iterations = 0;  // Newton steps in all
   std::string message;

@@ -145,5 +145,34 @@ TEST(LargestMargin, EveryQualityIsWitnessedByAForceAndMostByAProof) {
   std::printf("%d qualities: %d witnessed, %d proved by a y\n", compared, witnessed, proved);
 }
 
+TEST(MaxMarginStart, RefusesOnlyWithAProofAndStartsBelowTheLargestMargin) {
+  int refused = 0, proved = 0, started = 0;
+  for (const Case& c : Cases(90, 13)) {
+    GraspModel m;
+    std::string error;
+    if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error) || m.rank() < 6) {
+      continue;
+    }
+    Vector6d fe = -Rhs(c.wrench);
+    const internal::LargestMarginResult best = internal::FindLargestMargin(m, fe, 10000);
+    if (!(best.margin > 0.02 && best.margin < 0.98)) continue;
+    const internal::MaxMarginResult above =
+        internal::FindMaxMarginStart(m, fe, best.margin + 0.01, 10000);
+    EXPECT_FALSE(above.found);
+    ++refused;
+    if (above.refusal_proved) ++proved;
+    const internal::MaxMarginResult below =
+        internal::FindMaxMarginStart(m, fe, best.margin - 0.01, 10000);
+    EXPECT_TRUE(below.found) << below.message << " k " << m.contact_count();
+    if (below.found) {
+      ++started;
+      EXPECT_GT(SmallestMargin(m, below.forces), best.margin - 0.01);
+    }
+  }
+  EXPECT_GE(refused, 30);
+  EXPECT_GE(proved, refused * 9 / 10);
+  std::printf("%d refusals, %d proved; %d starts\n", refused, proved, started);
+}
+
 }  // namespace
 }  // namespace grasp
