@@ -239,8 +239,10 @@ class PhaseOne {
   // contacts, - log(f_max s - h3) for limits), kappa = 1 - margin a global
   // variable beside s. B is not jointly convex (kappa h3 is bilinear), but
   // it is in h for fixed kappa and its kappa-kappa curvature is positive;
-  // Newton with a line search follows t up to 1e-9 of gap, a few steps per
-  // stage. h must have every h3 > 0. Returns the final (h, s, kappa).
+  // Newton with a line search follows t up to 1e-9 of gap, or until its
+  // systems lose their digits (typically at 1e-4..1e-5: the probes of
+  // dual_certificate.h finish from there). h must have every h3 > 0.
+  // Returns the final (h, s, kappa).
   struct PathPoint {
     Eigen::VectorXd h;
     double s = 0.0, kappa = 0.0;
@@ -260,7 +262,9 @@ class PhaseOne {
     const BlockKktStep& step = sys.step;
     Eigen::VectorXd hn;
     bool stop = false;
-    for (double t_weight = degree_ / std::max(kappa, 1e-3); !stop; t_weight *= 10.0) {
+    // From a gap of a tenth of kappa, 100x per stage: ~30 % fewer steps
+    // than from the full gap by 10x (the stages' Newton steps adapt).
+    for (double t_weight = 10.0 * degree_ / std::max(kappa, 1e-3); !stop; t_weight *= 100.0) {
       for (int inner = 0; inner < 50; ++inner) {
         DerivativesK(h, s, kappa, t_weight, &sys.g, &sys.blocks, &sys.c, &sys.e, &sys.gg);
         bool solved = false;
