@@ -194,7 +194,9 @@ bool ParseConfig(int argc, char** argv, Config* config, bool* exit_now, std::str
     *exit_now = true;
     return true;
   } catch (const CLI::ParseError& e) {
-    *error = std::string(e.what()) + " (see --help)";
+    *error = dynamic_cast<const CLI::ExtrasError*>(&e) != nullptr
+                 ? grasp::cli::ParseErrorMessage(e, "graspd")
+                 : std::string(e.what()) + " (see --help)";
     return false;
   }
   if (!grasp::cli::ApplyEnvironment(*formatter, error)) return false;

@@ -73,7 +73,7 @@ def test_help_and_unknown_commands(graspctl):
     out = run(graspctl, "fly", "--help")
     assert out.returncode == 2 and "unknown command 'fly'" in out.stderr
     out = run(graspctl, "solve", "--bogus")
-    assert out.returncode == 2 and "not expected: --bogus" in out.stderr
+    assert out.returncode == 2 and "'graspctl solve' does not take --bogus" in out.stderr
     assert "usage: graspctl solve" in out.stderr
     # A flag of another command is unknown here.
     out = run(graspctl, "health", "--server", "127.0.0.1:1", "--cold-start")
@@ -131,7 +131,7 @@ def test_bad_requests_files_are_usage_errors(graspctl, tmp_path):
     out = run(graspctl, "solve", "--local", "--requests", str(tmp_path / "missing.jsonl"))
     assert out.returncode == 2 and "cannot read" in out.stderr
     out = run(graspctl, "stream", "--local", "--requests", str(path))
-    assert out.returncode == 2 and "--requests" in out.stderr and "not expected" in out.stderr
+    assert out.returncode == 2 and "--requests" in out.stderr and "does not take" in out.stderr
     out = run(graspctl, "solve", "--local", "--requests", str(path), "--request", str(path))
     assert out.returncode == 2
     out = run(graspctl, "solve", "--local", "--requests", str(path), "--batch-size", "0")

@@ -205,4 +205,18 @@ inline bool ApplyEnvironment(const Formatter& formatter, std::string* error) {
   return true;
 }
 
+// A parse error in the project's words. CLI11 says "The following
+// arguments were not expected: x --bogus" for anything a command does not
+// take; this names the command and where its flags are listed.
+inline std::string ParseErrorMessage(const CLI::ParseError& e, const std::string& command) {
+  std::string why = e.what();
+  if (dynamic_cast<const CLI::ExtrasError*>(&e) != nullptr) {
+    const std::size_t colon = why.find(": ");
+    const std::string extras = colon == std::string::npos ? why : why.substr(colon + 2);
+    return "'" + command + "' does not take " + extras + " (" + command +
+           " --help lists what it takes)";
+  }
+  return why;
+}
+
 }  // namespace grasp::cli
