@@ -44,9 +44,6 @@ struct Service {
               config.cache_ttl_seconds),
         service(config, &metrics, &cache, "") {
     spdlog::set_level(spdlog::level::off);  // Record logs failed calls
-    // Invalid UTF-8 in a string field is refused by the parse; not worth a
-    // log line per input.
-    google::protobuf::SetLogHandler(nullptr);
     cache.SetObserver(
         [this](size_t entries, size_t bytes) { metrics.SetCacheSize(entries, bytes); });
   }
