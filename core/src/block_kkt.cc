@@ -46,10 +46,14 @@ class Eliminated {
       }
       const Columns b = BlockColumns(i);
       z_[i].noalias() = inverse_[i] * b;
-      // Coefficient-wise: at 9 x 4 x 9 (phase-I) Eigen's operator* would
-      // take its general matrix product, packing and all, for every block.
-      s.noalias() += b.transpose().lazyProduct(z_[i]);
+      // The upper triangle only (s is symmetric), coefficient-wise: at
+      // 9 x 4 x 9 (phase-I) Eigen's operator* would take its general matrix
+      // product, packing and all, for every block.
+      for (int l = 0; l < C; ++l) {
+        for (int j = 0; j <= l; ++j) s(j, l) += b.col(j).dot(z_[i].col(l));
+      }
     }
+    s.template triangularView<Eigen::StrictlyLower>() = s.transpose();
     Reduced kkt = Reduced::Zero();
     if constexpr (M > 0) {
       Eigen::Matrix<double, M, R> ag_t = Eigen::Matrix<double, M, R>::Zero();

@@ -536,7 +536,21 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     }
   }
   if (!best && feasibility_only) return result;
-  if (!best) best = climb(target, &last);
+  // Before the full phase-I maximisation (30-50 steps of the 4k-variable
+  // system), one probe at the target (six variables): a force is the start,
+  // a proof sends the search straight to the largest margin.
+  bool proved = false;
+  if (!best && !exact_best) {
+    MarginProbe probe = ProbeMargin(model, rhs, target, &result.iterations);
+    if (probe.outcome == MarginProbe::Outcome::kReached) {
+      last.h = std::move(probe.forces);
+      last.s = 1.0;
+      best = probe.reached_margin;
+      result.best_is_exact = false;
+    }
+    proved = probe.outcome == MarginProbe::Outcome::kUnreachable;
+  }
+  if (!best && !proved) best = climb(target, &last);
   if (!best) {
     // Unreachable: say how far one can get.
     std::optional<double> from_zero;
@@ -556,6 +570,10 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     // probe at the target decides: a proof stands behind the refusal, a
     // force is the start. A reachable target is never refused.
     if (!(*from_zero > target) || !(Margins(model, last.h / last.s).minCoeff() > target)) {
+      if (proved) {
+        result.refusal_proved = true;
+        return result;
+      }
       MarginProbe probe = ProbeMargin(model, rhs, target, &result.iterations);
       result.refusal_proved = probe.outcome == MarginProbe::Outcome::kUnreachable;
       if (probe.outcome != MarginProbe::Outcome::kReached) return result;
