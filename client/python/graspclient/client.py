@@ -104,22 +104,36 @@ class Grasp:
             torsion = _per_contact(self.torsional_friction, k, "torsional_friction")
         fmax = _per_contact(self.max_normal_force, k, "max_normal_force")
         grasp = pb.Grasp(id=self.id)
-        for i in range(k):
-            if models[i] not in _MODELS:
-                raise ValueError(f"contact {i}: model must be one of {sorted(_MODELS)}")
-            c = grasp.contacts.add(
-                position=_vec3(positions[i]),
-                normal=_vec3(normals[i]),
-                model=_MODELS[models[i]],
-                friction=friction[i],
-                torsional_friction=torsion[i],
-                max_normal_force=fmax[i],
-            )
-            if tangents is not None:
-                c.tangent.CopyFrom(_vec3(tangents[i]))
-            if bitangents is not None:
-                c.bitangent.CopyFrom(_vec3(bitangents[i]))
+        self.fill_proto(grasp, models, positions.tolist(), normals.tolist(), friction.tolist(),
+                        torsion.tolist(), fmax.tolist(),
+                        None if tangents is None else tangents.tolist(),
+                        None if bitangents is None else bitangents.tolist())
         return grasp
+
+    @staticmethod
+    def fill_proto(grasp, models, positions, normals, friction, torsion, fmax, tangents,
+                   bitangents) -> None:
+        # Field by field on plain Python floats: planners send thousands of
+        # these per call, and building sub-messages to copy them in costs
+        # several times more.
+        for i, model in enumerate(models):
+            if model not in _MODELS:
+                raise ValueError(f"contact {i}: model must be one of {sorted(_MODELS)}")
+            c = grasp.contacts.add()
+            p = c.position
+            p.x, p.y, p.z = positions[i]
+            n = c.normal
+            n.x, n.y, n.z = normals[i]
+            c.model = _MODELS[model]
+            c.friction = friction[i]
+            c.torsional_friction = torsion[i]
+            c.max_normal_force = fmax[i]
+            if tangents is not None:
+                t = c.tangent
+                t.x, t.y, t.z = tangents[i]
+            if bitangents is not None:
+                b = c.bitangent
+                b.x, b.y, b.z = bitangents[i]
 
 
 def _forces(forces) -> np.ndarray:
@@ -128,10 +142,6 @@ def _forces(forces) -> np.ndarray:
 
 def _margins(forces) -> np.ndarray:
     return np.array([f.margin for f in forces], dtype=float)
-
-
-def _xyz(vectors) -> np.ndarray:
-    return np.array([[v.x, v.y, v.z] for v in vectors], dtype=float).reshape(-1, 3)
 
 
 _SAFE = ("OPTIMAL", "ITERATION_LIMIT")
@@ -205,11 +215,19 @@ class Solution:
 
     @classmethod
     def from_proto(cls, r: "pb.SolveResponse") -> "Solution":
+        # One pass over the contacts for the forces, margins and object-frame
+        # vectors (solve_many reads thousands of these).
+        rows = []
+        for f in r.forces:
+            o, m = f.force, f.moment
+            rows.append((f.tangent, f.bitangent, f.normal, f.torsion, f.margin,
+                         o.x, o.y, o.z, m.x, m.y, m.z))
+        contacts = np.array(rows, dtype=float).reshape(-1, 11)
         return cls(
             status=pb.SolveStatus.Name(r.status),
             message=r.message,
-            forces=_forces(r.forces),
-            margins=_margins(r.forces),
+            forces=contacts[:, 0:4].copy(),
+            margins=contacts[:, 4].copy(),
             initial_forces=_forces(r.initial.forces),
             initial_iterations=r.initial.iterations,
             initializer=pb.Initializer.Name(r.initial.initializer),
@@ -220,8 +238,8 @@ class Solution:
             warm_started=r.warm_started,
             violations=[json_format.MessageToDict(v) for v in r.violations],
             warnings=list(r.warnings),
-            object_forces=_xyz([f.force for f in r.forces]),
-            object_moments=_xyz([f.moment for f in r.forces]),
+            object_forces=contacts[:, 5:8].copy(),
+            object_moments=contacts[:, 8:11].copy(),
             frames=np.array([[[a.x, a.y, a.z] for a in (f.tangent, f.bitangent, f.normal)]
                              for f in r.frames], dtype=float).reshape(-1, 3, 3),
             friction_convention=pb.FrictionConvention.Name(r.friction_convention),
@@ -317,13 +335,16 @@ def batch_requests(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
     check_batch_limit(batch_limit)
     batches: List["pb.SolveBatchRequest"] = []
     size = 0
+    forces = forces.tolist()
+    torques = torques.tolist()
     for i in range(n):
         request = solve_request(grasps[i], forces[i], torques[i], opts[i])
         item = request.ByteSize() + 6  # the field's tag and length
         if not batches or len(batches[-1].requests) >= batch_limit or size + item > batch_bytes:
             batches.append(pb.SolveBatchRequest())
             size = 0
-        batches[-1].requests.append(request)
+        # The message moves into the batch (append would copy it).
+        batches[-1].requests.add().MergeFrom(request)
         size += item
     return batches
 
