@@ -17,24 +17,7 @@
 namespace grasp {
 namespace {
 
-struct Case {
-  Grasp grasp;
-  Wrench wrench;
-};
-
-std::vector<Case> Cases(int count, unsigned seed) {
-  std::mt19937 rng(seed);
-  const ContactModel models[] = {ContactModel::kSoftFinger, ContactModel::kHardFinger,
-                                 ContactModel::kFrictionless};
-  std::vector<Case> cases;
-  for (int i = 0; i < count; ++i) {
-    const auto shape = static_cast<testing::Shape>(i % 3);
-    const int k = 3 + i % 7;
-    cases.push_back({testing::SurfaceGrasp(shape, k, models[(i / 3) % 3], 1.0, &rng),
-                     testing::RandomWrench(2.0, 0.5, &rng)});
-  }
-  return cases;
-}
+using testing::Case;
 
 Vector6d Rhs(const Wrench& w) {
   Vector6d f;
@@ -77,7 +60,7 @@ Eigen::Vector4d SampleInCone(const ContactFrame& f, FrictionConvention conventio
 
 TEST(MarginProbe, NeverProvesAReachedMarginUnreachable) {
   int checked = 0;
-  for (const Case& c : Cases(120, 5)) {
+  for (const Case& c : testing::RandomCases(120, 5)) {
     GraspModel m;
     std::string error;
     if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error) || m.rank() < 6) {
@@ -106,7 +89,7 @@ TEST(MarginProbe, NeverProvesAReachedMarginUnreachable) {
 TEST(LargestMargin, EveryQualityIsWitnessedByAForceAndMostByAProof) {
   std::mt19937 rng(11);
   int witnessed = 0, proved = 0, compared = 0;
-  for (const Case& c : Cases(150, 71)) {
+  for (const Case& c : testing::RandomCases(150, 71)) {
     GraspModel m;
     std::string error;
     if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error) || m.rank() < 6) {
@@ -147,7 +130,7 @@ TEST(LargestMargin, EveryQualityIsWitnessedByAForceAndMostByAProof) {
 
 TEST(MaxMarginStart, RefusesOnlyWithAProofAndStartsBelowTheLargestMargin) {
   int refused = 0, proved = 0, started = 0;
-  for (const Case& c : Cases(90, 13)) {
+  for (const Case& c : testing::RandomCases(90, 13)) {
     GraspModel m;
     std::string error;
     if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error) || m.rank() < 6) {

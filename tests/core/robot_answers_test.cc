@@ -17,26 +17,8 @@
 namespace grasp {
 namespace {
 
-struct Case {
-  Grasp grasp;
-  Wrench wrench;
-};
-
-// k in 3..9, all shapes and models; unit-size objects, loads of a few units.
-std::vector<Case> RandomCases(int count, unsigned seed) {
-  std::mt19937 rng(seed);
-  const ContactModel models[] = {ContactModel::kSoftFinger, ContactModel::kHardFinger,
-                                 ContactModel::kFrictionless};
-  std::vector<Case> cases;
-  for (int i = 0; i < count; ++i) {
-    const auto shape = static_cast<testing::Shape>(i % 3);
-    const ContactModel model = models[(i / 3) % 3];
-    const int k = 3 + i % 7;
-    cases.push_back(
-        {testing::SurfaceGrasp(shape, k, model, 1.0, &rng), testing::RandomWrench(2.0, 0.5, &rng)});
-  }
-  return cases;
-}
+using testing::Case;
+using testing::RandomCases;
 
 // The largest reachable smallest margin: what a refusal reports.
 double LargestMargin(const Case& c, SolverOptions o) {

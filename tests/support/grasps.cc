@@ -114,4 +114,18 @@ SolverOptions PaperOptions() {
   return o;
 }
 
+std::vector<Case> RandomCases(int count, unsigned seed) {
+  std::mt19937 rng(seed);
+  const ContactModel models[] = {ContactModel::kSoftFinger, ContactModel::kHardFinger,
+                                 ContactModel::kFrictionless};
+  std::vector<Case> cases;
+  for (int i = 0; i < count; ++i) {
+    const auto shape = static_cast<Shape>(i % 3);
+    const int k = 3 + i % 7;
+    cases.push_back(
+        {SurfaceGrasp(shape, k, models[(i / 3) % 3], 1.0, &rng), RandomWrench(2.0, 0.5, &rng)});
+  }
+  return cases;
+}
+
 }  // namespace grasp::testing

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <random>
+#include <vector>
 
 #include "grasp/core/solver_options.h"
 #include "grasp/core/types.h"
@@ -30,5 +31,14 @@ Grasp SphereGrasp(int k, double radius = 50.0);
 SolverOptions PaperOptions();
 
 Wrench RandomWrench(double force_scale, double torque_scale, std::mt19937* rng);
+
+// A grasp and the wrench on its object.
+struct Case {
+  Grasp grasp;
+  Wrench wrench;
+};
+// count cases, k in 3..9, every shape and contact model in turn; unit-size
+// objects, loads of a few units.
+std::vector<Case> RandomCases(int count, unsigned seed);
 
 }  // namespace grasp::testing
