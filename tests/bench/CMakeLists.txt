@@ -5,3 +5,7 @@ target_include_directories(core_benchmark PRIVATE ${CMAKE_SOURCE_DIR}/core/src)
 
 add_executable(phase_ratios phase_ratios.cc)
 target_link_libraries(phase_ratios PRIVATE grasp_test_support)
+
+# A library caller's view: glibc's allocator defaults, no benchmark framework.
+add_executable(plain_solve plain_solve.cc)
+target_link_libraries(plain_solve PRIVATE grasp_test_support)
