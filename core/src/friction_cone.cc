@@ -1,6 +1,7 @@
 #include "friction_cone.h"
 
 #include <Eigen/LU>
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -43,8 +44,13 @@ double SafetyMargin(ContactModel model, FrictionConvention convention, double fr
 
 namespace internal {
 
-ConeSet::ConeSet(const GraspModel& model, const SolverOptions& options, double sigma)
-    : sigma_(sigma) {
+ConeSet::ConeSet(const GraspModel& model, const SolverOptions& options, double sigma) {
+  Reset(model, options, sigma);
+}
+
+void ConeSet::Reset(const GraspModel& model, const SolverOptions& options, double sigma) {
+  sigma_ = sigma;
+  log_barrier_ = 0.0;
   const int k = model.contact_count();
   blocks_.resize(k);
   for (int i = 0; i < k; ++i) {
@@ -427,12 +433,25 @@ double ContactMargin(const ContactFrame& frame, const double* force) {
 }
 
 Eigen::VectorXd Margins(const GraspModel& model, const Eigen::VectorXd& x) {
-  const int k = model.contact_count();
-  Eigen::VectorXd rho(k);
-  for (int i = 0; i < k; ++i) {
-    rho[i] = ContactMargin(model.frame(i), x.data() + 4 * i);
-  }
+  Eigen::VectorXd rho;
+  Margins(model, x, &rho);
   return rho;
+}
+
+void Margins(const GraspModel& model, const Eigen::VectorXd& x, Eigen::VectorXd* rho) {
+  const int k = model.contact_count();
+  rho->resize(k);
+  for (int i = 0; i < k; ++i) {
+    (*rho)[i] = ContactMargin(model.frame(i), x.data() + 4 * i);
+  }
+}
+
+double MinMargin(const GraspModel& model, const Eigen::VectorXd& x) {
+  double m = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < model.contact_count(); ++i) {
+    m = std::min(m, ContactMargin(model.frame(i), x.data() + 4 * i));
+  }
+  return m;
 }
 
 ForceMatrix ToForceMatrix(const Eigen::VectorXd& x) {

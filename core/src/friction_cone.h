@@ -39,7 +39,11 @@ struct ConeBlock {
 
 class ConeSet {
  public:
+  ConeSet() = default;
   ConeSet(const GraspModel& model, const SolverOptions& options, double sigma);
+  // The same as constructing anew, keeping the blocks' storage (a solver's
+  // workspace reuses one set from solve to solve).
+  void Reset(const GraspModel& model, const SolverOptions& options, double sigma);
 
   int contact_count() const { return static_cast<int>(blocks_.size()); }
   const ConeBlock& block(int i) const { return blocks_[i]; }
@@ -97,6 +101,14 @@ double ConeFactor(FrictionConvention convention, double coefficient);
 double ContactMargin(const ContactFrame& frame, const double* force);
 // rho_i of eq. (4), untightened.
 Eigen::VectorXd Margins(const GraspModel& model, const Eigen::VectorXd& x);
+// The same into *rho, reusing its storage.
+void Margins(const GraspModel& model, const Eigen::VectorXd& x, Eigen::VectorXd* rho);
+// min_i rho_i, without forming the vector.
+double MinMargin(const GraspModel& model, const Eigen::VectorXd& x);
 ForceMatrix ToForceMatrix(const Eigen::VectorXd& x);
+// The flat forces seen as k x 4 rows, without a copy.
+inline Eigen::Map<const ForceMatrix> ForceRows(const Eigen::VectorXd& x) {
+  return Eigen::Map<const ForceMatrix>(x.data(), x.size() / 4, 4);
+}
 
 }  // namespace grasp::internal

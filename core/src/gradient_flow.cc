@@ -17,8 +17,10 @@ namespace grasp::internal {
 
 constexpr int kReprojectEvery = 8;
 
-OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
-  OptimizeResult r;
+void RunGradientFlow(const OptimizeContext& c, OptimizeResult* result) {
+  ResetResult(result);
+  OptimizeResult& r = *result;
+  Eigen::VectorXd& x = r.x;
   const GraspModel& model = *c.model;
   const int k = model.contact_count();
   const int n = model.size();
@@ -103,8 +105,6 @@ OptimizeResult RunGradientFlow(const OptimizeContext& c, Eigen::VectorXd x) {
   }
   r.decrement = NewtonDecrement(c, x);
   r.converged = MeetsCertificate(c, r.decrement, c.cones->Cost(x));
-  r.x = std::move(x);
-  return r;
 }
 
 }  // namespace grasp::internal

@@ -274,6 +274,15 @@ Eigen::VectorXd GraspModel::ProjectToNullSpace(const Eigen::VectorXd& x) const {
   return x - q_ * (q_.transpose() * x);
 }
 
+void GraspModel::ProjectToNullSpace(Eigen::VectorXd* x) const {
+  if (rank_ < 6) {
+    *x = ProjectToNullSpace(*x);
+    return;
+  }
+  const Vector6d y = q_.transpose() * *x;
+  x->noalias() -= q_ * y;
+}
+
 double GraspModel::RangeResidual(const Vector6d& w) const {
   if (rank_ == 6) return 0.0;
   const auto& gs = scaled_g_;

@@ -71,21 +71,36 @@ Interval Quadratic(double a, double b, double c, Interval j) {
 }  // namespace
 
 PaperIteration::PaperIteration(const GraspModel& model, const Vector6d& external_wrench,
-                               double epsilon, double delta0)
-    : model_(model), epsilon_(epsilon), delta0_(delta0) {
-  particular_ = -model.PseudoInverseApply(external_wrench);
-  Eigen::VectorXd normals = Eigen::VectorXd::Zero(model.size());
-  for (int i = 0; i < model.contact_count(); ++i) normals[4 * i + 2] = 1.0;
-  direction_ = model.ProjectToNullSpace(normals);
+                               double epsilon, double delta0) {
+  Reset(model, external_wrench, epsilon, delta0);
+}
+
+void PaperIteration::Reset(const GraspModel& model, const Vector6d& external_wrench, double epsilon,
+                           double delta0) {
+  model_ = &model;
+  epsilon_ = epsilon;
+  delta0_ = delta0;
+  // -G^+ f_e and (I - G^+ G) [0, 0, 1, 0, ...], in place.
+  particular_.setZero(model.size());
+  model.SubtractPseudoInverse(external_wrench, &particular_);
+  direction_.setZero(model.size());
+  for (int i = 0; i < model.contact_count(); ++i) direction_[4 * i + 2] = 1.0;
+  model.ProjectToNullSpace(&direction_);
 }
 
 Eigen::VectorXd PaperIteration::At(int c) const {
-  return particular_ + (std::pow(epsilon_, c) * delta0_) * direction_;
+  Eigen::VectorXd f;
+  At(c, &f);
+  return f;
+}
+
+void PaperIteration::At(int c, Eigen::VectorXd* f) const {
+  *f = particular_ + (std::pow(epsilon_, c) * delta0_) * direction_;
 }
 
 bool PaperIteration::Passes(const Eigen::VectorXd& f, double rho_d) const {
-  for (int i = 0; i < model_.contact_count(); ++i) {
-    const ContactFrame& fr = model_.frame(i);
+  for (int i = 0; i < model_->contact_count(); ++i) {
+    const ContactFrame& fr = model_->frame(i);
     const Eigen::Vector4d fi = f.segment<4>(4 * i);
     if (!(fi[2] > 0.0)) return false;
     if (!(ContactMargin(fr, fi.data()) >= rho_d)) {
@@ -135,8 +150,8 @@ RayInterval PassingInterval(const GraspModel& model, const Eigen::VectorXd& av,
   return {all.lo, all.hi};
 }
 
-std::optional<int> PaperIteration::FirstPassing(double rho_d) const {
-  const RayInterval all = PassingInterval(model_, particular_, direction_, rho_d);
+std::optional<int> PaperIteration::FirstPassing(double rho_d) {
+  const RayInterval all = PassingInterval(*model_, particular_, direction_, rho_d);
   if (all.empty() || !(all.hi > 0.0)) return std::nullopt;
 
   // First c >= 1 with eps^c delta0 >= lo, then confirm literally (rounding at
@@ -148,9 +163,13 @@ std::optional<int> PaperIteration::FirstPassing(double rho_d) const {
     if (!(exact < 1e7)) return std::nullopt;  // beyond any sensible count
     c = std::max(1, static_cast<int>(std::ceil(exact)));
   }
-  while (c > 1 && Passes(At(c - 1), rho_d)) --c;
+  const auto passes = [&](int count) {
+    At(count, &trial_);
+    return Passes(trial_, rho_d);
+  };
+  while (c > 1 && passes(c - 1)) --c;
   for (int tries = 0; tries < 4; ++tries, ++c) {
-    if (Passes(At(c), rho_d)) return c;
+    if (passes(c)) return c;
   }
   return std::nullopt;
 }

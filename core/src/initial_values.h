@@ -31,24 +31,31 @@ RayInterval PassingInterval(const GraspModel& model, const Eigen::VectorXd& a,
 
 class PaperIteration {
  public:
+  PaperIteration() = default;
   PaperIteration(const GraspModel& model, const Vector6d& external_wrench, double epsilon,
                  double delta0);
+  // The same as constructing anew, keeping the vectors' storage.
+  void Reset(const GraspModel& model, const Vector6d& external_wrench, double epsilon,
+             double delta0);
 
   const Eigen::VectorXd& particular() const { return particular_; }
   const Eigen::VectorXd& direction() const { return direction_; }
 
   // f(c) of eq. (14).
   Eigen::VectorXd At(int c) const;
+  void At(int c, Eigen::VectorXd* f) const;
   // The paper's detector: f3 > 0, rho_i >= rho_d, |f4| <= mu_t f3 everywhere.
   bool Passes(const Eigen::VectorXd& f, double rho_d) const;
   // Smallest c >= 1 where the detector passes, or nullopt when none does.
-  std::optional<int> FirstPassing(double rho_d) const;
+  // Not const: it evaluates f(c) in a kept buffer.
+  std::optional<int> FirstPassing(double rho_d);
 
  private:
-  const GraspModel& model_;
+  const GraspModel* model_ = nullptr;
   Eigen::VectorXd particular_;  // -G^+ f_e
   Eigen::VectorXd direction_;   // (I - G^+ G) [0, 0, 1, 0, ...]
-  double epsilon_, delta0_;
+  Eigen::VectorXd trial_;       // f(c) while FirstPassing searches
+  double epsilon_ = 1.1, delta0_ = 0.0;
 };
 
 }  // namespace grasp::internal

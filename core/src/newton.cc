@@ -8,28 +8,15 @@
 #include <limits>
 
 #include "block_kkt.h"
+#include "newton_workspace.h"
 #include "optimizer.h"
 
 namespace grasp::internal {
 namespace {
 
-// One Newton system: psi's derivatives at x and the step on G f = -f_e. The
-// workspace is reused across iterations.
-struct NewtonWorkspace {
-  Eigen::MatrixXd rows;
-  std::vector<Eigen::Matrix4d> blocks;
-  BlockKktSolver solver;
-  bool damped = false;  // the last system needed damping
-  // The null-space method's basis of {d : G d = 0}, built on first use by
-  // each RunNewton (its rows change from solve to solve).
-  Eigen::MatrixXd null_basis, reduced, hz;
-  bool null_basis_ready = false;
-};
-
-// One per thread, reused by every solve on it: a solver's buffers keep
-// their size from one solve to the next, so repeated solves of a grasp
-// allocate nothing here (and never make glibc trim and regrow its heap).
-NewtonWorkspace& ThreadWorkspace() {
+// The caller's workspace, or one per thread for callers without one.
+NewtonWorkspace& WorkspaceOf(const OptimizeContext& c) {
+  if (c.newton != nullptr) return *c.newton;
   thread_local NewtonWorkspace workspace;
   return workspace;
 }
@@ -53,9 +40,14 @@ bool NullSpaceStep(const GraspModel& model, NewtonWorkspace* w, const Eigen::Vec
   const int n = static_cast<int>(gradient.size());
   if (n > kMaxNullSpaceSize) return false;
   if (!w->null_basis_ready) {
-    Eigen::HouseholderQR<Eigen::MatrixXd> qr(w->rows.transpose());
+    w->qr.compute(w->rows.transpose());
     const int r = static_cast<int>(w->rows.rows());
-    w->null_basis = (qr.householderQ() * Eigen::MatrixXd::Identity(n, n)).rightCols(n - r);
+    // Q, applied to the identity in the kept buffers (as Q * I would be).
+    w->full_q.setIdentity(n, n);
+    w->householder_row.resize(n);
+    w->qr.householderQ().applyThisOnTheLeft(w->full_q, w->householder_row,
+                                            /*inputIsIdentity=*/true);
+    w->null_basis = w->full_q.rightCols(n - r);
     w->null_basis_ready = true;
   }
   const Eigen::MatrixXd& z = w->null_basis;
@@ -64,10 +56,13 @@ bool NullSpaceStep(const GraspModel& model, NewtonWorkspace* w, const Eigen::Vec
     w->hz.middleRows<4>(4 * i).noalias() = w->blocks[i] * z.middleRows<4>(4 * i);
   }
   w->reduced.noalias() = z.transpose() * w->hz;
-  const Eigen::LDLT<Eigen::MatrixXd> ldlt(w->reduced);
+  Eigen::LDLT<Eigen::MatrixXd>& ldlt = w->ldlt;
+  ldlt.compute(w->reduced);
   if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
-  const Eigen::VectorXd dz = ldlt.solve(-(z.transpose() * gradient));
-  step->dh.noalias() = z * dz;
+  w->reduced_gradient.noalias() = z.transpose() * gradient;
+  w->reduced_gradient = -w->reduced_gradient;
+  w->reduced_step = ldlt.solve(w->reduced_gradient);
+  step->dh.noalias() = z * w->reduced_step;
   // Slots a contact model lacks have G columns of zero, so Z mixes them in;
   // their exact step is 0 (zero gradient, identity Hessian).
   for (int j = 0; j < n; ++j) {
@@ -123,14 +118,12 @@ bool DecrementStep(const OptimizeContext& c, NewtonWorkspace* w, const Eigen::Ve
                    const Eigen::VectorXd& dh, double decrement, Eigen::VectorXd* trial,
                    double* alpha) {
   double cost;
-  Eigen::VectorXd g;
-  BlockKktStep trial_step;
   for (double a = 1.0; a >= 1.0 / 256; a *= 0.25) {
     *trial = x + a * dh;
     ProjectOntoEquilibrium(c, trial);
     if (!c.cones->StrictlyInside(*trial)) continue;
-    if (!NewtonStep(c, w, *trial, &cost, &g, &trial_step)) continue;
-    if (std::sqrt(std::max(0.0, trial_step.decrement_squared)) < decrement) {
+    if (!NewtonStep(c, w, *trial, &cost, &w->trial_gradient, &w->trial_step)) continue;
+    if (std::sqrt(std::max(0.0, w->trial_step.decrement_squared)) < decrement) {
       *alpha = a;
       return true;
     }
@@ -173,15 +166,13 @@ bool MeetsCertificate(const OptimizeContext& c, double decrement, double cost) {
 
 double NewtonDecrement(const OptimizeContext& c, const Eigen::VectorXd& x) {
   if (!c.cones->StrictlyInside(x)) return std::numeric_limits<double>::quiet_NaN();
-  NewtonWorkspace& w = ThreadWorkspace();
+  NewtonWorkspace& w = WorkspaceOf(c);
   ResetWorkspace(c, &w);
   double cost;
-  Eigen::VectorXd g;
-  BlockKktStep step;
-  if (!NewtonStep(c, &w, x, &cost, &g, &step)) {
+  if (!NewtonStep(c, &w, x, &cost, &w.gradient, &w.step)) {
     return std::numeric_limits<double>::quiet_NaN();
   }
-  return std::sqrt(std::max(0.0, step.decrement_squared));
+  return std::sqrt(std::max(0.0, w.step.decrement_squared));
 }
 
 namespace {
@@ -190,14 +181,17 @@ namespace {
 // after `patience` without the certificate); iterates are traced from
 // first_index + 1 on. Far from psi's optimum it gives up early
 // (stalled) when its steps stay short without growing, for the path
-// following below.
-OptimizeResult PlainNewton(const OptimizeContext& c, NewtonWorkspace& w, Eigen::VectorXd x,
-                           int max_iterations, int patience, int first_index) {
-  OptimizeResult r;
+// following below. Runs on r->x in place.
+void PlainNewton(const OptimizeContext& c, NewtonWorkspace& w, int max_iterations, int patience,
+                 int first_index, OptimizeResult* result) {
+  ResetResult(result);
+  OptimizeResult& r = *result;
+  Eigen::VectorXd& x = r.x;
   int tiny_steps = 0;  // consecutive short damped steps that do not grow
   double last_alpha = 1.0;
-  Eigen::VectorXd g, trial;
-  BlockKktStep step;
+  Eigen::VectorXd& g = w.gradient;
+  Eigen::VectorXd& trial = w.trial;
+  BlockKktStep& step = w.step;
   double cost = 0.0;
   // After the certificate, up to kPolish more steps: in the quadratic region
   // each squares the error, taking the projected gradient from the tolerance
@@ -218,8 +212,8 @@ OptimizeResult PlainNewton(const OptimizeContext& c, NewtonWorkspace& w, Eigen::
       // Polish: psi no longer resolves the decrease (it is below psi's
       // rounding), so the merit is the decrement itself: the longest step
       // that stays inside and shrinks it is kept.
-      Eigen::VectorXd trial, trial_g;
-      BlockKktStep trial_step;
+      Eigen::VectorXd& trial_g = w.trial_gradient;
+      BlockKktStep& trial_step = w.trial_step;
       for (; polished < kPolish; ++polished) {
         // Nothing left to gain once psi - psi* is far below psi's rounding.
         if (r.decrement * r.decrement <= 1e-24 * std::max(1.0, std::abs(cost))) break;
@@ -315,8 +309,6 @@ OptimizeResult PlainNewton(const OptimizeContext& c, NewtonWorkspace& w, Eigen::
       break;
     }
   }
-  r.x = std::move(x);
-  return r;
 }
 
 struct PathResult {
@@ -336,7 +328,8 @@ struct PathResult {
 PathResult FollowCentralPath(const OptimizeContext& c, NewtonWorkspace& w, Eigen::VectorXd* x,
                              int budget, int first_index) {
   PathResult p;
-  ConeSet cones = *c.cones;
+  ConeSet& cones = w.path_cones;
+  cones = *c.cones;
   OptimizeContext path = c;
   path.cones = &cones;
   const double degree = cones.LogBarrierDegree();
@@ -347,8 +340,9 @@ PathResult FollowCentralPath(const OptimizeContext& c, NewtonWorkspace& w, Eigen
     force_cost += cones.block(i).linear * (*x)[4 * i + kNormalSlot];
   }
   double mu = std::max(1e-3, force_cost) / degree;
-  Eigen::VectorXd g, trial;
-  BlockKktStep step;
+  Eigen::VectorXd& g = w.gradient;
+  Eigen::VectorXd& trial = w.trial;
+  BlockKktStep& step = w.step;
   for (;;) {
     cones.set_log_barrier(mu);
     for (int inner = 0; inner < 20; ++inner) {
@@ -384,25 +378,38 @@ PathResult FollowCentralPath(const OptimizeContext& c, NewtonWorkspace& w, Eigen
 
 }  // namespace
 
-OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
-  NewtonWorkspace& w = ThreadWorkspace();
+void ResetResult(OptimizeResult* r) {
+  r->iterations = 0;
+  r->converged = false;
+  r->cancelled = false;
+  r->stalled = false;
+  r->decrement = 0.0;
+  r->violations.clear();
+  r->message.clear();
+}
+
+void RunNewton(const OptimizeContext& c, OptimizeResult* result) {
+  NewtonWorkspace& w = WorkspaceOf(c);
   ResetWorkspace(c, &w);
   const int max_iterations = c.options->ResolvedMaxIterations();
   // Newton from a good start needs well under 30 steps; more means the
   // regime the path following is for.
   constexpr int kPatience = 30;
-  OptimizeResult r = PlainNewton(c, w, std::move(x), max_iterations, kPatience, 0);
+  OptimizeResult& r = *result;
+  PlainNewton(c, w, max_iterations, kPatience, 0, &r);
   if (r.stalled && !r.cancelled) {
-    Eigen::VectorXd y = r.x;
+    Eigen::VectorXd& y = w.path_start;
+    y = r.x;
     const PathResult path =
         FollowCentralPath(c, w, &y, max_iterations - r.iterations, r.iterations);
     if (path.cancelled) {
       r.cancelled = true;
       r.iterations += path.iterations;
-      r.x = std::move(y);
+      r.x.swap(y);
     } else if (path.ok) {
       const int used = r.iterations + path.iterations;
-      r = PlainNewton(c, w, std::move(y), max_iterations - used, max_iterations, used);
+      r.x.swap(y);
+      PlainNewton(c, w, max_iterations - used, max_iterations, used, &r);
       r.iterations += used;
     }
   }
@@ -412,7 +419,6 @@ OptimizeResult RunNewton(const OptimizeContext& c, Eigen::VectorXd x) {
       !Emit(c, Phase::kOptimize, r.iterations, r.x, 0.0, true)) {
     r.cancelled = true;
   }
-  return r;
 }
 
 }  // namespace grasp::internal

@@ -14,6 +14,8 @@
 
 namespace grasp::internal {
 
+struct NewtonWorkspace;
+
 struct OptimizeContext {
   const GraspModel* model = nullptr;
   const ConeSet* cones = nullptr;
@@ -24,6 +26,8 @@ struct OptimizeContext {
   // The solve works in units of the load scale F (forces / F); traced
   // forces and costs are multiplied back by it.
   double force_scale = 1.0;
+  // Newton's buffers, kept by the caller (nullptr: this thread's own).
+  NewtonWorkspace* newton = nullptr;
 };
 
 struct OptimizeResult {
@@ -39,8 +43,14 @@ struct OptimizeResult {
   std::string message;
 };
 
-OptimizeResult RunNewton(const OptimizeContext& context, Eigen::VectorXd x);
-OptimizeResult RunGradientFlow(const OptimizeContext& context, Eigen::VectorXd x);
+// Both start from result->x and leave the last iterate there; the other
+// fields are reset, the vectors' and strings' storage kept. Newton allocates
+// nothing once its buffers have their size (the flow allocates its
+// projector and the decrement's buffers each run).
+void RunNewton(const OptimizeContext& context, OptimizeResult* result);
+void RunGradientFlow(const OptimizeContext& context, OptimizeResult* result);
+// Clears a result for a new run, keeping x and the storage of the others.
+void ResetResult(OptimizeResult* result);
 
 // Newton decrement of psi at x on the equilibrium set; NaN outside the cones.
 double NewtonDecrement(const OptimizeContext& context, const Eigen::VectorXd& x);

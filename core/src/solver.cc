@@ -5,14 +5,17 @@
 #include <Eigen/Cholesky>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <exception>
 #include <limits>
+#include <memory>
 #include <sstream>
 
 #include "friction_cone.h"
 #include "grasp/core/grasp_model.h"
 #include "initial_values.h"
 #include "max_margin.h"
+#include "newton_workspace.h"
 #include "optimizer.h"
 
 namespace grasp {
@@ -125,11 +128,42 @@ double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
 
-SolveSummary Fail(Status status, std::string message) {
-  SolveSummary s;
-  s.status = status;
-  s.message = std::move(message);
-  return s;
+// Every field back to its default but the warnings, keeping the storage of
+// the strings, the vectors and the matrices (a success overwrites them all).
+void ClearForASolve(SolveSummary* s) {
+  s->status = Status::kInvalidInput;
+  s->message.clear();
+  s->friction_convention = FrictionConvention::kCoulomb;
+  s->initial.iterations = 0;
+  s->initial.initializer = Initializer::kNone;
+  s->initial.seconds = 0.0;
+  s->margin_floor.reset();
+  s->max_margin.reset();
+  s->cost = 0.0;
+  s->iterations = 0;
+  s->min_margin = 0.0;
+  s->equilibrium_residual = 0.0;
+  s->warm_started = false;
+  s->warm_start_note.clear();
+  s->violations.clear();
+  s->newton_decrement = 0.0;
+  s->setup_seconds = 0.0;
+  s->optimize_seconds = 0.0;
+  s->total_seconds = 0.0;
+}
+
+// A failed solve: no forces, the warnings found so far, the status and why.
+void Fail(Status status, std::string message, SolveSummary* s) {
+  ClearForASolve(s);
+  s->forces.resize(0, 4);
+  s->margins.resize(0);
+  s->object_forces.resize(0, 3);
+  s->object_moments.resize(0, 3);
+  s->frames.clear();
+  s->initial.forces.resize(0, 4);
+  s->initial.margins.resize(0);
+  s->status = status;
+  s->message = std::move(message);
 }
 
 std::string Format(double v) {
@@ -158,23 +192,24 @@ struct Problem {
   double target = 0.0;  // rho_d of the initial values
 };
 
-// Step 1: validate the input and put it in units of F.
-std::optional<SolveSummary> Prepare(const Grasp& grasp, const Wrench& wrench,
-                                    const SolverOptions& options, Problem* p) {
+// Step 1: validate the input and put it in units of F. On invalid input
+// returns false with *error naming the field.
+bool Prepare(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options, Problem* p,
+             std::string* error) {
   const int k = static_cast<int>(grasp.contacts.size());
   if (!wrench.force.allFinite()) {
-    return Fail(Status::kInvalidInput, "wrench.force is not finite");
+    *error = "wrench.force is not finite";
+    return false;
   }
   if (!wrench.torque.allFinite()) {
-    return Fail(Status::kInvalidInput, "wrench.torque is not finite");
+    *error = "wrench.torque is not finite";
+    return false;
   }
   if (std::string e = options.Validate(k); !e.empty()) {
-    return Fail(Status::kInvalidInput, e);
+    *error = std::move(e);
+    return false;
   }
-  std::string error;
-  if (!GraspModel::Build(grasp, options.friction_convention, &p->model, &error)) {
-    return Fail(Status::kInvalidInput, error);
-  }
+  if (!GraspModel::Build(grasp, options.friction_convention, &p->model, error)) return false;
   const double scale = LoadScale(p->model, wrench);
   p->force_scale = scale;
   p->fe = wrench.AsVector() / scale;
@@ -197,16 +232,16 @@ std::optional<SolveSummary> Prepare(const Grasp& grasp, const Wrench& wrench,
     p->floor = options.initial_margin.value_or(kDefaultMarginFloor);
     p->floor_is_default = !options.initial_margin.has_value();
   }
-  return std::nullopt;
+  return true;
 }
 
 // Inward normals point into the object. The point nearest (least squares) to
 // every contact's normal line is inside it for any convex-ish grasp and does
 // not depend on the normals' signs; most normals pointing away from it is a
 // likely sign error.
-std::optional<std::string> OutwardNormalsWarning(const GraspModel& model) {
+void AddOutwardNormalsWarning(const GraspModel& model, std::vector<std::string>* warnings) {
   const int k = model.contact_count();
-  if (k < 2) return std::nullopt;
+  if (k < 2) return;
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
   for (const ContactFrame& f : model.frames()) centroid += f.position;
   centroid /= k;
@@ -221,18 +256,22 @@ std::optional<std::string> OutwardNormalsWarning(const GraspModel& model) {
     b += off * f.position;
   }
   const Eigen::Vector3d inside = a.ldlt().solve(b);
-  int outward = 0;
-  std::ostringstream which;
-  for (int i = 0; i < k; ++i) {
+  const auto away = [&](int i) {
     const ContactFrame& f = model.frame(i);
-    if (f.normal.dot(inside - f.position) < 0.0) which << (outward++ ? ", " : "") << i;
-  }
-  if (2 * outward <= k) return std::nullopt;
+    return f.normal.dot(inside - f.position) < 0.0;
+  };
+  int outward = 0;
+  for (int i = 0; i < k; ++i) outward += away(i);
+  if (2 * outward <= k) return;
+  // Only a warning formats (and allocates).
   std::ostringstream out;
-  out << "normals of contacts " << which.str()
-      << " point away from the grasp's interior (the point nearest every normal line); "
+  out << "normals of contacts ";
+  for (int i = 0, listed = 0; i < k; ++i) {
+    if (away(i)) out << (listed++ ? ", " : "") << i;
+  }
+  out << " point away from the grasp's interior (the point nearest every normal line); "
          "normals must point into the object";
-  return out.str();
+  warnings->push_back(out.str());
 }
 
 std::string RankMessage(const Problem& p) {
@@ -247,23 +286,46 @@ std::string RankMessage(const Problem& p) {
   return out.str();
 }
 
-// Everything the start and the optimisation share.
-struct Run {
-  const Problem* problem;
-  double floor = 0.0;  // the floor in force (0 without one)
+}  // namespace
+
+namespace internal {
+
+// Everything a solve keeps for the next: the problem, the cones, the start's
+// and Newton's buffers. Their sizes follow the grasp's, so repeated solves of
+// one size allocate nothing.
+struct SolveWorkspace {
+  Problem problem;
+  double floor = 0.0;  // the floor the cones are tightened by (0 without one)
   bool guarded = false;
-  std::optional<internal::ConeSet> cones;
-  internal::OptimizeContext context;
+  ConeSet cones;
+  OptimizeContext context;
+  NewtonWorkspace newton;
+  PaperIteration paper;
+  // The optimisation runs on result.x: the start, then the answer.
+  OptimizeResult result;
+  // The max-margin start's shrink (ShrinkToTheLoad).
+  ConeSet shrink_cones;
+  OptimizeResult shrink;
+  // A warm start, corrected; kept when rejected, for the blend.
+  Eigen::VectorXd warm;
+  bool has_rejected = false;
+  Eigen::VectorXd scratch;  // a blend, or a traced paper iterate
 
   void SetFloor(double rho_min) {
     floor = rho_min;
-    cones.emplace(problem->model, problem->options, 1.0 / (1.0 - rho_min));
-    context.cones = &*cones;
+    cones.Reset(problem.model, problem.options, 1.0 / (1.0 - rho_min));
+    context.cones = &cones;
   }
 };
 
-void InitRun(const Problem& p, const SolveHooks& hooks, Run* run) {
-  run->problem = &p;
+}  // namespace internal
+
+namespace {
+
+using internal::SolveWorkspace;
+
+void InitRun(const SolveHooks& hooks, SolveWorkspace* run) {
+  const Problem& p = run->problem;
   run->guarded = p.floor.has_value();
   run->context.model = &p.model;
   run->context.rhs = -p.fe;
@@ -271,76 +333,82 @@ void InitRun(const Problem& p, const SolveHooks& hooks, Run* run) {
   run->context.guard_cones = run->guarded;
   run->context.hooks = &hooks;
   run->context.force_scale = p.force_scale;
+  run->context.newton = &run->newton;
   run->SetFloor(p.floor.value_or(0.0));
 }
 
-bool ClearEnough(const Run& run, const Eigen::VectorXd& f, double clearance) {
-  return run.cones->StrictlyInside(f) &&
-         internal::Margins(run.problem->model, f).minCoeff() - run.floor >= clearance;
+bool ClearEnough(const SolveWorkspace& run, const Eigen::VectorXd& f, double clearance) {
+  return run.cones.StrictlyInside(f) &&
+         internal::MinMargin(run.problem.model, f) - run.floor >= clearance;
 }
 
 // Step 2a: the caller's previous answer, corrected onto the new equilibrium.
 // A start far closer to a cone's edge than the previous answer was makes
 // Newton's first steps ill-conditioned, so the corrected start must keep at
-// least half of the previous answer's clearance above the floor. Returns the
+// least half of the previous answer's clearance above the floor. Keeps the
 // corrected forces when they are rejected (for the blend of step 2c).
-Eigen::VectorXd TryWarmStart(const Run& run, const ForceMatrix& warm, Eigen::VectorXd* x,
-                             double* clearance, SolveSummary* s) {
-  const GraspModel& model = run.problem->model;
+void TryWarmStart(SolveWorkspace* run, const ForceMatrix& warm, Eigen::VectorXd* x,
+                  double* clearance, SolveSummary* s) {
+  const GraspModel& model = run->problem.model;
   const int k = model.contact_count();
+  // Room for the longest note but an abandoned start's: a fresh summary's
+  // note then allocates once, though a rejection may be followed by a blend.
+  s->warm_start_note.reserve(96);
   if (warm.rows() != k) {
     s->warm_start_note = "warm start has a different number of contacts";
-    return {};
+    return;
   }
   if (!warm.allFinite()) {
     s->warm_start_note = "warm start is not finite";
-    return {};
+    return;
   }
-  Eigen::VectorXd w =
-      Eigen::Map<const Eigen::VectorXd>(warm.data(), 4 * k) / run.problem->force_scale;
+  Eigen::VectorXd& w = run->warm;
+  w = Eigen::Map<const Eigen::VectorXd>(warm.data(), 4 * k) / run->problem.force_scale;
   for (int i = 0; i < k; ++i) {
     for (int j = 0; j < 4; ++j) {
       if (!model.frame(i).active[j]) w[4 * i + j] = 0.0;
     }
   }
-  if (run.cones->StrictlyInside(w)) {
-    *clearance = 0.5 * (internal::Margins(model, w).minCoeff() - run.floor);
+  if (run->cones.StrictlyInside(w)) {
+    *clearance = 0.5 * (internal::MinMargin(model, w) - run->floor);
   }
-  internal::ProjectOntoEquilibrium(run.context, &w);
-  if (ClearEnough(run, w, *clearance)) {
+  internal::ProjectOntoEquilibrium(run->context, &w);
+  if (ClearEnough(*run, w, *clearance)) {
     *x = w;
     s->warm_started = true;
     s->warm_start_note = "warm start accepted";
     s->initial.initializer = Initializer::kWarmStart;
-    return {};
+    return;
   }
-  s->warm_start_note = run.cones->StrictlyInside(w)
+  s->warm_start_note = run->cones.StrictlyInside(w)
                            ? "warm start rejected: corrected forces too near a cone's edge"
                            : "warm start rejected: corrected forces leave a friction cone";
-  return w;
+  run->has_rejected = true;
 }
 
-std::optional<SolveSummary> EmitPaperIterates(const Run& run, const internal::PaperIteration& paper,
-                                              int count) {
-  if (internal::HasCallback(run.context)) {
+// The paper's iterates 1..count (x is the last), traced; false when the
+// solve was cancelled.
+bool EmitPaperIterates(SolveWorkspace* run, const Eigen::VectorXd& x, int count) {
+  if (internal::HasCallback(run->context)) {
     for (int c = 1; c <= count; ++c) {
-      if (!internal::Emit(run.context, Phase::kInitial, c, paper.At(c), 0.0, c == count)) {
-        return Fail(Status::kCancelled, "cancelled during the initial values");
+      run->paper.At(c, &run->scratch);
+      if (!internal::Emit(run->context, Phase::kInitial, c, run->scratch, 0.0, c == count)) {
+        return false;
       }
     }
-  } else if (!internal::Emit(run.context, Phase::kInitial, count, paper.At(count), 0.0)) {
-    return Fail(Status::kCancelled, "cancelled during the initial values");
+    return true;
   }
-  return std::nullopt;
+  return internal::Emit(run->context, Phase::kInitial, count, x, 0.0);
 }
 
 // The max-margin force can be far larger than the load (the largest margin
 // may be reached only as internal forces grow). A few Newton steps on psi
 // over the cones tightened to the start's margin bring it to the order of
 // the load while keeping that margin.
-void ShrinkToTheLoad(const Run& run, double start_margin, Eigen::VectorXd* x) {
-  const Problem& p = *run.problem;
-  const internal::ConeSet cones(p.model, p.options, 1.0 / (1.0 - start_margin));
+void ShrinkToTheLoad(SolveWorkspace* run, double start_margin, Eigen::VectorXd* x) {
+  const Problem& p = run->problem;
+  internal::ConeSet& cones = run->shrink_cones;
+  cones.Reset(p.model, p.options, 1.0 / (1.0 - start_margin));
   if (!cones.StrictlyInside(*x)) return;
   SolverOptions shrink = p.options;
   // A start, not an answer: five steps take most of the excess force off
@@ -348,50 +416,62 @@ void ShrinkToTheLoad(const Run& run, double start_margin, Eigen::VectorXd* x) {
   // and the whole solve is faster than with 40 (median 33 vs 40 us).
   shrink.max_iterations = 5;
   shrink.tolerance = 1e-3;
-  internal::OptimizeContext c = run.context;
+  internal::OptimizeContext c = run->context;
   c.cones = &cones;
   c.options = &shrink;
   c.guard_cones = true;
   c.hooks = nullptr;
-  internal::OptimizeResult r = internal::RunNewton(c, *x);
-  if (r.x.allFinite() && cones.StrictlyInside(r.x)) *x = std::move(r.x);
+  internal::OptimizeResult& r = run->shrink;
+  r.x = *x;
+  internal::RunNewton(c, &r);
+  if (r.x.allFinite() && cones.StrictlyInside(r.x)) x->swap(r.x);
 }
 
 // Step 2b: safe initial values: the paper's iteration when it gives a start
 // strictly inside the (tightened) cones, else the max-margin start. A default
 // floor the grasp cannot reach is lowered to half the largest reachable
-// margin; a floor or rho_d the caller asked for never is.
-std::optional<SolveSummary> FindStart(Run* run, Eigen::VectorXd* x, SolveSummary* s) {
-  const Problem& p = *run->problem;
+// margin; a floor or rho_d the caller asked for never is. Returns false with
+// the failure in *s.
+bool FindStart(SolveWorkspace* run, Eigen::VectorXd* x, SolveSummary* s) {
+  const Problem& p = run->problem;
   const int cap = p.options.ResolvedMaxInitialIterations();
-  internal::PaperIteration paper(p.model, p.fe, p.options.epsilon, *p.options.delta0);
+  internal::PaperIteration& paper = run->paper;
+  paper.Reset(p.model, p.fe, p.options.epsilon, *p.options.delta0);
   const auto usable = [&](const Eigen::VectorXd& f) {
-    return !run->guarded || run->cones->StrictlyInside(f);
+    return !run->guarded || run->cones.StrictlyInside(f);
   };
   // The paper's start at rho_d, then (guarded) with some clearance above the
   // floor, so that Newton does not start on the floor's edge.
-  std::vector<double> targets = {p.target};
+  double targets[2] = {p.target, 0.0};
+  int target_count = 1;
   if (run->guarded) {
     const double raised = run->floor + 0.05 * (1.0 - run->floor);
-    if (raised > p.target) targets.push_back(raised);
+    if (raised > p.target) targets[target_count++] = raised;
   }
-  for (double t : targets) {
-    const std::optional<int> count = paper.FirstPassing(t);
-    if (!count || !usable(paper.At(*count))) continue;
+  for (int ti = 0; ti < target_count; ++ti) {
+    const std::optional<int> count = paper.FirstPassing(targets[ti]);
+    if (!count) continue;
+    paper.At(*count, x);
+    if (!usable(*x)) continue;
     if (*count > cap) {
       std::ostringstream out;
       out << "safe initial values: eq. (13) needs " << *count
           << " iterations, more than max_initial_iterations = " << cap
           << " (raise it, or epsilon or delta0)";
-      return Fail(Status::kInitialLimit, out.str());
+      Fail(Status::kInitialLimit, out.str(), s);
+      return false;
     }
-    *x = paper.At(*count);
     s->initial.iterations = *count;
     s->initial.initializer = Initializer::kPaperIteration;
-    return EmitPaperIterates(*run, paper, *count);
+    if (!EmitPaperIterates(run, *x, *count)) {
+      Fail(Status::kCancelled, "cancelled during the initial values", s);
+      return false;
+    }
+    return true;
   }
 
-  // The max-margin start: margins above max(rho_d, floor).
+  // The max-margin start: margins above max(rho_d, floor). It allocates (its
+  // own buffers, and the shrink's options).
   const auto target_of = [&] { return std::max(p.target, run->guarded ? run->floor : 0.0); };
   internal::MaxMarginResult mm = internal::FindMaxMarginStart(p.model, p.fe, target_of(), cap);
   s->initial.iterations = mm.iterations;
@@ -400,7 +480,8 @@ std::optional<SolveSummary> FindStart(Run* run, Eigen::VectorXd* x, SolveSummary
     out << "safe initial values: the max-margin start needs more than "
            "max_initial_iterations = "
         << cap << " Newton steps";
-    return Fail(Status::kInitialLimit, out.str());
+    Fail(Status::kInitialLimit, out.str(), s);
+    return false;
   }
   if (!mm.found && p.floor_is_default && !mm.best_is_negative && mm.best_margin > 0.0 &&
       p.target < 0.5 * mm.best_margin) {
@@ -429,17 +510,18 @@ std::optional<SolveSummary> FindStart(Run* run, Eigen::VectorXd* x, SolveSummary
           << ": the largest reachable smallest margin is " << Format(mm.best_margin);
     }
     if (!mm.message.empty()) out << " (" << mm.message << ")";
-    SolveSummary f = Fail(Status::kMarginUnreachable, out.str());
-    f.min_margin = mm.best_is_negative ? -1.0 : mm.best_margin;
-    return f;
+    Fail(Status::kMarginUnreachable, out.str(), s);
+    s->min_margin = mm.best_is_negative ? -1.0 : mm.best_margin;
+    return false;
   }
   *x = mm.forces;
-  ShrinkToTheLoad(*run, mm.start_margin, x);
+  ShrinkToTheLoad(run, mm.start_margin, x);
   s->initial.initializer = Initializer::kMaxMargin;
   if (!internal::Emit(run->context, Phase::kInitial, 1, *x, 0.0, /*last=*/true)) {
-    return Fail(Status::kCancelled, "cancelled during the initial values");
+    Fail(Status::kCancelled, "cancelled during the initial values", s);
+    return false;
   }
-  return std::nullopt;
+  return true;
 }
 
 // Step 2c: an optimum hugs its cones' edges, so after a change of wrench the
@@ -447,30 +529,36 @@ std::optional<SolveSummary> FindStart(Run* run, Eigen::VectorXd* x, SolveSummary
 // safe initial values lies in the equilibrium set, and near its safe end
 // inside every cone: take the point closest to the previous answer that is
 // inside with the clearance wanted.
-void BlendWarmStart(const Run& run, const Eigen::VectorXd& rejected, double clearance,
-                    Eigen::VectorXd* x, SolveSummary* s) {
-  if (rejected.size() == 0 || !run.cones->StrictlyInside(*x)) return;
+void BlendWarmStart(SolveWorkspace* run, double clearance, Eigen::VectorXd* x, SolveSummary* s) {
+  if (!run->has_rejected || !run->cones.StrictlyInside(*x)) return;
+  const Eigen::VectorXd& rejected = run->warm;
+  Eigen::VectorXd& blend = run->scratch;
   for (double tau = 1.0 / 1024; tau <= 0.5; tau *= 2.0) {
-    const Eigen::VectorXd blend = (1.0 - tau) * rejected + tau * *x;
-    if (ClearEnough(run, blend, clearance)) {
-      *x = blend;
+    blend = (1.0 - tau) * rejected + tau * *x;
+    if (ClearEnough(*run, blend, clearance)) {
+      x->swap(blend);
       s->warm_started = true;
       s->initial.initializer = Initializer::kWarmStart;
-      std::ostringstream note;
-      note << "warm start moved " << tau
-           << " of the way to the safe initial values to enter the cones";
-      s->warm_start_note = note.str();
+      // Into the note's kept storage (%g reads tau as a stream does).
+      char note[128];
+      std::snprintf(note, sizeof note,
+                    "warm start moved %g of the way to the safe initial values to enter the cones",
+                    tau);
+      s->warm_start_note = note;
       return;
     }
   }
 }
 
-// Step 3: optimise from x; sets the status.
-internal::OptimizeResult Optimize(const Run& run, const Eigen::VectorXd& x, SolveSummary* s) {
-  const SolverOptions& o = run.problem->options;
-  internal::OptimizeResult r = o.method == Method::kNewton
-                                   ? internal::RunNewton(run.context, x)
-                                   : internal::RunGradientFlow(run.context, x);
+// Step 3: optimise from run->result.x; sets the status.
+void Optimize(SolveWorkspace* run, SolveSummary* s) {
+  const SolverOptions& o = run->problem.options;
+  internal::OptimizeResult& r = run->result;
+  if (o.method == Method::kNewton) {
+    internal::RunNewton(run->context, &r);
+  } else {
+    internal::RunGradientFlow(run->context, &r);
+  }
   s->iterations = r.iterations;
   s->violations = r.violations;
   s->newton_decrement = r.decrement;
@@ -481,10 +569,12 @@ internal::OptimizeResult Optimize(const Run& run, const Eigen::VectorXd& x, Solv
     s->status = Status::kOptimal;
   } else {
     s->status = Status::kIterationLimit;
-    s->message =
-        r.message.empty() ? "stopped at max_iterations before the Newton certificate" : r.message;
+    if (r.message.empty()) {
+      s->message = "stopped at max_iterations before the Newton certificate";
+    } else {
+      s->message = r.message;
+    }
   }
-  return r;
 }
 
 // The first contact whose force is outside its cone or limit, or -1.
@@ -500,16 +590,16 @@ int FirstOutsideCone(const GraspModel& model, const Eigen::VectorXd& x,
 
 // Step 4: the answer in the caller's units, with object-frame forces and
 // frames; a force outside a cone is never reported as an answer.
-void Summarize(const Run& run, const Eigen::VectorXd& x, SolveSummary* s) {
-  const Problem& p = *run.problem;
+void Summarize(const SolveWorkspace& run, const Eigen::VectorXd& x, SolveSummary* s) {
+  const Problem& p = run.problem;
   const GraspModel& model = p.model;
   const double scale = p.force_scale;
   const int k = model.contact_count();
   s->friction_convention = model.convention();
-  s->forces = internal::ToForceMatrix(x) * scale;
-  s->margins = internal::Margins(model, x);
+  s->forces = internal::ForceRows(x) * scale;
+  internal::Margins(model, x, &s->margins);
   s->min_margin = s->margins.minCoeff();
-  s->cost = run.cones->Cost(x) * scale;
+  s->cost = run.cones.Cost(x) * scale;
   s->equilibrium_residual = (model.Apply(x) + p.fe).norm() * scale;
   if (run.guarded) s->margin_floor = run.floor;
   s->frames.resize(k);
@@ -537,111 +627,113 @@ void Summarize(const Run& run, const Eigen::VectorXd& x, SolveSummary* s) {
   }
 }
 
-SolveSummary SolveProblem(const Problem& problem, const SolverOptions& options,
-                          const ForceMatrix* warm_start, const SolveHooks& hooks,
-                          Clock::time_point t0, SolveSummary s);
+void SolveProblem(SolveWorkspace* run, const SolverOptions& options, const ForceMatrix* warm_start,
+                  const SolveHooks& hooks, Clock::time_point t0, SolveSummary* s) {
+  const Problem& problem = run->problem;
+  InitRun(hooks, run);
+  const bool optimizing = options.method != Method::kInitialOnly;
 
-SolveSummary SolveImpl(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
-                       const ForceMatrix* warm_start, const SolveHooks& hooks) {
+  Eigen::VectorXd& x = run->result.x;  // the start, optimised in place
+  run->has_rejected = false;
+  double clearance = 0.0;
+  if (warm_start != nullptr && optimizing) TryWarmStart(run, *warm_start, &x, &clearance, s);
+  if (!s->warm_started) {
+    const Clock::time_point ti = Clock::now();
+    if (!FindStart(run, &x, s)) {
+      s->total_seconds = Seconds(t0, Clock::now());
+      return;
+    }
+    BlendWarmStart(run, clearance, &x, s);
+    s->initial.seconds = Seconds(ti, Clock::now());
+  }
+  s->initial.forces = internal::ForceRows(x) * problem.force_scale;
+  internal::Margins(problem.model, x, &s->initial.margins);
+  const Clock::time_point t1 = Clock::now();
+  s->setup_seconds = Seconds(t0, t1);
+
+  if (optimizing) {
+    Optimize(run, s);
+    const internal::OptimizeResult& r = run->result;
+    if (s->warm_started && (r.stalled || s->status == Status::kIterationLimit)) {
+      // Never worse than cold: solve again from the safe initial values
+      // (a stream then shows the initial phase again).
+      std::ostringstream note;
+      note << "warm start abandoned (" << s->message << " after " << r.iterations
+           << " steps from it); solved from the safe initial values";
+      ClearForASolve(s);
+      SolveProblem(run, options, nullptr, hooks, t0, s);
+      s->warm_start_note = note.str();
+      s->total_seconds = Seconds(t0, Clock::now());
+      return;
+    }
+  } else {
+    s->message = "safe initial values only (no optimisation requested)";
+  }
+  const Clock::time_point t2 = Clock::now();
+  s->optimize_seconds = Seconds(t1, t2);
+  Summarize(*run, x, s);
+  s->total_seconds = Seconds(t0, Clock::now());
+}
+
+void SolveInto(SolveWorkspace* run, const Grasp& grasp, const Wrench& wrench,
+               const SolverOptions& options, const ForceMatrix* warm_start, const SolveHooks& hooks,
+               SolveSummary* s) {
   const Clock::time_point t0 = Clock::now();
-  // The problem's buffers (grasp matrix, factors, frames) are reused by the
-  // next solve on this thread; a solve started from a callback of another
-  // gets its own.
-  thread_local Problem reused;
-  thread_local int depth = 0;
-  Problem own;
-  Problem& problem = depth == 0 ? reused : own;
-  struct Depth {
-    int& d;
-    explicit Depth(int& v) : d(v) { ++d; }
-    ~Depth() { --d; }
-  } in_solve(depth);
-  if (std::optional<SolveSummary> failed = Prepare(grasp, wrench, options, &problem)) {
-    return *failed;
+  ClearForASolve(s);
+  s->warnings.clear();
+  std::string error;
+  if (!Prepare(grasp, wrench, options, &run->problem, &error)) {
+    Fail(Status::kInvalidInput, std::move(error), s);
+    return;
   }
-  SolveSummary s;
-  s.status = Status::kOptimal;
-  if (std::optional<std::string> w = OutwardNormalsWarning(problem.model)) {
-    s.warnings.push_back(*w);
-  }
-  if (problem.model.rank() < 6) {
-    SolveSummary f = Fail(Status::kInfeasibleWrench, RankMessage(problem));
-    f.warnings = s.warnings;
-    return f;
+  s->status = Status::kOptimal;
+  AddOutwardNormalsWarning(run->problem.model, &s->warnings);
+  if (run->problem.model.rank() < 6) {
+    Fail(Status::kInfeasibleWrench, RankMessage(run->problem), s);
+    return;
   }
   std::optional<double> quality;
   if (options.report_quality) {
-    quality = internal::FindLargestMargin(problem.model, problem.fe,
-                                          problem.options.ResolvedMaxInitialIterations())
+    // The quality's search allocates (max_margin.cc keeps no workspace).
+    quality = internal::FindLargestMargin(run->problem.model, run->problem.fe,
+                                          run->problem.options.ResolvedMaxInitialIterations())
                   .margin;
   }
-  SolveSummary solved = SolveProblem(problem, options, warm_start, hooks, t0, std::move(s));
-  solved.max_margin = quality;
-  return solved;
+  SolveProblem(run, options, warm_start, hooks, t0, s);
+  s->max_margin = quality;
 }
 
-SolveSummary SolveProblem(const Problem& problem, const SolverOptions& options,
-                          const ForceMatrix* warm_start, const SolveHooks& hooks,
-                          Clock::time_point t0, SolveSummary s) {
-  Run run;
-  InitRun(problem, hooks, &run);
-  const bool optimizing = options.method != Method::kInitialOnly;
-
-  Eigen::VectorXd x;
-  Eigen::VectorXd rejected_warm;
-  double clearance = 0.0;
-  if (warm_start != nullptr && optimizing) {
-    rejected_warm = TryWarmStart(run, *warm_start, &x, &clearance, &s);
-  }
-  if (!s.warm_started) {
-    const Clock::time_point ti = Clock::now();
-    if (std::optional<SolveSummary> failed = FindStart(&run, &x, &s)) {
-      failed->warnings.insert(failed->warnings.begin(), s.warnings.begin(), s.warnings.end());
-      failed->total_seconds = Seconds(t0, Clock::now());
-      return *failed;
-    }
-    BlendWarmStart(run, rejected_warm, clearance, &x, &s);
-    s.initial.seconds = Seconds(ti, Clock::now());
-  }
-  s.initial.forces = internal::ToForceMatrix(x) * problem.force_scale;
-  s.initial.margins = internal::Margins(problem.model, x);
-  const Clock::time_point t1 = Clock::now();
-  s.setup_seconds = Seconds(t0, t1);
-
-  if (optimizing) {
-    internal::OptimizeResult r = Optimize(run, x, &s);
-    if (s.warm_started && (r.stalled || s.status == Status::kIterationLimit)) {
-      // Never worse than cold: solve again from the safe initial values
-      // (a stream then shows the initial phase again).
-      SolveSummary warnings_only;
-      warnings_only.warnings = s.warnings;
-      SolveSummary cold =
-          SolveProblem(problem, options, nullptr, hooks, t0, std::move(warnings_only));
-      std::ostringstream note;
-      note << "warm start abandoned (" << s.message << " after " << r.iterations
-           << " steps from it); solved from the safe initial values";
-      cold.warm_start_note = note.str();
-      cold.total_seconds = Seconds(t0, Clock::now());
-      return cold;
-    }
-    x = std::move(r.x);
-  } else {
-    s.message = "safe initial values only (no optimisation requested)";
-  }
-  const Clock::time_point t2 = Clock::now();
-  s.optimize_seconds = Seconds(t1, t2);
-  Summarize(run, x, &s);
-  s.total_seconds = Seconds(t0, Clock::now());
-  return s;
+// An exception inside the core (allocation failure, or one thrown by a
+// callback) never escapes: the summary says so.
+void InternalError(const char* what, SolveSummary* s) {
+  s->warnings.clear();
+  Fail(Status::kInternalError, what ? std::string("internal error: ") + what : "internal error", s);
 }
 
 }  // namespace
 
+Solver::Solver() : workspace_(std::make_unique<internal::SolveWorkspace>()) {}
+Solver::~Solver() = default;
+Solver::Solver(Solver&&) noexcept = default;
+Solver& Solver::operator=(Solver&&) noexcept = default;
+
+void Solver::Solve(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
+                   const ForceMatrix* warm_start, const SolveHooks& hooks, SolveSummary* summary) {
+  try {
+    SolveInto(workspace_.get(), grasp, wrench, options, warm_start, hooks, summary);
+  } catch (const std::exception& e) {
+    InternalError(e.what(), summary);
+  } catch (...) {
+    InternalError(nullptr, summary);
+  }
+}
+
 double MaxMargin(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
                  std::string* error) {
   Problem p;
-  if (std::optional<SolveSummary> failed = Prepare(grasp, wrench, options, &p)) {
-    if (error) *error = failed->message;
+  std::string message;
+  if (!Prepare(grasp, wrench, options, &p, &message)) {
+    if (error) *error = message;
     return std::numeric_limits<double>::quiet_NaN();
   }
   if (p.model.rank() < 6) {
@@ -655,8 +747,9 @@ double MaxMargin(const Grasp& grasp, const Wrench& wrench, const SolverOptions& 
 double Cost(const Grasp& grasp, const Wrench& wrench, const ForceMatrix& forces,
             const SolverOptions& options) {
   Problem p;
+  std::string error;
   const int k = static_cast<int>(grasp.contacts.size());
-  if (forces.rows() != k || Prepare(grasp, wrench, options, &p).has_value()) {
+  if (forces.rows() != k || !Prepare(grasp, wrench, options, &p, &error)) {
     return std::numeric_limits<double>::quiet_NaN();
   }
   const internal::ConeSet cones(p.model, p.options,
@@ -674,14 +767,31 @@ SolveSummary Solve(const Grasp& grasp, const Wrench& wrench, const SolverOptions
 
 SolveSummary Solve(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
                    const ForceMatrix* warm_start, const SolveHooks& hooks) {
+  SolveSummary s;
   try {
-    return SolveImpl(grasp, wrench, options, warm_start, hooks);
+    // One solver per thread, its workspace reused by the next solve on the
+    // thread (graspd's workers call this): only the returned summary's own
+    // storage is allocated. A solve started from a callback of another on
+    // the same thread gets a solver of its own.
+    thread_local Solver reused;
+    thread_local int depth = 0;
+    if (depth > 0) {
+      Solver own;
+      own.Solve(grasp, wrench, options, warm_start, hooks, &s);
+      return s;
+    }
+    struct Depth {
+      int& d;
+      explicit Depth(int& v) : d(v) { ++d; }
+      ~Depth() { --d; }
+    } in_solve(depth);
+    reused.Solve(grasp, wrench, options, warm_start, hooks, &s);
   } catch (const std::exception& e) {
-    // Allocation failure or an exception from the callback: never escapes.
-    return Fail(Status::kInternalError, std::string("internal error: ") + e.what());
+    InternalError(e.what(), &s);
   } catch (...) {
-    return Fail(Status::kInternalError, "internal error");
+    InternalError(nullptr, &s);
   }
+  return s;
 }
 
 }  // namespace grasp

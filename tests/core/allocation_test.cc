@@ -1,13 +1,18 @@
-// What a solve allocates. The iterations themselves allocate nothing (the
-// Newton workspace and its KKT buffers are per thread and keep their size),
-// so a solve's heap allocations are a fixed handful for its setup and its
-// answer, whatever its number of steps (it does not yet reach zero: the
-// answer's matrices, the cone set and a few margin vectors).
+// What a solve allocates. A grasp::Solver keeps its workspace (the model,
+// the cones, the start's and Newton's buffers) and fills the caller's
+// summary in place: once its buffers have their size, a solve allocates
+// nothing, cold or warm started. The free Solve runs a Solver kept per
+// thread, so it allocates only the summary it returns.
+//
+// Paths that still allocate, not measured here: the max-margin start (where
+// the paper's iteration cannot reach the floor), report_quality, tracing,
+// error and warning messages, an abandoned warm start, the gradient flow.
 // malloc is counted in this binary alone (Eigen allocates through it).
 #include <gtest/gtest.h>
 
 #include <atomic>
 #include <cstdlib>
+#include <string>
 
 #include "grasp/core/solver.h"
 #include "support/grasps.h"
@@ -35,8 +40,18 @@ extern "C" void* realloc(void* p, size_t n) {
 namespace grasp {
 namespace {
 
-// Allocations of one more solve like the previous ones (warm from `warm`
-// when given), and its summary.
+// The previous answer to another load, as a warm start: Newton then has
+// steps to take.
+ForceMatrix AnswerToAnotherLoad(const Grasp& g, const SolverOptions& o) {
+  Wrench other = testing::PaperGravity();
+  other.force *= 1.5;
+  return Solve(g, other, o).forces;
+}
+
+Grasp GraspFor(int k) { return k == 4 ? testing::PaperGrasp() : testing::SphereGrasp(k); }
+
+// Allocations of one more free Solve like the previous ones (warm from
+// `warm` when given), and its summary.
 long AllocationsOfASolve(const Grasp& g, const SolverOptions& o, const ForceMatrix* warm,
                          SolveSummary* s) {
   const Wrench w = testing::PaperGravity();
@@ -46,33 +61,98 @@ long AllocationsOfASolve(const Grasp& g, const SolverOptions& o, const ForceMatr
   return g_allocations.load() - before;
 }
 
+// What copying the summary allocates: the storage a returned summary owns.
+long AllocationsOfACopy(const SolveSummary& s) {
+  const long before = g_allocations.load();
+  const SolveSummary copy = s;
+  const long allocations = g_allocations.load() - before;
+  EXPECT_EQ(copy.forces, s.forces);
+  return allocations;
+}
+
 TEST(Allocations, NewtonStepsAllocateNothing) {
   for (int k : {4, 16, 64}) {
-    const Grasp g = k == 4 ? testing::PaperGrasp() : testing::SphereGrasp(k);
+    const Grasp g = GraspFor(k);
     // Stopped after 2 and after 6 steps: the same path but for the steps.
     SolverOptions two = testing::PaperOptions(), six = testing::PaperOptions();
     two.max_iterations = 2;
     six.max_iterations = 6;
-    SolveSummary s2, s6, full, warm;
+    SolveSummary s2, s6;
     const long a2 = AllocationsOfASolve(g, two, nullptr, &s2);
     const long a6 = AllocationsOfASolve(g, six, nullptr, &s6);
     ASSERT_EQ(s2.status, Status::kIterationLimit);
     ASSERT_EQ(s6.status, Status::kIterationLimit);
     EXPECT_EQ(a2, a6) << "k " << k << ": four more Newton steps allocated";
-    const long cold = AllocationsOfASolve(g, testing::PaperOptions(), nullptr, &full);
-    ASSERT_EQ(full.status, Status::kOptimal);
-    // Warm from the answer to another load: Newton has steps to take.
-    Wrench other = testing::PaperGravity();
-    other.force *= 1.5;
-    const ForceMatrix previous = Solve(g, other, testing::PaperOptions()).forces;
-    const long warmed = AllocationsOfASolve(g, testing::PaperOptions(), &previous, &warm);
+  }
+}
+
+TEST(Allocations, TheFreeSolveAllocatesOnlyTheSummaryItReturns) {
+  for (int k : {4, 16, 64}) {
+    const Grasp g = GraspFor(k);
+    const SolverOptions o = testing::PaperOptions();
+    SolveSummary cold, warm;
+    const long cold_allocations = AllocationsOfASolve(g, o, nullptr, &cold);
+    ASSERT_EQ(cold.status, Status::kOptimal);
+    const ForceMatrix previous = AnswerToAnotherLoad(g, o);
+    const long warm_allocations = AllocationsOfASolve(g, o, &previous, &warm);
     ASSERT_EQ(warm.status, Status::kOptimal);
-    std::cout << "k " << k << ": " << a2 << " allocations after 2 steps, " << a6
-              << " after 6, " << cold << " for the whole solve (" << full.iterations
-              << " steps), " << warmed << " warm (" << warm.iterations << " steps)\n";
-    // The setup and the answer: a fixed handful, not a function of k.
-    EXPECT_LE(cold, 40) << "k " << k;
-    EXPECT_LE(warmed, 50) << "k " << k;
+    ASSERT_TRUE(warm.warm_started);
+    std::cout << "k " << k << ": the free Solve allocates " << cold_allocations << " cold ("
+              << cold.iterations << " steps), " << warm_allocations << " warm (" << warm.iterations
+              << " steps)\n";
+    EXPECT_EQ(cold_allocations, AllocationsOfACopy(cold)) << "k " << k;
+    EXPECT_EQ(warm_allocations, AllocationsOfACopy(warm)) << "k " << k;
+  }
+}
+
+TEST(Allocations, ARepeatedSolverSolveAllocatesNothing) {
+  const Wrench w = testing::PaperGravity();
+  for (int k : {4, 16, 64}) {
+    const Grasp g = GraspFor(k);
+    // The paper's options (Newton keeps the default floor 0.1), then a
+    // floor of the caller's; both start from the paper's iteration.
+    SolverOptions floored = testing::PaperOptions();
+    floored.margin_floor = 0.2;
+    for (const SolverOptions& o : {testing::PaperOptions(), floored}) {
+      const ForceMatrix previous = AnswerToAnotherLoad(g, o);
+      for (const ForceMatrix* warm : {static_cast<const ForceMatrix*>(nullptr), &previous}) {
+        Solver solver;
+        SolveSummary s;
+        for (int r = 0; r < 3; ++r) solver.Solve(g, w, o, warm, {}, &s);
+        const long before = g_allocations.load();
+        solver.Solve(g, w, o, warm, {}, &s);
+        const long allocations = g_allocations.load() - before;
+        const std::string what = "k " + std::to_string(k) + (warm ? " warm" : " cold") +
+                                 (o.margin_floor ? ", floor 0.2" : ", default floor");
+        ASSERT_EQ(s.status, Status::kOptimal) << what;
+        ASSERT_EQ(s.warm_started, warm != nullptr) << what;
+        ASSERT_EQ(s.initial.initializer,
+                  warm ? Initializer::kWarmStart : Initializer::kPaperIteration)
+            << what;
+        EXPECT_EQ(allocations, 0) << what;
+      }
+    }
+  }
+}
+
+// One Solver for a stream of different grasps of one size: the same answers
+// as fresh solves, and no allocation once the size is known.
+TEST(Allocations, ASolverAlternatingGraspsOfOneSizeAllocatesNothing) {
+  const Wrench w = testing::PaperGravity();
+  const SolverOptions o = testing::PaperOptions();
+  const Grasp a = testing::SphereGrasp(16, 50.0), b = testing::SphereGrasp(16, 80.0);
+  Solver solver;
+  SolveSummary s;
+  solver.Solve(a, w, o, nullptr, {}, &s);
+  solver.Solve(b, w, o, nullptr, {}, &s);
+  for (const Grasp* g : {&a, &b, &a}) {
+    const long before = g_allocations.load();
+    solver.Solve(*g, w, o, nullptr, {}, &s);
+    EXPECT_EQ(g_allocations.load() - before, 0);
+    const SolveSummary fresh = Solve(*g, w, o);
+    ASSERT_EQ(s.status, Status::kOptimal);
+    EXPECT_EQ(s.forces, fresh.forces);
+    EXPECT_EQ(s.iterations, fresh.iterations);
   }
 }
 

@@ -56,6 +56,8 @@ class GraspModel {
   void SubtractPseudoInverse(const Vector6d& w, Eigen::VectorXd* x) const;
   // (I - G^+ G) x: projection onto the internal forces (null space of G).
   Eigen::VectorXd ProjectToNullSpace(const Eigen::VectorXd& x) const;
+  // The same in place (no temporary of size 4k at full rank).
+  void ProjectToNullSpace(Eigen::VectorXd* x) const;
   // Largest relative distance of w from the range of G (0 when rank 6).
   double RangeResidual(const Vector6d& w) const;
 

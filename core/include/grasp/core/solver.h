@@ -4,6 +4,7 @@
 // Status with a message.
 #pragma once
 
+#include <memory>
 #include <string>
 
 #include "grasp/core/solve_summary.h"
@@ -12,6 +13,40 @@
 
 namespace grasp {
 
+namespace internal {
+struct SolveWorkspace;
+}  // namespace internal
+
+// A solver that keeps its workspace (the grasp model, the cone set, the
+// start's and Newton's buffers) from one solve to the next, in the manner
+// of Ceres' Solver: repeated solves of grasps of one size, cold or warm
+// started, allocate nothing after the first, and the summary is filled in
+// place, reusing its vectors', matrices' and strings' storage.
+//
+// What still allocates: the max-margin start (taken where the paper's
+// iteration cannot reach the margin floor) and report_quality's search,
+// tracing (each IterationEvent), error and warning messages, a warm start
+// that is abandoned, and the gradient flow's projector.
+//
+// One solver serves one thread at a time; a callback must not start a solve
+// on the solver that called it (use another, or the free Solve below).
+class Solver {
+ public:
+  Solver();
+  ~Solver();
+  Solver(Solver&&) noexcept;
+  Solver& operator=(Solver&&) noexcept;
+  Solver(const Solver&) = delete;
+  Solver& operator=(const Solver&) = delete;
+
+  // As the free Solve below, into *summary (every field is overwritten).
+  void Solve(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
+             const ForceMatrix* warm_start, const SolveHooks& hooks, SolveSummary* summary);
+
+ private:
+  std::unique_ptr<internal::SolveWorkspace> workspace_;
+};
+
 // warm_start: a previous answer (k x 4) for the same grasp, or nullptr. It is
 // corrected onto the new equilibrium and used when strictly inside the
 // (tightened) cones; otherwise the solve starts cold. callback: optional
@@ -19,7 +54,9 @@ namespace grasp {
 SolveSummary Solve(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
                    const ForceMatrix* warm_start = nullptr, const IterationCallback& callback = {});
 
-// The same, with tracing decimation and a cancellation poll.
+// The same, with tracing decimation and a cancellation poll. Both solve
+// with a Solver kept per thread, so only the returned summary's storage is
+// allocated.
 SolveSummary Solve(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
                    const ForceMatrix* warm_start, const SolveHooks& hooks);
 
