@@ -7,6 +7,7 @@ add_library(grasp_core
   src/initial_values.cc
   src/max_margin.cc
   src/newton.cc
+  src/newton_kkt.cc
   src/solver.cc
 )
 add_library(grasp::core ALIAS grasp_core)

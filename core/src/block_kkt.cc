@@ -6,6 +6,8 @@
 #include <memory>
 #include <vector>
 
+#include "newton_kkt.h"
+
 namespace grasp::internal {
 namespace {
 
@@ -176,7 +178,7 @@ class Eliminated {
 // phase-I problem (s and u; G's rows and the normalisation).
 class BlockKktSolver::Workspace {
  public:
-  Eliminated<0, 6> newton;
+  NewtonKkt newton;
   Eliminated<2, 7> phase_one;
 };
 

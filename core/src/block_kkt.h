@@ -34,7 +34,8 @@ struct BlockKktStep {
   double decrement_squared = 0.0;
 };
 
-// Solves the system above with two rounds of iterative refinement. Keeps its
+// Solves the system above with iterative refinement (Newton's shape, see
+// newton_kkt.h, only where its step is inconsistent). Keeps its
 // workspace between calls, so a solver reused across iterations allocates
 // nothing after the first.
 class BlockKktSolver {

@@ -81,15 +81,21 @@ bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w, const Eigen::Vecto
                 double* cost, Eigen::VectorXd* gradient, BlockKktStep* step) {
   w->damped = false;
   *cost = c.cones->Derivatives(x, gradient, &w->blocks);
+  // The step is the same for any g - G^T lambda; the gradient's part along
+  // G's rows (psi's multipliers, large near the optimum) only cancels in the
+  // elimination, so the system is given the projected gradient.
+  Eigen::VectorXd& projected = w->projected_gradient;
+  projected = *gradient;
+  c.model->ProjectToNullSpace(&projected);
   BlockKktProblem p;
   p.blocks = &w->blocks;
-  p.gradient = gradient;
+  p.gradient = &projected;
   p.rows = &w->rows;
-  // The exact step has -g . d = d^T H d (up to g's round-off across G's
-  // rows); elimination that lost its digits (see NullSpaceStep) breaks it.
-  if (w->solver.Solve(p, step) &&
-      std::abs(-gradient->dot(step->dh) - step->decrement_squared) <=
-          1e-6 * step->decrement_squared + 1e-12 * gradient->norm() * step->dh.norm()) {
+  // The exact step has -g . d = d^T H d (up to g's round-off); elimination
+  // that lost its digits (see NullSpaceStep) breaks it.
+  const bool solved = w->solver.Solve(p, step);
+  if (solved && std::abs(-projected.dot(step->dh) - step->decrement_squared) <=
+                    1e-6 * step->decrement_squared + 1e-12 * projected.norm() * step->dh.norm()) {
     return true;
   }
   if (NullSpaceStep(*c.model, w, *gradient, step)) return true;

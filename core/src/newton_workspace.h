@@ -28,7 +28,7 @@ struct NewtonWorkspace {
   Eigen::LDLT<Eigen::MatrixXd> ldlt;
   Eigen::VectorXd reduced_gradient, reduced_step;
   // Iterates, gradients and steps of one run.
-  Eigen::VectorXd gradient, trial, trial_gradient, path_start;
+  Eigen::VectorXd gradient, projected_gradient, trial, trial_gradient, path_start;
   BlockKktStep step, trial_step;
   ConeSet path_cones;  // the path following's cones with their log barrier
 };
