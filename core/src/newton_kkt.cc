@@ -8,8 +8,9 @@
 namespace grasp::internal {
 namespace {
 
-// Relative agreement of -g . dh and dh^T H dh that needs no refinement.
-constexpr double kConsistent = 1e-10;
+// Relative agreement of -g . dh and dh^T H dh that needs no refinement
+// (the paper's grasp ends with steps consistent to 1e-9..4e-8).
+constexpr double kConsistent = 1e-7;
 
 }  // namespace
 
@@ -36,21 +37,22 @@ bool NewtonKkt::Factor() {
     z_[i].noalias() = inverse_[i] * at_[i];
     s.noalias() += A(i) * z_[i];
   }
-  // Cholesky of S; a pivot that is not positive, or tiny against the
-  // largest, is a (near) singular system.
+  // S = L D L^T (no square roots on the pivots' dependency chain); a pivot
+  // that is not positive, or tiny against the largest, is a (near) singular
+  // system.
   double smallest = 0.0, largest = 0.0;
   for (int j = 0; j < 6; ++j) {
     double d = s(j, j);
-    for (int q = 0; q < j; ++q) d -= l_(j, q) * l_(j, q);
+    for (int q = 0; q < j; ++q) d -= l_(j, q) * ld_(j, q);
     if (!(d > 0.0) || !std::isfinite(d)) return false;
     smallest = j == 0 ? d : std::min(smallest, d);
     largest = std::max(largest, d);
-    l_(j, j) = std::sqrt(d);
-    inv_diag_[j] = 1.0 / l_(j, j);
+    inv_d_[j] = 1.0 / d;
     for (int r = j + 1; r < 6; ++r) {
       double v = s(r, j);
-      for (int q = 0; q < j; ++q) v -= l_(r, q) * l_(j, q);
-      l_(r, j) = v * inv_diag_[j];
+      for (int q = 0; q < j; ++q) v -= l_(r, q) * ld_(j, q);
+      ld_(r, j) = v;  // L(r, j) d_j
+      l_(r, j) = v * inv_d_[j];
     }
   }
   return smallest > 1e-14 * largest;
@@ -64,17 +66,17 @@ void NewtonKkt::Solve(const Eigen::VectorXd& b1, const Vector6& b3, Eigen::Vecto
     y_[i].noalias() = inverse_[i] * b1.segment<4>(4 * i);
     rhs.noalias() -= A(i) * y_[i];
   }
-  // nu = -S^-1 rhs, by L and L^T.
+  // nu = -S^-1 rhs, by L, D and L^T.
   Vector6 v;
   for (int j = 0; j < 6; ++j) {
     double t = -rhs[j];
     for (int q = 0; q < j; ++q) t -= l_(j, q) * v[q];
-    v[j] = t * inv_diag_[j];
+    v[j] = t;
   }
   for (int j = 5; j >= 0; --j) {
-    double t = v[j];
+    double t = v[j] * inv_d_[j];
     for (int q = j + 1; q < 6; ++q) t -= l_(q, j) * (*nu)[q];
-    (*nu)[j] = t * inv_diag_[j];
+    (*nu)[j] = t;
   }
   dh->resize(4 * k_);
   for (int i = 0; i < k_; ++i) {
@@ -120,9 +122,10 @@ bool NewtonKkt::Run(const BlockKktProblem& p, BlockKktStep* step) {
   // Iterative refinement: the eliminated system is ill-conditioned when the
   // blocks' curvatures differ by many orders (forces near a cone's edge
   // next to large ones); refinement recovers the digits elimination loses.
-  // The exact step has -g . dh = dh^T H dh: a step that meets it to 1e-10
-  // is kept as it is; otherwise up to two rounds, the second only when the
-  // first still changed the step.
+  // The exact step has -g . dh = dh^T H dh: a step that meets it to 1e-7
+  // is kept as it is (Newton's answers then agree with always refining to
+  // ~1e-13 of the force; NewtonStep accepts steps to 1e-6); otherwise up to
+  // two rounds, the second only when the first still changed the step.
   double dec = Curvature(dh_);
   if (!(std::abs(b1_.dot(dh_) - dec) <= kConsistent * dec)) {
     for (int round = 0; round < 2; ++round) {

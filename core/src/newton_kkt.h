@@ -1,8 +1,8 @@
 // Newton's shape of the block KKT system (block_kkt.h): no globals and G's
 // 6 rows, i.e. H dh + A^T nu = b1, A dh = b3, with H block diagonal (4x4 per
 // contact). Written out for those sizes: the reduced system S = A H^-1 A^T
-// is symmetric positive definite, so it is factorised by Cholesky (its
-// divisions by the pivots turned into products by their inverses).
+// is symmetric positive definite, so it is factorised as L D L^T (no
+// square roots, one division per pivot).
 #pragma once
 
 #include <Eigen/Core>
@@ -39,8 +39,9 @@ class NewtonKkt {
   std::vector<Columns> at_;               // A_i^T
   std::vector<Columns> z_;                // H_i^-1 A_i^T
   std::vector<Eigen::Vector4d> y_;
-  Matrix6 l_ = Matrix6::Zero();         // Cholesky factor of S (lower)
-  Vector6 inv_diag_ = Vector6::Zero();  // 1 / l_(j, j)
+  // S = L D L^T: L unit lower, its entries times the pivots, 1 / D.
+  Matrix6 l_ = Matrix6::Zero(), ld_ = Matrix6::Zero();
+  Vector6 inv_d_ = Vector6::Zero();
   Eigen::VectorXd b1_, dh_, r1_, ddh_;
 };
 
