@@ -15,6 +15,7 @@ add_executable(core_tests
   core/newton_test.cc
   core/random_grasp_test.cc
   core/warm_start_test.cc
+  core/solver_reuse_test.cc
   core/bad_input_test.cc
   core/friction_cone_test.cc
   core/robot_answers_test.cc)

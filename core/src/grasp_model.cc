@@ -244,6 +244,12 @@ bool GraspModel::Build(const Grasp& grasp, FrictionConvention convention, GraspM
   return true;
 }
 
+void GraspModel::RestoreNormalLimits(const Grasp& grasp) {
+  for (int i = 0; i < contact_count(); ++i) {
+    frames_[i].max_normal_force = grasp.contacts[i].max_normal_force;
+  }
+}
+
 void GraspModel::ScaleNormalLimits(double factor) {
   for (ContactFrame& f : frames_) f.max_normal_force *= factor;
 }

@@ -179,9 +179,34 @@ double LoadScale(const GraspModel& model, const Wrench& wrench) {
   return f > 0.0 && std::isfinite(f) ? f : 1.0;
 }
 
+// The same contacts, exactly (a NaN never matches, so invalid input is
+// always validated anew).
+bool SameContacts(const Grasp& a, const Grasp& b) {
+  if (a.contacts.size() != b.contacts.size()) return false;
+  const auto same = [](const std::optional<Eigen::Vector3d>& u,
+                       const std::optional<Eigen::Vector3d>& v) {
+    return u.has_value() == v.has_value() && (!u || *u == *v);
+  };
+  for (size_t i = 0; i < a.contacts.size(); ++i) {
+    const Contact& p = a.contacts[i];
+    const Contact& q = b.contacts[i];
+    if (!(p.position == q.position && p.normal == q.normal && same(p.tangent, q.tangent) &&
+          same(p.bitangent, q.bitangent) && p.model == q.model && p.friction == q.friction &&
+          p.torsional_friction == q.torsional_friction &&
+          p.max_normal_force == q.max_normal_force)) {
+      return false;
+    }
+  }
+  return true;
+}
+
 // A validated problem in units of F, with every default resolved.
 struct Problem {
+  // The model of the last grasp built, kept while the next solves are of
+  // the same grasp (its QR factorisation is then not redone).
   GraspModel model;
+  Grasp built_from;
+  bool built = false;
   Vector6d fe = Vector6d::Zero();  // f_e / F
   double force_scale = 1.0;        // F
   SolverOptions options;           // weights, delta0 and step in units of F
@@ -209,7 +234,15 @@ bool Prepare(const Grasp& grasp, const Wrench& wrench, const SolverOptions& opti
     *error = std::move(e);
     return false;
   }
-  if (!GraspModel::Build(grasp, options.friction_convention, &p->model, error)) return false;
+  if (p->built && p->model.convention() == options.friction_convention &&
+      SameContacts(grasp, p->built_from)) {
+    p->model.RestoreNormalLimits(grasp);
+  } else {
+    p->built = false;
+    if (!GraspModel::Build(grasp, options.friction_convention, &p->model, error)) return false;
+    p->built_from = grasp;
+    p->built = true;
+  }
   const double scale = LoadScale(p->model, wrench);
   p->force_scale = scale;
   p->fe = wrench.AsVector() / scale;

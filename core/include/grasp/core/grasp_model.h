@@ -38,6 +38,9 @@ class GraspModel {
   FrictionConvention convention() const { return convention_; }
   // Multiplies every normal-force limit (a solve works in units of the load).
   void ScaleNormalLimits(double factor);
+  // Sets every normal-force limit back to the grasp's, for a model built from
+  // this grasp (a solver reuses the model of a grasp solved again).
+  void RestoreNormalLimits(const Grasp& grasp);
 
   int contact_count() const { return static_cast<int>(frames_.size()); }
   int size() const { return 4 * contact_count(); }
