@@ -9,3 +9,7 @@ target_link_libraries(phase_ratios PRIVATE grasp_test_support)
 # A library caller's view: glibc's allocator defaults, no benchmark framework.
 add_executable(plain_solve plain_solve.cc)
 target_link_libraries(plain_solve PRIVATE grasp_test_support)
+
+# Answers of a fixed set of solves, to compare two builds (compare_answers.py).
+add_executable(answer_dump answer_dump.cc)
+target_link_libraries(answer_dump PRIVATE grasp_test_support)
