@@ -753,6 +753,8 @@ Solver& Solver::operator=(Solver&&) noexcept = default;
 void Solver::Solve(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
                    const ForceMatrix* warm_start, const SolveHooks& hooks, SolveSummary* summary) {
   try {
+    // A moved-from solver gets a new workspace.
+    if (!workspace_) workspace_ = std::make_unique<internal::SolveWorkspace>();
     SolveInto(workspace_.get(), grasp, wrench, options, warm_start, hooks, summary);
   } catch (const std::exception& e) {
     InternalError(e.what(), summary);

@@ -94,5 +94,20 @@ TEST(SolverReuse, OptionsConventionsAndWarmStarts) {
   }
 }
 
+// A moved-from solver still solves (with a new workspace).
+TEST(SolverReuse, MovedFromSolverSolves) {
+  const Grasp g = testing::PaperGrasp();
+  const Wrench w = testing::PaperGravity();
+  const SolverOptions o = testing::PaperOptions();
+  Solver a;
+  SolveSummary s;
+  a.Solve(g, w, o, nullptr, {}, &s);
+  Solver b = std::move(a);
+  a.Solve(g, w, o, nullptr, {}, &s);
+  ExpectSame(s, FreshSolve(g, w, o), "moved-from");
+  b.Solve(g, w, o, nullptr, {}, &s);
+  ExpectSame(s, FreshSolve(g, w, o), "moved-to");
+}
+
 }  // namespace
 }  // namespace grasp

@@ -21,7 +21,9 @@ struct SolveWorkspace;
 // start's and Newton's buffers) from one solve to the next, in the manner
 // of Ceres' Solver: repeated solves of grasps of one size, cold or warm
 // started, allocate nothing after the first, and the summary is filled in
-// place, reusing its vectors', matrices' and strings' storage.
+// place, reusing its vectors', matrices' and strings' storage. While the
+// grasp stays the same (equal in every field), its model (G and its
+// factorisation) is kept too.
 //
 // What still allocates: the max-margin start (taken where the paper's
 // iteration cannot reach the margin floor) and report_quality's search,
