@@ -8,6 +8,7 @@ add_library(grasp_core
   src/dual_certificate.cc
   src/max_margin.cc
   src/newton.cc
+  src/newton_kkt.cc
   src/solver.cc
 )
 add_library(grasp::core ALIAS grasp_core)

@@ -244,6 +244,12 @@ bool GraspModel::Build(const Grasp& grasp, FrictionConvention convention, GraspM
   return true;
 }
 
+void GraspModel::RestoreNormalLimits(const Grasp& grasp) {
+  for (int i = 0; i < contact_count(); ++i) {
+    frames_[i].max_normal_force = grasp.contacts[i].max_normal_force;
+  }
+}
+
 void GraspModel::ScaleNormalLimits(double factor) {
   for (ContactFrame& f : frames_) f.max_normal_force *= factor;
 }
@@ -272,6 +278,15 @@ Eigen::VectorXd GraspModel::ProjectToNullSpace(const Eigen::VectorXd& x) const {
     return x - pinv * (g_ * x);
   }
   return x - q_ * (q_.transpose() * x);
+}
+
+void GraspModel::ProjectToNullSpace(Eigen::VectorXd* x) const {
+  if (rank_ < 6) {
+    *x = ProjectToNullSpace(*x);
+    return;
+  }
+  const Vector6d y = q_.transpose() * *x;
+  x->noalias() -= q_ * y;
 }
 
 double GraspModel::RangeResidual(const Vector6d& w) const {

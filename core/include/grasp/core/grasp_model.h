@@ -38,6 +38,9 @@ class GraspModel {
   FrictionConvention convention() const { return convention_; }
   // Multiplies every normal-force limit (a solve works in units of the load).
   void ScaleNormalLimits(double factor);
+  // Sets every normal-force limit back to the grasp's, for a model built from
+  // this grasp (a solver reuses the model of a grasp solved again).
+  void RestoreNormalLimits(const Grasp& grasp);
 
   int contact_count() const { return static_cast<int>(frames_.size()); }
   int size() const { return 4 * contact_count(); }
@@ -56,6 +59,8 @@ class GraspModel {
   void SubtractPseudoInverse(const Vector6d& w, Eigen::VectorXd* x) const;
   // (I - G^+ G) x: projection onto the internal forces (null space of G).
   Eigen::VectorXd ProjectToNullSpace(const Eigen::VectorXd& x) const;
+  // The same in place (no temporary of size 4k at full rank).
+  void ProjectToNullSpace(Eigen::VectorXd* x) const;
   // Largest relative distance of w from the range of G (0 when rank 6).
   double RangeResidual(const Vector6d& w) const;
 
