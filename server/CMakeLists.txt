@@ -13,6 +13,7 @@ add_library(graspd_lib
   src/logging.cc
   src/metrics.cc
   src/solve_service.cc
+  src/solver_pool.cc
   src/solver_slots.cc
   src/stall_watchdog.cc
   src/trace_hub.cc

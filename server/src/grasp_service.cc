@@ -97,19 +97,21 @@ Outcome Undecodable(grpc::ServerContextBase* context, const grpc::ByteBuffer& by
 GraspService::GraspService(SolveService* service)
     : service_(service),
       watchdog_(std::chrono::duration_cast<Clock::duration>(
-          std::chrono::duration<double>(service->config().stall_timeout_seconds))) {
+          std::chrono::duration<double>(service->config().stall_timeout_seconds))),
+      pool_(service->workers(), service->config().ResolvedMaxInflight()) {
   const std::string prefix = "/" + std::string(GraspForceOptimizer::service_full_name()) + "/";
   for (const char* name :
        {"Solve", "StreamIterations", "SolveBatch", "SolveStream", "WatchTraces"}) {
     method_names_.push_back(prefix + name);
   }
-  AddMethod(new grpc::internal::RpcServiceMethod(
-      method_names_[0].c_str(), grpc::internal::RpcMethod::NORMAL_RPC,
-      new grpc::internal::RpcMethodHandler<GraspService, grpc::ByteBuffer,
-                                           grasp::v1::SolveResponse>(
-          [](GraspService* s, grpc::ServerContext* context, const grpc::ByteBuffer* request,
-             grasp::v1::SolveResponse* response) { return s->Solve(context, request, response); },
-          this)));
+  AddMethod(new grpc::internal::RpcServiceMethod(method_names_[0].c_str(),
+                                                 grpc::internal::RpcMethod::NORMAL_RPC, nullptr));
+  MarkMethodCallback(
+      0, new grpc::internal::CallbackUnaryHandler<grpc::ByteBuffer, grasp::v1::SolveResponse>(
+             [this](grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
+                    grasp::v1::SolveResponse* response) {
+               return Solve(context, request, response);
+             }));
   AddMethod(new grpc::internal::RpcServiceMethod(
       method_names_[1].c_str(), grpc::internal::RpcMethod::SERVER_STREAMING,
       new grpc::internal::ServerStreamingHandler<GraspService, grpc::ByteBuffer,
@@ -204,18 +206,59 @@ grpc::Status GraspService::Finish(const CallInfo& call, Clock::time_point start,
   return ToGrpc(end);
 }
 
-grpc::Status GraspService::Solve(grpc::ServerContext* context, const grpc::ByteBuffer* bytes,
-                                 grasp::v1::SolveResponse* response) {
-  const Clock::time_point start = Clock::now();
-  InflightScope inflight(service_->metrics());
-  const CallInfo call = FromContext("Solve", context);
-  grasp::v1::SolveRequest request;
-  if (!ParseBytes(*bytes, &request))
-    return Finish(call, start, Undecodable(context, *bytes, request));
-  Outcome out = service_->Serve(call, request, nullptr);
-  const grpc::Status status = Finish(call, start, out);
-  if (status.ok()) *response = std::move(out.response);
-  return status;
+bool GraspService::RunsInline(const grasp::v1::SolveRequest& request) {
+  const grasp::v1::SolveOptions& o = request.options();
+  return (o.method() == grasp::v1::METHOD_UNSPECIFIED || o.method() == grasp::v1::NEWTON ||
+          o.method() == grasp::v1::INITIAL_ONLY) &&
+         !o.report_quality() && o.max_iterations() == 0 && o.max_initial_iterations() == 0 &&
+         request.grasp().contacts_size() <= kInlineMaxContacts;
+}
+
+void GraspService::End(UnaryCall* call, Outcome outcome) {
+  // Released before the status goes out, as a synchronous handler's was:
+  // the drain waits for admitted calls only.
+  call->ticket.reset();
+  const grpc::Status status = Finish(call->info, call->start, outcome);
+  if (status.ok()) *call->response = std::move(outcome.response);
+  call->reactor->Finish(status);
+}
+
+grpc::ServerUnaryReactor* GraspService::Solve(grpc::CallbackServerContext* context,
+                                              const grpc::ByteBuffer* bytes,
+                                              grasp::v1::SolveResponse* response) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  auto call = std::make_shared<UnaryCall>(service_->metrics(), reactor, response);
+  call->info = FromContext("Solve", context);
+  if (!ParseBytes(*bytes, &call->request)) {
+    End(call.get(), Undecodable(context, *bytes, call->request));
+    return reactor;
+  }
+  Outcome refused;
+  call->ticket.emplace(service_->Admit(call->info, Admission::Pool::kUnary, &refused));
+  if (!*call->ticket) {
+    End(call.get(), std::move(refused));
+    return reactor;
+  }
+  if (RunsInline(call->request)) {
+    // Never waits for a slot here: a busy solver sends the call to the pool.
+    SolverSlots::Hold slot(service_->slots());
+    if (slot.TryAcquire()) {
+      Outcome out = service_->Answer(call->info, call->request, nullptr, &slot);
+      slot.Release();
+      End(call.get(), std::move(out));
+      return reactor;
+    }
+  }
+  const bool queued = pool_.Submit(
+      [this, call] { End(call.get(), service_->Answer(call->info, call->request, nullptr)); });
+  if (!queued) {
+    refused.refusal = Refusal::kAtCapacity;
+    refused.label = "rejected";
+    refused.message = "server at capacity (" + std::to_string(pool_.capacity()) +
+                      " solves queued, --max-inflight)";
+    End(call.get(), std::move(refused));
+  }
+  return reactor;
 }
 
 grpc::Status GraspService::StreamIterations(grpc::ServerContext* context,

@@ -127,6 +127,8 @@ int Run(const graspd::Config& config) {
   // short-lived threads up to a hard cap rather than gRPC's own "Server
   // Threadpool Exhausted" (which it answers when no thread is left to
   // poll). Of the admitted calls, `workers` solve at once, the rest wait.
+  // (Solve is a callback method: its calls take none of these threads; see
+  // GraspService.)
   const int workers = config.ResolvedWorkers();
   const int pollers = config.ResolvedGrpcPollers();
   grpc::ResourceQuota quota("graspd");

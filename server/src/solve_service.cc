@@ -224,7 +224,7 @@ void SolveService::ObserveAnswer(const grasp::SolveSummary& summary) {
 }
 
 Outcome SolveService::Answer(const CallInfo& call, const grasp::v1::SolveRequest& request,
-                             const EventSink* sink) {
+                             const EventSink* sink, SolverSlots::Hold* held) {
   Outcome out;
   const std::string& id = request.grasp().id();
   const auto deadline_passed = [&call] { return call.deadline_passed && call.deadline_passed(); };
@@ -278,7 +278,8 @@ Outcome SolveService::Answer(const CallInfo& call, const grasp::v1::SolveRequest
   }
 
   // Step 3: the solve, holding a solver slot while computing.
-  SolverSlots::Hold slot(&slots_);
+  SolverSlots::Hold own_slot(&slots_);
+  SolverSlots::Hold& slot = held != nullptr ? *held : own_slot;
   grasp::SolveHooks hooks;
   hooks.should_stop = should_stop;
   bool write_failed = false;

@@ -96,8 +96,10 @@ class SolveService {
   // metrics. Every status is data in the response; the outcome is refused
   // only when the call was cancelled, stalled or passed its deadline.
   // With a sink, each traced iterate goes to it (no slot held meanwhile).
+  // With `held` (a slot of slots(), already taken, for a thread that must
+  // not wait for one), the solve uses it and never waits.
   Outcome Answer(const CallInfo& call, const grasp::v1::SolveRequest& request,
-                 const EventSink* sink);
+                 const EventSink* sink, SolverSlots::Hold* held = nullptr);
 
   // Admit and Answer, for one-request calls.
   Outcome Serve(const CallInfo& call, const grasp::v1::SolveRequest& request,
@@ -130,6 +132,7 @@ class SolveService {
   int workers() const { return workers_; }
   const Config& config() const { return config_; }
   Metrics* metrics() const { return metrics_; }
+  SolverSlots* slots() { return &slots_; }
 
  private:
   Outcome Refuse(Refusal refusal, std::string message) const;

@@ -18,6 +18,15 @@ bool SolverSlots::Hold::Acquire(const std::function<bool()>& should_stop) {
   return true;
 }
 
+bool SolverSlots::Hold::TryAcquire() {
+  if (held_) return true;
+  std::lock_guard<std::mutex> lock(slots_->mutex_);
+  if (slots_->free_ == 0) return false;
+  --slots_->free_;
+  held_ = true;
+  return true;
+}
+
 void SolverSlots::Hold::Release() {
   if (!held_) return;
   {

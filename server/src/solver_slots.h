@@ -24,6 +24,8 @@ class SolverSlots {
     // Waits for a free slot; false, without a slot, once should_stop()
     // (asked every 20 ms while waiting) says so.
     bool Acquire(const std::function<bool()>& should_stop);
+    // A free slot now, or false at once (for a thread that must not wait).
+    bool TryAcquire();
     void Release();
 
    private:

@@ -34,9 +34,10 @@ CHECK = "/grpc.health.v1.Health/Check"
 SOLVE = "/grasp.v1.GraspForceOptimizer/Solve"
 
 
-def h2load(port, path, body, seconds, clients, cpus="1"):
-    """Closed loop: `clients` connections, one call in flight on each."""
-    cmd = ["taskset", "-c", cpus, "h2load", "-c", str(clients), "-m", "1", "-D", f"{seconds:g}",
+def h2load(port, path, body, seconds, clients, streams=1, cpus="1"):
+    """Closed loop: `clients` connections, `streams` calls in flight on each."""
+    cmd = ["taskset", "-c", cpus, "h2load", "-c", str(clients), "-m", str(streams),
+           "-D", f"{seconds:g}",
            "--warm-up-time", "1", "-H", "content-type: application/grpc", "-H", "te: trailers",
            "-d", body, f"http://127.0.0.1:{port}{path}"]
     out = subprocess.run(cmd, capture_output=True, text=True)
@@ -60,7 +61,15 @@ def main():
     # At most --max-inflight (4 per worker: 4 here) calls in flight, so that
     # no Solve is refused for capacity.
     parser.add_argument("--clients", type=int, default=4)
+    # More in flight (e.g. --clients 8 --streams 4 --max-inflight 64): each
+    # connection's calls at once, and graspd's --max-inflight to admit them.
+    parser.add_argument("--streams", type=int, default=1)
+    parser.add_argument("--max-inflight", type=int, default=0)
     args = parser.parse_args()
+    admitted = args.max_inflight or 4  # graspd's default: 4 per worker
+    if args.clients * args.streams > admitted:
+        sys.exit("solve_check_ratio: --max-inflight must admit --clients x --streams calls "
+                 "(a refused Solve is a fast answer, not a solve)")
     if shutil.which("h2load") is None:
         sys.exit("solve_check_ratio: h2load is missing; install nghttp2-client "
                  "(deploy/install-deps.sh installs it)")
@@ -72,14 +81,16 @@ def main():
     command = ""
     for round_ in range(args.repeats):
         for binary in binaries:
-            server = Graspd(binary, "--workers=1", cpus="0")
+            server = Graspd(binary, "--workers=1", f"--max-inflight={args.max_inflight}",
+                            cpus="0")
             try:
                 port = server.grpc_port
                 r = {}
                 for name, path, body in [("check", CHECK, check_body), ("solve", SOLVE, solve_body)]:
                     before_cpu = cpu_seconds(server.proc.pid)
                     before = grpc_codes(server)
-                    r[name], command = h2load(port, path, body, args.seconds, args.clients)
+                    r[name], command = h2load(port, path, body, args.seconds, args.clients,
+                                              args.streams)
                     r[name + "_cpu"] = cpu_seconds(server.proc.pid) - before_cpu
                     after = grpc_codes(server)
                     # CANCELLED: h2load ends with calls in flight.

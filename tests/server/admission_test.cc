@@ -1,11 +1,15 @@
-// Admission pools and solver slots on their own.
+// Admission pools, solver slots and the solver pool on their own.
 #include "admission.h"
 
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <mutex>
 #include <thread>
 
+#include "solver_pool.h"
 #include "solver_slots.h"
 
 namespace graspd {
@@ -87,6 +91,75 @@ TEST(SolverSlotsTest, AWaiterGetsTheSlotWhenFreed) {
   a.reset();  // the destructor releases
   waiter.join();
   EXPECT_TRUE(got.load());
+}
+
+TEST(SolverSlotsTest, TryAcquireNeverWaits) {
+  SolverSlots slots(1);
+  SolverSlots::Hold a(&slots), b(&slots);
+  ASSERT_TRUE(a.TryAcquire());
+  EXPECT_TRUE(a.TryAcquire());  // held already
+  EXPECT_FALSE(b.TryAcquire());
+  a.Release();
+  EXPECT_TRUE(b.TryAcquire());
+}
+
+// A gate the pool's tasks wait on, so that the test decides when they run.
+struct Gate {
+  void Open() {
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      open = true;
+    }
+    opened.notify_all();
+  }
+  void Wait() {
+    std::unique_lock<std::mutex> lock(mutex);
+    opened.wait(lock, [this] { return open; });
+  }
+  std::mutex mutex;
+  std::condition_variable opened;
+  bool open = false;
+};
+
+TEST(SolverPoolTest, QueueIsBoundedAndEveryQueuedTaskRuns) {
+  Gate gate;
+  std::atomic<int> started{0}, ran{0};
+  {
+    SolverPool pool(1, 2);
+    EXPECT_EQ(pool.capacity(), 2);
+    // The one thread takes the first task and blocks in it.
+    ASSERT_TRUE(pool.Submit([&] {
+      ++started;
+      gate.Wait();
+      ++ran;
+    }));
+    while (started.load() == 0) std::this_thread::yield();
+    ASSERT_TRUE(pool.Submit([&] { ++ran; }));
+    ASSERT_TRUE(pool.Submit([&] { ++ran; }));
+    EXPECT_FALSE(pool.Submit([&] { ++ran; }));  // two wait already: refused, never run
+    gate.Open();
+  }  // the destructor runs what was queued
+  EXPECT_EQ(ran.load(), 3);
+}
+
+TEST(SolverPoolTest, TasksRunOnThePoolsThreadsAtOnce) {
+  Gate gate;
+  std::atomic<int> running{0};
+  SolverPool pool(3, 3);
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_TRUE(pool.Submit([&] {
+      ++running;
+      gate.Wait();
+    }));
+  }
+  // Three threads: all three run together (with fewer, the rest would
+  // wait behind the gate).
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (running.load() < 3 && std::chrono::steady_clock::now() < give_up) {
+    std::this_thread::yield();
+  }
+  EXPECT_EQ(running.load(), 3);
+  gate.Open();
 }
 
 }  // namespace
