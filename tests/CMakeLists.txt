@@ -43,7 +43,7 @@ target_compile_definitions(graspd_test_support PUBLIC
   TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
 add_dependencies(graspd_test_support graspd)
 
-add_executable(graspd_tests server/graspd_test.cc)
+add_executable(graspd_tests server/graspd_test.cc server/callback_solve_test.cc)
 target_link_libraries(graspd_tests PRIVATE graspd_test_support grasp_reflection_client_proto
   GTest::gtest_main)
 gtest_discover_tests(graspd_tests TEST_PREFIX "graspd." DISCOVERY_TIMEOUT 60
@@ -167,6 +167,7 @@ add_executable(server_unit_tests
   server/admission_test.cc
   server/bearer_auth_test.cc
   server/config_test.cc
+  server/inline_policy_test.cc
   server/live_view_policy_test.cc
   server/log_text_test.cc
   server/solve_service_test.cc

@@ -243,6 +243,7 @@ grpc::ServerUnaryReactor* GraspService::Solve(grpc::CallbackServerContext* conte
     // Never waits for a slot here: a busy solver sends the call to the pool.
     SolverSlots::Hold slot(service_->slots());
     if (slot.TryAcquire()) {
+      service_->metrics()->CountUnarySolve(true);
       Outcome out = service_->Answer(call->info, call->request, nullptr, &slot);
       slot.Release();
       End(call.get(), std::move(out));
@@ -251,7 +252,9 @@ grpc::ServerUnaryReactor* GraspService::Solve(grpc::CallbackServerContext* conte
   }
   const bool queued = pool_.Submit(
       [this, call] { End(call.get(), service_->Answer(call->info, call->request, nullptr)); });
-  if (!queued) {
+  if (queued) {
+    service_->metrics()->CountUnarySolve(false);
+  } else {
     refused.refusal = Refusal::kAtCapacity;
     refused.label = "rejected";
     refused.message = "server at capacity (" + std::to_string(pool_.capacity()) +

@@ -96,6 +96,14 @@ Metrics::Metrics()
                         .Help("SolveEvent messages sent by StreamIterations")
                         .Register(*registry_)
                         .Add({});
+  auto& unary_solves = prometheus::BuildCounter()
+                           .Name("graspd_unary_solves_total")
+                           .Help(
+                               "Admitted Solve calls by the thread that solved them: callback "
+                               "(gRPC's, short solves) or pool (graspd's --workers threads)")
+                           .Register(*registry_);
+  solves_on_callback_thread_ = &unary_solves.Add({{"thread", "callback"}});
+  solves_on_pool_ = &unary_solves.Add({{"thread", "pool"}});
   trace_events_dropped_ = &prometheus::BuildCounter()
                                .Name("graspd_trace_events_dropped_total")
                                .Help(
@@ -148,6 +156,10 @@ void Metrics::CountWarmStart(std::string_view result) {
 }
 
 void Metrics::CountStreamEvent() { stream_events_->Increment(); }
+
+void Metrics::CountUnarySolve(bool on_callback_thread) {
+  (on_callback_thread ? solves_on_callback_thread_ : solves_on_pool_)->Increment();
+}
 
 void Metrics::ObserveBatch(std::string_view rpc, int items) {
   batch_series_.Get({rpc}, BatchBuckets()).Observe(items);

@@ -35,6 +35,9 @@ class Metrics {
   void CountRequest(std::string_view rpc, std::string_view code);
   void CountWarmStart(std::string_view result);  // hit, miss, rejected
   void CountStreamEvent();
+  // An admitted Solve call's solve: on gRPC's callback thread, or handed to
+  // graspd's solver pool.
+  void CountUnarySolve(bool on_callback_thread);
   // Requests per SolveBatch call (or per SolveStream), and their answers'
   // statuses.
   void ObserveBatch(std::string_view rpc, int items);
@@ -80,6 +83,8 @@ class Metrics {
   prometheus::Family<prometheus::Histogram>& batch_items_;
   prometheus::Family<prometheus::Counter>& items_;
   prometheus::Counter* stream_events_;
+  prometheus::Counter* solves_on_callback_thread_;
+  prometheus::Counter* solves_on_pool_;
   prometheus::Counter* trace_events_dropped_;
   prometheus::Gauge* trace_watchers_;
   prometheus::Gauge* cache_entries_;

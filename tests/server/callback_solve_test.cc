@@ -1,0 +1,179 @@
+// Solve on gRPC's callback API: short solves answered on the callback
+// thread, the others on graspd's solver pool; Health/Check is never held
+// by a long solve, and a pooled call is cancelled and drained as any call.
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <thread>
+#include <vector>
+
+#include "grasp/v1/grasp.grpc.pb.h"
+#include "graspd_process.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "requests.h"
+#include "shared_graspd.h"
+
+namespace graspd::testing {
+namespace {
+
+using namespace std::chrono_literals;
+using Clock = std::chrono::steady_clock;
+using grasp::v1::SolveRequest;
+using grasp::v1::SolveResponse;
+
+constexpr char kOnCallback[] = "graspd_unary_solves_total{thread=\"callback\"}";
+constexpr char kOnPool[] = "graspd_unary_solves_total{thread=\"pool\"}";
+
+// A cold gradient flow of a million steps (the most a request may ask)
+// on the paper's grasp with its contacts repeated `copies` times: about
+// 0.2 s per copy here.
+SolveRequest SlowFlow(int copies) {
+  SolveRequest r = LongFlow();
+  const int k = r.grasp().contacts_size();
+  for (int c = 1; c < copies; ++c) {
+    for (int i = 0; i < k; ++i) *r.mutable_grasp()->add_contacts() = r.grasp().contacts(i);
+  }
+  return r;
+}
+
+grpc::Status SolveOn(const std::string& address, const SolveRequest& request,
+                     SolveResponse* response, grpc::ClientContext* context = nullptr) {
+  auto stub = grasp::v1::GraspForceOptimizer::NewStub(
+      grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+  grpc::ClientContext own;
+  if (context == nullptr) {
+    context = &own;
+    context->set_deadline(std::chrono::system_clock::now() + 60s);
+  }
+  return stub->Solve(context, request, response);
+}
+
+using CallbackSolveTest = SharedGraspdTest;
+
+TEST_F(CallbackSolveTest, ShortSolvesStayOnTheCallbackThreadOthersGoToThePool) {
+  SolveRequest paper = LoadRequest("paper_wrench_margin20.json");
+  paper.mutable_options()->set_cold_start(true);
+  const std::string before = Metrics();
+  SolveResponse inline_answer;
+  ASSERT_TRUE(Solve(paper, &inline_answer).ok());
+  std::string now = Metrics();
+  EXPECT_EQ(MetricValue(now, kOnCallback), MetricValue(before, kOnCallback) + 1);
+  EXPECT_EQ(MetricValue(now, kOnPool), MetricValue(before, kOnPool));
+
+  // The same solve with an explicit iteration cap goes to the pool, and
+  // gets the same answer.
+  SolveRequest capped = paper;
+  capped.mutable_options()->set_max_iterations(100);
+  SolveResponse pooled;
+  ASSERT_TRUE(Solve(capped, &pooled).ok());
+  EXPECT_EQ(pooled.status(), inline_answer.status());
+  EXPECT_EQ(pooled.iterations(), inline_answer.iterations());
+  ASSERT_EQ(pooled.forces_size(), inline_answer.forces_size());
+  for (int i = 0; i < pooled.forces_size(); ++i) {
+    EXPECT_EQ(pooled.forces(i).SerializeAsString(), inline_answer.forces(i).SerializeAsString());
+  }
+  // A quality (up to a second solve) goes to the pool too.
+  SolveRequest quality = paper;
+  quality.mutable_options()->set_report_quality(true);
+  SolveResponse with_quality;
+  ASSERT_TRUE(Solve(quality, &with_quality).ok());
+  EXPECT_TRUE(with_quality.has_quality());
+  now = Metrics();
+  EXPECT_EQ(MetricValue(now, kOnCallback), MetricValue(before, kOnCallback) + 1);
+  EXPECT_EQ(MetricValue(now, kOnPool), MetricValue(before, kOnPool) + 2);
+}
+
+// gRPC's callback threads serve Health/Check too: with both workers busy
+// in long solves (about a second each), a Check is answered at once. (Two
+// workers: gRPC 1.51 has two callback threads here, which two long solves
+// run on them would both hold.)
+TEST(GraspdCallbackSolve, HealthIsAnsweredWhileLongSolvesHoldTheWorkers) {
+  GraspdProcess server({"--workers=2", "--max-inflight=8"});
+  std::string error;
+  ASSERT_TRUE(server.Start(&error)) << error;
+  std::atomic<int> solved{0};
+  std::vector<std::thread> solvers;
+  for (int i = 0; i < 4; ++i) {
+    solvers.emplace_back([&] {
+      SolveResponse response;
+      const grpc::Status s = SolveOn(server.address(), SlowFlow(5), &response);
+      EXPECT_TRUE(s.ok()) << s.error_message();
+      if (s.ok()) ++solved;
+    });
+  }
+  std::this_thread::sleep_for(200ms);
+  auto health = grpc::health::v1::Health::NewStub(
+      grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  Clock::duration slowest{};
+  int checks = 0;
+  for (; checks < 20 && solved.load() == 0; ++checks) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + 10s);
+    grpc::health::v1::HealthCheckRequest request;
+    grpc::health::v1::HealthCheckResponse response;
+    const auto start = Clock::now();
+    ASSERT_TRUE(health->Check(&context, request, &response).ok());
+    slowest = std::max(slowest, Clock::now() - start);
+    EXPECT_EQ(response.status(), grpc::health::v1::HealthCheckResponse::SERVING);
+    std::this_thread::sleep_for(20ms);
+  }
+  for (std::thread& t : solvers) t.join();
+  EXPECT_EQ(solved.load(), 4);
+  EXPECT_GE(checks, 5) << "the solves ended before the checks: make them longer";
+  // A Check held behind a solve would take most of a second; 250 ms allows
+  // for a loaded shared machine.
+  EXPECT_LT(slowest, 250ms) << std::chrono::duration<double>(slowest).count() << " s";
+  const std::string metrics = HttpGet(server.metrics_port(), "/metrics");
+  EXPECT_EQ(MetricValue(metrics, kOnPool), 4);
+  EXPECT_EQ(server.Terminate(10.0), 0);
+}
+
+// A pooled call cancelled by its client stops computing: the one worker is
+// free for the next call long before the cancelled solve would have ended.
+TEST(GraspdCallbackSolve, CancellingAPooledSolveFreesTheWorker) {
+  GraspdProcess server({"--workers=1"});
+  std::string error;
+  ASSERT_TRUE(server.Start(&error)) << error;
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + 60s);
+  grpc::Status cancelled;
+  std::thread solver([&] {
+    SolveResponse response;
+    cancelled = SolveOn(server.address(), SlowFlow(50), &response, &context);  // ~10 s
+  });
+  std::this_thread::sleep_for(300ms);
+  const auto start = Clock::now();
+  context.TryCancel();
+  solver.join();
+  EXPECT_EQ(cancelled.error_code(), grpc::CANCELLED);
+  SolveResponse response;
+  // Through the pool as well (a quality), so it needs the worker.
+  SolveRequest next = LoadRequest("paper_wrench_margin20.json");
+  next.mutable_options()->set_report_quality(true);
+  EXPECT_TRUE(SolveOn(server.address(), next, &response).ok());
+  EXPECT_LT(Clock::now() - start, 3s);
+  EXPECT_EQ(server.Terminate(10.0), 0);
+}
+
+// SIGTERM with a pooled call computing: the call finishes with its answer
+// and graspd then exits 0.
+TEST(GraspdCallbackSolve, DrainLetsAPooledSolveFinish) {
+  GraspdProcess server({"--workers=1", "--drain-timeout=30"});
+  std::string error;
+  ASSERT_TRUE(server.Start(&error)) << error;
+  grpc::Status status;
+  SolveResponse response;
+  std::thread solver([&] { status = SolveOn(server.address(), SlowFlow(5), &response); });  // ~1 s
+  std::this_thread::sleep_for(300ms);
+  const int code = server.Terminate(30.0);
+  solver.join();
+  EXPECT_TRUE(status.ok()) << status.error_code() << ": " << status.error_message();
+  EXPECT_EQ(response.iterations(), 1000000);
+  EXPECT_EQ(code, 0) << server.Log();
+  EXPECT_NE(server.Log().find("drained; exiting"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace graspd::testing
