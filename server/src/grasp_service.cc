@@ -98,7 +98,7 @@ GraspService::GraspService(SolveService* service)
     : service_(service),
       watchdog_(std::chrono::duration_cast<Clock::duration>(
           std::chrono::duration<double>(service->config().stall_timeout_seconds))),
-      pool_(service->workers(), service->config().ResolvedMaxInflight()) {
+      pool_(service->workers(), service->config().ResolvedMaxInflight() * service->workers()) {
   const std::string prefix = "/" + std::string(GraspForceOptimizer::service_full_name()) + "/";
   for (const char* name :
        {"Solve", "StreamIterations", "SolveBatch", "SolveStream", "WatchTraces"}) {
@@ -121,15 +121,14 @@ GraspService::GraspService(SolveService* service)
             return s->StreamIterations(context, request, writer);
           },
           this)));
-  AddMethod(new grpc::internal::RpcServiceMethod(
-      method_names_[2].c_str(), grpc::internal::RpcMethod::NORMAL_RPC,
-      new grpc::internal::RpcMethodHandler<GraspService, grpc::ByteBuffer,
-                                           grasp::v1::SolveBatchResponse>(
-          [](GraspService* s, grpc::ServerContext* context, const grpc::ByteBuffer* request,
-             grasp::v1::SolveBatchResponse* response) {
-            return s->SolveBatch(context, request, response);
-          },
-          this)));
+  AddMethod(new grpc::internal::RpcServiceMethod(method_names_[2].c_str(),
+                                                 grpc::internal::RpcMethod::NORMAL_RPC, nullptr));
+  MarkMethodCallback(
+      2, new grpc::internal::CallbackUnaryHandler<grpc::ByteBuffer, grasp::v1::SolveBatchResponse>(
+             [this](grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
+                    grasp::v1::SolveBatchResponse* response) {
+               return SolveBatch(context, request, response);
+             }));
   AddMethod(new grpc::internal::RpcServiceMethod(
       method_names_[3].c_str(), grpc::internal::RpcMethod::BIDI_STREAMING,
       new grpc::internal::BidiStreamingHandler<GraspService, grpc::ByteBuffer,
@@ -214,12 +213,12 @@ bool GraspService::RunsInline(const grasp::v1::SolveRequest& request) {
          request.grasp().contacts_size() <= kInlineMaxContacts;
 }
 
-void GraspService::End(UnaryCall* call, Outcome outcome) {
+void GraspService::End(PendingCall* call, Outcome outcome, grasp::v1::SolveResponse* answer) {
   // Released before the status goes out, as a synchronous handler's was:
   // the drain waits for admitted calls only.
   call->ticket.reset();
   const grpc::Status status = Finish(call->info, call->start, outcome);
-  if (status.ok()) *call->response = std::move(outcome.response);
+  if (status.ok() && answer != nullptr) *answer = std::move(outcome.response);
   call->reactor->Finish(status);
 }
 
@@ -230,13 +229,13 @@ grpc::ServerUnaryReactor* GraspService::Solve(grpc::CallbackServerContext* conte
   auto call = std::make_shared<UnaryCall>(service_->metrics(), reactor, response);
   call->info = FromContext("Solve", context);
   if (!ParseBytes(*bytes, &call->request)) {
-    End(call.get(), Undecodable(context, *bytes, call->request));
+    End(call.get(), Undecodable(context, *bytes, call->request), nullptr);
     return reactor;
   }
   Outcome refused;
   call->ticket.emplace(service_->Admit(call->info, Admission::Pool::kUnary, &refused));
   if (!*call->ticket) {
-    End(call.get(), std::move(refused));
+    End(call.get(), std::move(refused), nullptr);
     return reactor;
   }
   if (RunsInline(call->request)) {
@@ -246,20 +245,21 @@ grpc::ServerUnaryReactor* GraspService::Solve(grpc::CallbackServerContext* conte
       service_->metrics()->CountUnarySolve(true);
       Outcome out = service_->Answer(call->info, call->request, nullptr, &slot);
       slot.Release();
-      End(call.get(), std::move(out));
+      End(call.get(), std::move(out), call->response);
       return reactor;
     }
   }
-  const bool queued = pool_.Submit(
-      [this, call] { End(call.get(), service_->Answer(call->info, call->request, nullptr)); });
+  const bool queued = pool_.Submit([this, call] {
+    End(call.get(), service_->Answer(call->info, call->request, nullptr), call->response);
+  });
   if (queued) {
     service_->metrics()->CountUnarySolve(false);
   } else {
     refused.refusal = Refusal::kAtCapacity;
     refused.label = "rejected";
     refused.message = "server at capacity (" + std::to_string(pool_.capacity()) +
-                      " solves queued, --max-inflight)";
-    End(call.get(), std::move(refused));
+                      " solver tasks queued, --max-inflight)";
+    End(call.get(), std::move(refused), nullptr);
   }
   return reactor;
 }
@@ -300,68 +300,99 @@ grpc::Status GraspService::StreamIterations(grpc::ServerContext* context,
   return Finish(call, start, out);
 }
 
-bool GraspService::SolveItems(const CallInfo& call, const grasp::v1::SolveBatchRequest& batch,
-                              grasp::v1::SolveBatchResponse* response, Outcome* stop) {
-  const int n = batch.requests_size();
-  std::vector<Outcome> outcomes(n);
-  std::atomic<int> next{0};
-  std::atomic<bool> stopped{false};
-  std::mutex stop_mutex;
-  // Each thread takes the next unanswered item; a slot is held per item,
-  // so batches share the workers with every other call.
-  const auto work = [&] {
-    for (int i = next++; i < n && !stopped; i = next++) {
-      outcomes[i] = service_->Answer(call, batch.requests(i), nullptr);
-      if (outcomes[i].refusal != Refusal::kNone) {
-        std::lock_guard<std::mutex> lock(stop_mutex);
-        if (!stopped.exchange(true)) *stop = outcomes[i];
-      }
+void GraspService::BatchLane(const std::shared_ptr<BatchCall>& call) {
+  const int n = call->batch.requests_size();
+  for (;;) {
+    const int i = call->next++;
+    if (i >= n || call->stopped) {
+      if (--call->lanes == 0) EndBatch(call.get());
+      return;
     }
-  };
-  std::vector<std::thread> helpers;
-  const int threads = std::min(service_->workers(), n);
-  for (int t = 1; t < threads; ++t) helpers.emplace_back(work);
-  work();
-  for (std::thread& h : helpers) h.join();
-  if (stopped) return false;
-  Metrics* metrics = service_->metrics();
-  metrics->ObserveBatch(call.rpc, n);
-  for (Outcome& o : outcomes) {
-    metrics->CountItem(call.rpc, grasp::v1::SolveStatus_Name(o.response.status()));
-    *response->add_responses() = std::move(o.response);
+    // A slot is held per item, so batches share the workers with every
+    // other call.
+    Outcome& item = call->outcomes[i];
+    item = service_->Answer(call->info, call->batch.requests(i), nullptr);
+    if (item.refusal != Refusal::kNone) {
+      std::lock_guard<std::mutex> lock(call->stop_mutex);
+      if (!call->stopped.exchange(true)) call->stop = item;
+    }
+    // The next item behind the calls queued meanwhile; with the queue full,
+    // here at once.
+    if (pool_.Submit([this, call] { BatchLane(call); })) return;
   }
-  return true;
 }
 
-grpc::Status GraspService::SolveBatch(grpc::ServerContext* context, const grpc::ByteBuffer* bytes,
-                                      grasp::v1::SolveBatchResponse* response) {
-  const Clock::time_point start = Clock::now();
-  InflightScope inflight(service_->metrics());
-  const CallInfo call = FromContext("SolveBatch", context);
-  grasp::v1::SolveBatchRequest batch;
-  if (!ParseBytes(*bytes, &batch)) return Finish(call, start, Undecodable(context, *bytes, batch));
-  Outcome out;
-  out.method = "batch";
-  const Admission::Ticket ticket = service_->Admit(call, Admission::Pool::kUnary, &out);
-  if (!ticket) return Finish(call, start, out);
-  const int limit = service_->config().max_batch_items;
-  if (batch.requests_size() > limit) {
-    out.refusal = Refusal::kTooLarge;
-    out.label = "error";
-    out.message = "batch has " + std::to_string(batch.requests_size()) +
-                  " requests; this server accepts at most " + std::to_string(limit) +
-                  " (--max-batch-items)";
-    return Finish(call, start, out);
-  }
-  if (!SolveItems(call, batch, response, &out)) {
-    response->Clear();
+void GraspService::EndBatch(BatchCall* call) {
+  if (call->stopped) {
+    Outcome out = std::move(call->stop);
     out.method = "batch";
     out.message += " (batch ended before every item was answered)";
-    return Finish(call, start, out);
+    End(call, std::move(out), nullptr);
+    return;
   }
+  Metrics* metrics = service_->metrics();
+  metrics->ObserveBatch(call->info.rpc, call->batch.requests_size());
+  for (Outcome& o : call->outcomes) {
+    metrics->CountItem(call->info.rpc, grasp::v1::SolveStatus_Name(o.response.status()));
+    *call->response->add_responses() = std::move(o.response);
+  }
+  Outcome out;
+  out.method = "batch";
   out.label = "ok";
   out.response.set_status(grasp::v1::OPTIMAL);  // the call's own end: OK
-  return Finish(call, start, out);
+  End(call, std::move(out), nullptr);
+}
+
+grpc::ServerUnaryReactor* GraspService::SolveBatch(grpc::CallbackServerContext* context,
+                                                   const grpc::ByteBuffer* bytes,
+                                                   grasp::v1::SolveBatchResponse* response) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  auto call = std::make_shared<BatchCall>(service_->metrics(), reactor, response);
+  call->info = FromContext("SolveBatch", context);
+  if (!ParseBytes(*bytes, &call->batch)) {
+    End(call.get(), Undecodable(context, *bytes, call->batch), nullptr);
+    return reactor;
+  }
+  Outcome out;
+  out.method = "batch";
+  call->ticket.emplace(service_->Admit(call->info, Admission::Pool::kUnary, &out));
+  if (!*call->ticket) {
+    End(call.get(), std::move(out), nullptr);
+    return reactor;
+  }
+  const int n = call->batch.requests_size();
+  const int limit = service_->config().max_batch_items;
+  if (n > limit) {
+    out.refusal = Refusal::kTooLarge;
+    out.label = "error";
+    out.message = "batch has " + std::to_string(n) + " requests; this server accepts at most " +
+                  std::to_string(limit) + " (--max-batch-items)";
+    End(call.get(), std::move(out), nullptr);
+    return reactor;
+  }
+  call->outcomes.resize(n);
+  // Counted before any lane runs, so that none ends the call early.
+  const int lanes = std::max(1, std::min(service_->workers(), n));
+  call->lanes = lanes;
+  int queued = 0;
+  for (; queued < lanes; ++queued) {
+    if (!pool_.Submit([this, call] { BatchLane(call); })) break;
+  }
+  if (queued == 0) {
+    // Nothing runs the batch: refused as a full pool (admission should
+    // have refused it first).
+    out.refusal = Refusal::kAtCapacity;
+    out.label = "rejected";
+    out.message = "server at capacity (" + std::to_string(pool_.capacity()) +
+                  " solver tasks queued, --max-inflight)";
+    End(call.get(), std::move(out), nullptr);
+    return reactor;
+  }
+  // Lanes that found no room: none of them will end the call.
+  if (queued < lanes && call->lanes.fetch_sub(lanes - queued) == lanes - queued) {
+    EndBatch(call.get());
+  }
+  return reactor;
 }
 
 grpc::Status GraspService::SolveStream(

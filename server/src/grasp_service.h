@@ -1,10 +1,11 @@
 // grasp.v1.GraspForceOptimizer over gRPC: the adapter from gRPC calls to
-// the SolveService and from its outcomes to gRPC statuses. Solve is served
-// on gRPC's callback API (as Health/Check is): no hand-over from a polling
-// thread to a worker per call. A short solve runs on the callback thread
-// when a solver slot is free; any other goes to graspd's own solver pool,
-// which ends the call. The streams and SolveBatch are synchronous handlers
-// on a bounded thread pool (SolveBatch spreads its items over the workers).
+// the SolveService and from its outcomes to gRPC statuses. The unary calls
+// are served on gRPC's callback API (as Health/Check is): no hand-over from
+// a polling thread to a worker per call. A short Solve runs on the callback
+// thread when a solver slot is free; any other Solve, and SolveBatch's
+// items (spread over the workers), go to graspd's own solver pool, which
+// ends the call. The streams are synchronous handlers on a bounded thread
+// pool.
 //
 // The methods are registered on raw bytes and parsed here, so that a body
 // that is not a SolveRequest gets INVALID_ARGUMENT with a message (gRPC's
@@ -13,9 +14,13 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <atomic>
 #include <chrono>
+#include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "grasp/v1/grasp.grpc.pb.h"
 #include "solve_service.h"
@@ -33,8 +38,9 @@ class GraspService final : public grpc::Service {
                                   grasp::v1::SolveResponse* response);
   grpc::Status StreamIterations(grpc::ServerContext* context, const grpc::ByteBuffer* request,
                                 grpc::ServerWriter<grasp::v1::SolveEvent>* writer);
-  grpc::Status SolveBatch(grpc::ServerContext* context, const grpc::ByteBuffer* request,
-                          grasp::v1::SolveBatchResponse* response);
+  grpc::ServerUnaryReactor* SolveBatch(grpc::CallbackServerContext* context,
+                                       const grpc::ByteBuffer* request,
+                                       grasp::v1::SolveBatchResponse* response);
   grpc::Status SolveStream(
       grpc::ServerContext* context,
       grpc::ServerReaderWriter<grasp::v1::SolveResponse, grpc::ByteBuffer>* stream);
@@ -58,33 +64,50 @@ class GraspService final : public grpc::Service {
   static constexpr int kInlineMaxContacts = 16;
 
  private:
-  // A Solve call from its handler to its end, on whichever thread ends it.
-  struct UnaryCall {
-    UnaryCall(Metrics* metrics, grpc::ServerUnaryReactor* r, grasp::v1::SolveResponse* out)
-        : inflight(metrics), reactor(r), response(out) {}
+  // A unary call from its handler to its end, on whichever thread ends it.
+  struct PendingCall {
+    PendingCall(Metrics* metrics, grpc::ServerUnaryReactor* r) : inflight(metrics), reactor(r) {}
     const std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
     InflightScope inflight;
     grpc::ServerUnaryReactor* const reactor;
-    grasp::v1::SolveResponse* const response;
     CallInfo info;
-    grasp::v1::SolveRequest request;
     std::optional<Admission::Ticket> ticket;
   };
+  struct UnaryCall : PendingCall {
+    UnaryCall(Metrics* m, grpc::ServerUnaryReactor* r, grasp::v1::SolveResponse* out)
+        : PendingCall(m, r), response(out) {}
+    grasp::v1::SolveResponse* const response;
+    grasp::v1::SolveRequest request;
+  };
+  // A batch's items are taken in order by up to `workers` lanes, each a
+  // pool task that answers one item and queues itself again behind the
+  // other calls' work; the last lane to find nothing left ends the call.
+  struct BatchCall : PendingCall {
+    BatchCall(Metrics* m, grpc::ServerUnaryReactor* r, grasp::v1::SolveBatchResponse* out)
+        : PendingCall(m, r), response(out) {}
+    grasp::v1::SolveBatchResponse* const response;
+    grasp::v1::SolveBatchRequest batch;
+    std::vector<Outcome> outcomes;
+    std::atomic<int> next{0};
+    std::atomic<int> lanes{0};
+    std::atomic<bool> stopped{false};
+    std::mutex stop_mutex;
+    Outcome stop;  // the first refused item's outcome
+  };
   // Counts and logs the call and finishes its reactor (after which nothing
-  // of the call's gRPC side may be touched).
-  void End(UnaryCall* call, Outcome outcome);
+  // of the call's gRPC side may be touched); an OK call's answer, when
+  // given, is the outcome's response.
+  void End(PendingCall* call, Outcome outcome, grasp::v1::SolveResponse* answer);
   // Counts and logs the call, and returns its status.
   grpc::Status Finish(const CallInfo& call, std::chrono::steady_clock::time_point start,
                       const Outcome& outcome);
-  // Solves the batch's items on up to `workers` threads, in place; false,
-  // with *stop saying why, when the call was cancelled or passed its
-  // deadline before every item was answered.
-  bool SolveItems(const CallInfo& call, const grasp::v1::SolveBatchRequest& batch,
-                  grasp::v1::SolveBatchResponse* response, Outcome* stop);
+  void BatchLane(const std::shared_ptr<BatchCall>& call);
+  void EndBatch(BatchCall* call);
 
   SolveService* service_;
   StallWatchdog watchdog_;
-  // Unary calls' solves off gRPC's threads; admission bounds its queue.
+  // Unary calls' solves off gRPC's threads; admission bounds its queue (a
+  // Solve queues one task, a batch one per lane).
   SolverPool pool_;
   std::vector<std::string> method_names_;
 };

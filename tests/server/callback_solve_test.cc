@@ -157,6 +157,38 @@ TEST(GraspdCallbackSolve, CancellingAPooledSolveFreesTheWorker) {
   EXPECT_EQ(server.Terminate(10.0), 0);
 }
 
+// A batch's items queue behind other calls' work one at a time: a Solve
+// that comes while a long batch holds the one worker is answered after the
+// item being solved, not after the batch.
+TEST(GraspdCallbackSolve, ASolveIsAnsweredBetweenABatchsItems) {
+  GraspdProcess server({"--workers=1"});
+  std::string error;
+  ASSERT_TRUE(server.Start(&error)) << error;
+  grasp::v1::SolveBatchRequest batch;
+  for (int i = 0; i < 10; ++i) *batch.add_requests() = SlowFlow(1);  // ~0.2 s each
+  grasp::v1::SolveBatchResponse batch_response;
+  grpc::Status batch_status;
+  Clock::time_point batch_end;
+  std::thread batcher([&] {
+    auto stub = grasp::v1::GraspForceOptimizer::NewStub(
+        grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + 60s);
+    batch_status = stub->SolveBatch(&context, batch, &batch_response);
+    batch_end = Clock::now();
+  });
+  std::this_thread::sleep_for(300ms);
+  SolveResponse response;
+  EXPECT_TRUE(SolveOn(server.address(), LoadRequest("paper_wrench_margin20.json"), &response).ok());
+  const Clock::time_point solve_end = Clock::now();
+  batcher.join();
+  ASSERT_TRUE(batch_status.ok()) << batch_status.error_message();
+  EXPECT_EQ(batch_response.responses_size(), 10);
+  // The batch had most of its ~2 s left when the Solve was answered.
+  EXPECT_LT(solve_end, batch_end - 500ms);
+  EXPECT_EQ(server.Terminate(10.0), 0);
+}
+
 // SIGTERM with a pooled call computing: the call finishes with its answer
 // and graspd then exits 0.
 TEST(GraspdCallbackSolve, DrainLetsAPooledSolveFinish) {
