@@ -1,5 +1,6 @@
 #include "grasp_service.h"
 
+#include <grpcpp/support/proto_buffer_reader.h>
 #include <spdlog/spdlog.h>
 
 #include <atomic>
@@ -19,15 +20,12 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using grasp::v1::GraspForceOptimizer;
 
+// Parsed from gRPC's slices in place (no copy into one string first).
 bool ParseBytes(const grpc::ByteBuffer& bytes, google::protobuf::Message* message) {
-  std::vector<grpc::Slice> slices;
-  if (!bytes.Dump(&slices).ok()) return false;
-  std::string data;
-  data.reserve(bytes.Length());
-  for (const grpc::Slice& s : slices) {
-    data.append(reinterpret_cast<const char*>(s.begin()), s.size());
-  }
-  return message->ParseFromString(data);
+  if (!bytes.Valid()) return false;
+  // The reader only reads the buffer; it takes it by pointer.
+  grpc::ProtoBufferReader reader(const_cast<grpc::ByteBuffer*>(&bytes));
+  return reader.status().ok() && message->ParseFromZeroCopyStream(&reader);
 }
 
 std::string Unparsable(const google::protobuf::Message& message) {
