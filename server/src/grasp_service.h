@@ -12,6 +12,7 @@
 // generated handlers answer INTERNAL with none).
 #pragma once
 
+#include <google/protobuf/arena.h>
 #include <grpcpp/grpcpp.h>
 
 #include <atomic>
@@ -64,6 +65,13 @@ class GraspService final : public grpc::Service {
   static constexpr int kInlineMaxContacts = 16;
 
  private:
+  static constexpr size_t kRequestBlockBytes = 4096;
+  static google::protobuf::ArenaOptions ArenaOptions(char* block) {
+    google::protobuf::ArenaOptions options;
+    options.initial_block = block;
+    options.initial_block_size = kRequestBlockBytes;
+    return options;
+  }
   // A unary call from its handler to its end, on whichever thread ends it.
   struct PendingCall {
     PendingCall(Metrics* metrics, grpc::ServerUnaryReactor* r) : inflight(metrics), reactor(r) {}
@@ -77,7 +85,13 @@ class GraspService final : public grpc::Service {
     UnaryCall(Metrics* m, grpc::ServerUnaryReactor* r, grasp::v1::SolveResponse* out)
         : PendingCall(m, r), response(out) {}
     grasp::v1::SolveResponse* const response;
-    grasp::v1::SolveRequest request;
+    // The request's sub-messages in one arena, starting in this block (a
+    // few contacts fit; a bigger request takes more blocks from the heap,
+    // up to --max-message-bytes' worth): no allocation per message.
+    alignas(8) char first_block[kRequestBlockBytes];
+    google::protobuf::Arena arena{ArenaOptions(first_block)};
+    grasp::v1::SolveRequest& request =
+        *google::protobuf::Arena::CreateMessage<grasp::v1::SolveRequest>(&arena);
   };
   // A batch's items are taken in order by up to `workers` lanes, each a
   // pool task that answers one item and queues itself again behind the
