@@ -6,8 +6,9 @@ h2load pinned to CPU 1 (`taskset -c 1 h2load ...`) posting a pre-framed gRPC
 body (5-byte header + serialized message): the paper's wrench case
 (tests/data/paper_wrench_margin20.json, one grasp id, so warm-started after
 the first call), then a Health/Check, in one run; the ratio of req/s, median
-of --repeats rounds. Every call's gRPC status is checked on graspd's
-/metrics (h2load sees HTTP 200 for a refused call too).
+of --repeats rounds, with graspd's CPU and context switches per call.
+Every call's gRPC status is checked on graspd's /metrics (h2load sees HTTP
+200 for a refused call too).
 
 Several graspd binaries (--graspd A --graspd B) are measured in turn within
 each round, so that they share the machine's noise.
@@ -47,21 +48,19 @@ def h2load(port, path, body, seconds, clients, streams=1, cpus="1"):
     return float(m.group(1)), " ".join(cmd)
 
 
-def context_switches(pid, seconds):
-    """Starts counting graspd's context switches (all its threads) for
-    `seconds`; the returned function waits and gives the count."""
-    proc = subprocess.Popen(["perf", "stat", "-x,", "-e", "context-switches", "-p", str(pid),
-                             "--", "sleep", f"{seconds:g}"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-
-    def count():
-        err = proc.communicate()[1]
-        for line in err.splitlines():
-            fields = line.split(",")
-            if len(fields) > 2 and fields[2] == "context-switches":
-                return float(fields[0])
-        sys.exit("solve_check_ratio: perf stat counted no context switches:\n" + err[-2000:])
-    return count
+def context_switches(pid):
+    """graspd's context switches so far, summed over its live threads (a
+    thread gRPC starts under the load counts from its start; the sync
+    server's threads up to its pollers bound never exit meanwhile)."""
+    total = 0
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{tid}/status") as f:
+                total += sum(int(line.split()[1]) for line in f
+                             if line.startswith(("voluntary_ctxt", "nonvoluntary_ctxt")))
+        except FileNotFoundError:
+            pass  # the thread ended
+    return total
 
 
 def loadavg():
@@ -82,11 +81,7 @@ def main():
     # connection's calls at once, and graspd's --max-inflight to admit them.
     parser.add_argument("--streams", type=int, default=1)
     parser.add_argument("--max-inflight", type=int, default=0)
-    # graspd's context switches per call too (perf stat over each h2load run).
-    parser.add_argument("--perf-stat", action="store_true")
     args = parser.parse_args()
-    if args.perf_stat and shutil.which("perf") is None:
-        sys.exit("solve_check_ratio: --perf-stat needs perf (linux-perf)")
     admitted = args.max_inflight or 4  # graspd's default: 4 per worker
     if args.clients * args.streams > admitted:
         sys.exit("solve_check_ratio: --max-inflight must admit --clients x --streams calls "
@@ -108,15 +103,14 @@ def main():
                 port = server.grpc_port
                 r = {}
                 for name, path, body in [("check", CHECK, check_body), ("solve", SOLVE, solve_body)]:
-                    switches = (context_switches(server.proc.pid, args.seconds + 1)
-                                if args.perf_stat else None)
+                    before_switches = context_switches(server.proc.pid)
                     before_cpu = cpu_seconds(server.proc.pid)
                     before = grpc_codes(server)
                     r[name], command = h2load(port, path, body, args.seconds, args.clients,
                                               args.streams)
                     r[name + "_cpu"] = cpu_seconds(server.proc.pid) - before_cpu
-                    if switches:
-                        r[name + "_cs"] = switches() / (r[name] * (args.seconds + 1))
+                    r[name + "_cs"] = ((context_switches(server.proc.pid) - before_switches)
+                                       / (r[name] * (args.seconds + 1)))
                     after = grpc_codes(server)
                     # CANCELLED: h2load ends with calls in flight.
                     bad = {k: v - before.get(k, 0) for k, v in after.items()
@@ -134,16 +128,16 @@ def main():
             print(f"round {round_ + 1} {binary}: check {r['check']:.0f} req/s, solve "
                   f"{r['solve']:.0f} req/s, ratio {r['solve'] / r['check']:.2f}, graspd CPU per call "
                   f"check {r['check_us']:.0f} us, solve {r['solve_us']:.0f} us, load {r['load']:.1f}"
-                  + (f", context switches per call check {r['check_cs']:.2f}, solve "
-                     f"{r['solve_cs']:.2f}" if args.perf_stat else ""),
+                  f", context switches per call check {r['check_cs']:.2f}, solve "
+                  f"{r['solve_cs']:.2f}",
                   file=sys.stderr)
     shutil.rmtree(tmp, ignore_errors=True)
     print(f"h2load command (Solve): `{command}`")
     print()
     print("| graspd | Check req/s | Solve req/s | Solve / Check (each round) | median ratio | "
-          "graspd CPU per Check / Solve (median) | load average |"
-          + (" context switches per Check / Solve (median) |" if args.perf_stat else ""))
-    print("| --- | --- | --- | --- | --- | --- | --- |" + (" --- |" if args.perf_stat else ""))
+          "graspd CPU per Check / Solve (median) | load average | "
+          "graspd context switches per Check / Solve (median) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for binary, rs in rows.items():
         ratios = [r["solve"] / r["check"] for r in rs]
         checks = ", ".join(f"{r['check']:.0f}" for r in rs)
@@ -152,9 +146,8 @@ def main():
         loads = ", ".join(f"{r['load']:.1f}" for r in rs)
         cpu = (f"{statistics.median(r['check_us'] for r in rs):.0f} µs / "
                f"{statistics.median(r['solve_us'] for r in rs):.0f} µs")
-        if args.perf_stat:
-            loads += (f" | {statistics.median(r['check_cs'] for r in rs):.2f} / "
-                      f"{statistics.median(r['solve_cs'] for r in rs):.2f}")
+        loads += (f" | {statistics.median(r['check_cs'] for r in rs):.2f} / "
+                  f"{statistics.median(r['solve_cs'] for r in rs):.2f}")
         print(f"| {binary} | {checks} | {solves} | {each} | **{statistics.median(ratios):.2f}** | "
               f"{cpu} | {loads} |")
 
