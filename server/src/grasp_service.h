@@ -66,7 +66,7 @@ class GraspService final : public grpc::Service {
 
  private:
   static constexpr size_t kRequestBlockBytes = 4096;
-  static google::protobuf::ArenaOptions ArenaOptions(char* block) {
+  static google::protobuf::ArenaOptions StartingIn(char* block) {
     google::protobuf::ArenaOptions options;
     options.initial_block = block;
     options.initial_block_size = kRequestBlockBytes;
@@ -89,7 +89,7 @@ class GraspService final : public grpc::Service {
     // few contacts fit; a bigger request takes more blocks from the heap,
     // up to --max-message-bytes' worth): no allocation per message.
     alignas(8) char first_block[kRequestBlockBytes];
-    google::protobuf::Arena arena{ArenaOptions(first_block)};
+    google::protobuf::Arena arena{StartingIn(first_block)};
     grasp::v1::SolveRequest& request =
         *google::protobuf::Arena::CreateMessage<grasp::v1::SolveRequest>(&arena);
   };

@@ -97,7 +97,7 @@ class SolveService {
   // only when the call was cancelled, stalled or passed its deadline.
   // With a sink, each traced iterate goes to it (no slot held meanwhile).
   // With `held` (a slot of slots(), already taken, for a thread that must
-  // not wait for one), the solve uses it and never waits.
+  // not wait for one; without a sink), the solve uses it and never waits.
   Outcome Answer(const CallInfo& call, const grasp::v1::SolveRequest& request,
                  const EventSink* sink, SolverSlots::Hold* held = nullptr);
 

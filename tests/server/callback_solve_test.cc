@@ -85,6 +85,23 @@ TEST_F(CallbackSolveTest, ShortSolvesStayOnTheCallbackThreadOthersGoToThePool) {
   EXPECT_EQ(MetricValue(now, kOnPool), MetricValue(before, kOnPool) + 2);
 }
 
+// A Solve's request is parsed into an arena that starts in a 4 KiB block of
+// its call; a bigger one takes more blocks and is answered all the same.
+TEST_F(CallbackSolveTest, ARequestBiggerThanTheFirstArenaBlockIsAnswered) {
+  SolveRequest big = LoadRequest("paper_wrench_margin20.json");
+  big.mutable_grasp()->set_id("big-" + std::string(200, 'x'));
+  const int k = big.grasp().contacts_size();
+  for (int c = 1; c < 16; ++c) {
+    for (int i = 0; i < k; ++i) *big.mutable_grasp()->add_contacts() = big.grasp().contacts(i);
+  }
+  ASSERT_GT(big.ByteSizeLong(), 4096u);
+  SolveResponse response;
+  const grpc::Status status = Solve(big, &response);
+  ASSERT_TRUE(status.ok()) << status.error_code() << ": " << status.error_message();
+  EXPECT_EQ(response.grasp_id(), big.grasp().id());
+  EXPECT_EQ(response.forces_size(), big.grasp().contacts_size());
+}
+
 // gRPC's callback threads serve Health/Check too: with both workers busy
 // in long solves (about a second each), a Check is answered at once. (Two
 // workers: gRPC 1.51 has two callback threads here, which two long solves
