@@ -6,8 +6,9 @@ h2load pinned to CPU 1 (`taskset -c 1 h2load ...`) posting a pre-framed gRPC
 body (5-byte header + serialized message): the paper's wrench case
 (tests/data/paper_wrench_margin20.json, one grasp id, so warm-started after
 the first call), then a Health/Check, in one run; the ratio of req/s, median
-of --repeats rounds. Every call's gRPC status is checked on graspd's
-/metrics (h2load sees HTTP 200 for a refused call too).
+of --repeats rounds, with graspd's CPU and context switches per call.
+Every call's gRPC status is checked on graspd's /metrics (h2load sees HTTP
+200 for a refused call too).
 
 Several graspd binaries (--graspd A --graspd B) are measured in turn within
 each round, so that they share the machine's noise.
@@ -34,9 +35,10 @@ CHECK = "/grpc.health.v1.Health/Check"
 SOLVE = "/grasp.v1.GraspForceOptimizer/Solve"
 
 
-def h2load(port, path, body, seconds, clients, cpus="1"):
-    """Closed loop: `clients` connections, one call in flight on each."""
-    cmd = ["taskset", "-c", cpus, "h2load", "-c", str(clients), "-m", "1", "-D", f"{seconds:g}",
+def h2load(port, path, body, seconds, clients, streams=1, cpus="1"):
+    """Closed loop: `clients` connections, `streams` calls in flight on each."""
+    cmd = ["taskset", "-c", cpus, "h2load", "-c", str(clients), "-m", str(streams),
+           "-D", f"{seconds:g}",
            "--warm-up-time", "1", "-H", "content-type: application/grpc", "-H", "te: trailers",
            "-d", body, f"http://127.0.0.1:{port}{path}"]
     out = subprocess.run(cmd, capture_output=True, text=True)
@@ -44,6 +46,21 @@ def h2load(port, path, body, seconds, clients, cpus="1"):
     if not m:
         sys.exit("h2load reported no req/s:\n" + out.stdout[-2000:] + out.stderr[-2000:])
     return float(m.group(1)), " ".join(cmd)
+
+
+def context_switches(pid):
+    """graspd's context switches so far, summed over its live threads (a
+    thread gRPC starts under the load counts from its start; the sync
+    server's threads up to its pollers bound never exit meanwhile)."""
+    total = 0
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{tid}/status") as f:
+                total += sum(int(line.split()[1]) for line in f
+                             if line.startswith(("voluntary_ctxt", "nonvoluntary_ctxt")))
+        except FileNotFoundError:
+            pass  # the thread ended
+    return total
 
 
 def loadavg():
@@ -60,7 +77,15 @@ def main():
     # At most --max-inflight (4 per worker: 4 here) calls in flight, so that
     # no Solve is refused for capacity.
     parser.add_argument("--clients", type=int, default=4)
+    # More in flight (e.g. --clients 8 --streams 4 --max-inflight 64): each
+    # connection's calls at once, and graspd's --max-inflight to admit them.
+    parser.add_argument("--streams", type=int, default=1)
+    parser.add_argument("--max-inflight", type=int, default=0)
     args = parser.parse_args()
+    admitted = args.max_inflight or 4  # graspd's default: 4 per worker
+    if args.clients * args.streams > admitted:
+        sys.exit("solve_check_ratio: --max-inflight must admit --clients x --streams calls "
+                 "(a refused Solve is a fast answer, not a solve)")
     if shutil.which("h2load") is None:
         sys.exit("solve_check_ratio: h2load is missing; install nghttp2-client "
                  "(deploy/install-deps.sh installs it)")
@@ -72,15 +97,20 @@ def main():
     command = ""
     for round_ in range(args.repeats):
         for binary in binaries:
-            server = Graspd(binary, "--workers=1", cpus="0")
+            server = Graspd(binary, "--workers=1", f"--max-inflight={args.max_inflight}",
+                            cpus="0")
             try:
                 port = server.grpc_port
                 r = {}
                 for name, path, body in [("check", CHECK, check_body), ("solve", SOLVE, solve_body)]:
+                    before_switches = context_switches(server.proc.pid)
                     before_cpu = cpu_seconds(server.proc.pid)
                     before = grpc_codes(server)
-                    r[name], command = h2load(port, path, body, args.seconds, args.clients)
+                    r[name], command = h2load(port, path, body, args.seconds, args.clients,
+                                              args.streams)
                     r[name + "_cpu"] = cpu_seconds(server.proc.pid) - before_cpu
+                    r[name + "_cs"] = ((context_switches(server.proc.pid) - before_switches)
+                                       / (r[name] * (args.seconds + 1)))
                     after = grpc_codes(server)
                     # CANCELLED: h2load ends with calls in flight.
                     bad = {k: v - before.get(k, 0) for k, v in after.items()
@@ -97,14 +127,17 @@ def main():
             r["solve_us"] = 1e6 * r["solve_cpu"] / (r["solve"] * (args.seconds + 1))
             print(f"round {round_ + 1} {binary}: check {r['check']:.0f} req/s, solve "
                   f"{r['solve']:.0f} req/s, ratio {r['solve'] / r['check']:.2f}, graspd CPU per call "
-                  f"check {r['check_us']:.0f} us, solve {r['solve_us']:.0f} us, load {r['load']:.1f}",
+                  f"check {r['check_us']:.0f} us, solve {r['solve_us']:.0f} us, load {r['load']:.1f}"
+                  f", context switches per call check {r['check_cs']:.2f}, solve "
+                  f"{r['solve_cs']:.2f}",
                   file=sys.stderr)
     shutil.rmtree(tmp, ignore_errors=True)
     print(f"h2load command (Solve): `{command}`")
     print()
     print("| graspd | Check req/s | Solve req/s | Solve / Check (each round) | median ratio | "
-          "graspd CPU per Check / Solve (median) | load average |")
-    print("| --- | --- | --- | --- | --- | --- | --- |")
+          "graspd CPU per Check / Solve (median) | load average | "
+          "graspd context switches per Check / Solve (median) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for binary, rs in rows.items():
         ratios = [r["solve"] / r["check"] for r in rs]
         checks = ", ".join(f"{r['check']:.0f}" for r in rs)
@@ -113,6 +146,8 @@ def main():
         loads = ", ".join(f"{r['load']:.1f}" for r in rs)
         cpu = (f"{statistics.median(r['check_us'] for r in rs):.0f} µs / "
                f"{statistics.median(r['solve_us'] for r in rs):.0f} µs")
+        loads += (f" | {statistics.median(r['check_cs'] for r in rs):.2f} / "
+                  f"{statistics.median(r['solve_cs'] for r in rs):.2f}")
         print(f"| {binary} | {checks} | {solves} | {each} | **{statistics.median(ratios):.2f}** | "
               f"{cpu} | {loads} |")
 
