@@ -190,7 +190,11 @@ double ProvedMargin(const GraspModel& model, const Vector6d& rhs, const Vector6d
 bool CertifiesUnreachable(const GraspModel& model, const Vector6d& rhs, double margin,
                           const Vector6d& y) {
   const Vector6d r = model.ScaleRows(rhs);
-  if (!(r.dot(y) < 0.0) || !(margin < 1.0)) return false;
+  // r . y < 0 beyond its own rounding; margins in (-1, 1) (at -1 a force
+  // with f3 <= 0 and no tangential part has margin -1 outside every cone).
+  if (!(r.dot(y) < -1e-12 * r.norm() * y.norm()) || !(margin < 1.0 && margin > -1.0)) {
+    return false;
+  }
   const double kappa = 1.0 - margin;
   const auto& g = model.scaled_matrix();
   for (int i = 0; i < model.contact_count(); ++i) {
@@ -208,7 +212,9 @@ bool CertifiesUnreachable(const GraspModel& model, const Vector6d& rhs, double m
 
 MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double margin, int* steps) {
   MarginProbe probe;
-  if (!(margin < 1.0) || !(model.ScaleRows(rhs).squaredNorm() > 0.0)) return probe;
+  if (!(margin < 1.0 && margin > -1.0) || !(model.ScaleRows(rhs).squaredNorm() > 0.0)) {
+    return probe;
+  }
   for (const ContactFrame& f : model.frames()) {
     if (f.max_normal_force > 0.0) return probe;
     if (f.model == ContactModel::kFrictionless) continue;
@@ -236,9 +242,11 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
     if (!(lambda > 0.0)) return false;
     f /= lambda;
     f -= model.PseudoInverseApply(model.Apply(f) - rhs);
-    // Forces far above the load balance it only to their own rounding.
+    // Forces far above the load balance it only to their own rounding: the
+    // imbalance may be 1e-9 of the load, or 1e-14 of G f's terms.
     const Vector6d residual = model.ScaleRows(model.Apply(f) - rhs);
-    if (!(residual.norm() <= 1e-9 * r.norm())) return false;
+    const double terms = model.scaled_matrix().norm() * f.norm();
+    if (!(residual.norm() <= std::max(1e-9 * r.norm(), 1e-14 * terms))) return false;
     const double reached = Margins(model, f).minCoeff();
     if (!(reached > margin)) return false;
     probe.outcome = MarginProbe::Outcome::kReached;
@@ -277,8 +285,12 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
   };
 
   int stages_without_proof = 0;
+  // A probe that can decide does so in tens of steps; where the barrier is
+  // unbounded (contacts squeezing among themselves) stages never centre.
+  const int step_limit = *steps + 150;
   for (double weight = phase.degree() / scale; weight < 1e14 / scale; weight *= 10.0) {
     bool centred = false;
+    if (*steps > step_limit) return probe;
     for (int inner = 0; inner < 50; ++inner) {
       double decrement_sq = 0.0;
       if (!newton_step(weight, &decrement_sq)) return probe;

@@ -539,8 +539,9 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
   // Before the full phase-I maximisation (30-50 steps of the 4k-variable
   // system), one probe at the target (six variables): a force is the start,
   // a proof sends the search straight to the largest margin.
-  bool proved = false;
+  bool proved = false, probed = false;
   if (!best && !exact_best) {
+    probed = true;
     MarginProbe probe = ProbeMargin(model, rhs, target, &result.iterations);
     if (probe.outcome == MarginProbe::Outcome::kReached) {
       last.h = std::move(probe.forces);
@@ -561,6 +562,7 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     if (!from_zero) {
       result.best_is_negative = true;
       result.best_margin = 0.0;
+      result.refusal_proved = proved;
       return result;
     }
     result.best_margin = *from_zero;
@@ -574,6 +576,7 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
         result.refusal_proved = true;
         return result;
       }
+      if (probed) return result;  // the same probe decided nothing before
       MarginProbe probe = ProbeMargin(model, rhs, target, &result.iterations);
       result.refusal_proved = probe.outcome == MarginProbe::Outcome::kUnreachable;
       if (probe.outcome != MarginProbe::Outcome::kReached) return result;
@@ -643,6 +646,7 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
   double best = -1.0;
   if (path_best) {
     best = std::max(-1.0, *path_best);
+    if (*path_best < -1.0) r.witness.resize(0);  // its margin is not the answer's
   } else {
     // The path failed (a system it could not solve): Dinkelbach climbs.
     MaxMarginResult climb = FindMaxMarginStart(model, external_wrench, 0.0, max_steps, true);
@@ -669,16 +673,25 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
   // found), then bisect between the best force and the lowest margin a
   // proof covers.
   double proved = 1.0, reach = kResolution;
+  std::optional<double> retry;  // a margin to probe after an undecided probe
+  int undecided = 0;
   for (int round = 0; round < 40 && best + kResolution < std::min(proved, 1.0); ++round) {
     const double m = std::min(best + reach, 0.5 * (best + proved));
-    const double probed = std::max(m, best + kResolution);
+    const double probed = retry ? *retry : std::max(m, best + kResolution);
+    retry.reset();
     MarginProbe probe = ProbeMargin(model, rhs, probed, &r.iterations);
     if (probe.outcome == MarginProbe::Outcome::kUnreachable) {
       proved = std::min({proved, probed, ProvedMargin(model, rhs, probe.y)});
       r.proof = probe.y;
       continue;
     }
-    if (probe.outcome != MarginProbe::Outcome::kReached) break;
+    if (probe.outcome != MarginProbe::Outcome::kReached) {
+      // Undecided bands are narrow (near the largest margin, a ~1e-7 band
+      // was seen): a proof just below best + 1e-4 still ends the search.
+      if (++undecided > 2) break;
+      retry = best + kResolution * (undecided == 1 ? 0.7 : 0.4);
+      continue;
+    }
     best = probe.reached_margin;
     r.witness = std::move(probe.forces);
     reach *= 4.0;
