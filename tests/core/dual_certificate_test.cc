@@ -89,12 +89,16 @@ TEST(MarginProbe, NeverProvesAReachedMarginUnreachable) {
 TEST(LargestMargin, EveryQualityIsWitnessedByAForceAndMostByAProof) {
   std::mt19937 rng(11);
   int witnessed = 0, proved = 0, compared = 0;
-  for (const Case& c : testing::RandomCases(150, 71)) {
+  // Each case in both conventions: the paper's (alpha = sqrt(1/mu)) and
+  // Coulomb's (1/mu) weigh the cones differently.
+  const std::vector<Case> cases = testing::RandomCases(150, 71);
+  for (int pass = 0; pass < 300; ++pass) {
+    const Case& c = cases[pass % 150];
+    const FrictionConvention convention =
+        pass < 150 ? FrictionConvention::kCoulomb : FrictionConvention::kPaper;
     GraspModel m;
     std::string error;
-    if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error) || m.rank() < 6) {
-      continue;
-    }
+    if (!GraspModel::Build(c.grasp, convention, &m, &error) || m.rank() < 6) continue;
     const Vector6d rhs = Rhs(c.wrench);
     Vector6d fe = -rhs;
     const internal::LargestMarginResult r = internal::FindLargestMargin(m, fe, 10000);
@@ -121,7 +125,7 @@ TEST(LargestMargin, EveryQualityIsWitnessedByAForceAndMostByAProof) {
       }
     }
   }
-  EXPECT_GE(compared, 60);
+  EXPECT_GE(compared, 120);
   // Every quality here comes from the path or a probe, both with a force.
   EXPECT_GE(witnessed, compared * 9 / 10);
   EXPECT_GE(proved, compared / 2);
