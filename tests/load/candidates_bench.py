@@ -140,18 +140,23 @@ def main(argv=None):
     grasps = candidates(args.candidates, args.seed)
     proc, address = start_graspd(args.graspd, args.workers)
     rates = {}
+
+    def timed(name, run, repeats=3):
+        # The median of a few passes: one pass is at the mercy of this
+        # shared machine's scheduling.
+        seconds = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            result = run()
+            seconds.append(time.perf_counter() - t)
+        rates[name] = len(grasps) / sorted(seconds)[len(seconds) // 2]
+        return result
     try:
         with GraspClient(address, timeout=120.0) as client:
             client.solve_many(grasps[:50], LOAD, options=OPTIONS)  # warm up the channel
-            t = time.perf_counter()
-            singles = one_solve_each(client, grasps)
-            rates["one Solve each"] = len(grasps) / (time.perf_counter() - t)
-            t = time.perf_counter()
-            many = client.solve_many(grasps, LOAD, options=OPTIONS)
-            rates["solve_many"] = len(grasps) / (time.perf_counter() - t)
-        t = time.perf_counter()
-        streamed = solve_stream(address, grasps)
-        rates["SolveStream"] = len(grasps) / (time.perf_counter() - t)
+            singles = timed("one Solve each", lambda: one_solve_each(client, grasps))
+            many = timed("solve_many", lambda: client.solve_many(grasps, LOAD, options=OPTIONS))
+        streamed = timed("SolveStream", lambda: solve_stream(address, grasps))
     finally:
         proc.terminate()
         proc.wait()
