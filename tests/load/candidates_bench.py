@@ -125,6 +125,25 @@ def in_process(graspctl, grasps, workers):
     return seconds
 
 
+def breakdown(client, grasps, repeats=7):
+    """Prints the medians of solve_many's three parts for these candidates."""
+    from graspclient.client import batch_requests, batch_solutions
+    parts = {"build the requests": [], "SolveBatch calls": [], "read the answers": []}
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        batches = batch_requests(grasps, LOAD, None, OPTIONS, 10000)
+        t1 = time.perf_counter()
+        responses = [client._stub.SolveBatch(b, timeout=120) for b in batches]
+        t2 = time.perf_counter()
+        for b, r in zip(batches, responses):
+            batch_solutions(b, r)
+        t3 = time.perf_counter()
+        for name, seconds in zip(parts, (t1 - t0, t2 - t1, t3 - t2)):
+            parts[name].append(seconds)
+    for name, seconds in parts.items():
+        print(f"  solve_many: {name:20s} {1e3 * sorted(seconds)[repeats // 2]:8.1f} ms")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--graspd", default="build/server/graspd")
@@ -134,6 +153,9 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--no-quality", action="store_true",
                    help="leave options.reportQuality off (the solve alone)")
+    p.add_argument("--breakdown", action="store_true",
+                   help="also time solve_many's parts: building the requests, the SolveBatch "
+                        "calls, reading the answers (medians of 7)")
     args = p.parse_args(argv)
     if args.no_quality:
         OPTIONS.clear()
@@ -156,6 +178,8 @@ def main(argv=None):
             client.solve_many(grasps[:50], LOAD, options=OPTIONS)  # warm up the channel
             singles = timed("one Solve each", lambda: one_solve_each(client, grasps))
             many = timed("solve_many", lambda: client.solve_many(grasps, LOAD, options=OPTIONS))
+            if args.breakdown:
+                breakdown(client, grasps)
         streamed = timed("SolveStream", lambda: solve_stream(address, grasps))
     finally:
         proc.terminate()
