@@ -83,7 +83,8 @@ class Grasp:
     def __len__(self) -> int:
         return int(np.asarray(self.positions).shape[0])
 
-    def to_proto(self) -> "pb.Grasp":
+    def to_proto(self, out: Optional["pb.Grasp"] = None) -> "pb.Grasp":
+        """The grasp.v1.Grasp message; filled into `out` (returned) when given."""
         k = len(self)
         positions = _vectors(self.positions, k, "positions")
         normals = _vectors(self.normals, k, "normals")
@@ -103,7 +104,8 @@ class Grasp:
         else:
             torsion = _per_contact(self.torsional_friction, k, "torsional_friction")
         fmax = _per_contact(self.max_normal_force, k, "max_normal_force")
-        grasp = pb.Grasp(id=self.id)
+        grasp = pb.Grasp() if out is None else out
+        grasp.id = self.id
         self.fill_proto(grasp, models, positions.tolist(), normals.tolist(), friction.tolist(),
                         torsion.tolist(), fmax.tolist(),
                         None if tangents is None else tangents.tolist(),
@@ -283,13 +285,17 @@ Options = Union[None, dict, "pb.SolveOptions"]
 ManyOptions = Union[Options, Sequence[Options]]
 
 
-def solve_request(grasp: Grasp, force, torque, options: Options) -> "pb.SolveRequest":
-    """The SolveRequest for one grasp and external wrench (force, torque)."""
-    return pb.SolveRequest(
-        grasp=grasp.to_proto(),
-        wrench=pb.Wrench(force=_vec3(force), torque=_vec3(torque)),
-        options=_options(options),
-    )
+def solve_request(grasp: Grasp, force, torque, options: Options,
+                  out: Optional["pb.SolveRequest"] = None) -> "pb.SolveRequest":
+    """The SolveRequest for one grasp and external wrench (force, torque);
+    filled into `out` (returned) when given, e.g. an item of a batch."""
+    request = pb.SolveRequest() if out is None else out
+    grasp.to_proto(request.grasp)
+    f, t = request.wrench.force, request.wrench.torque
+    f.x, f.y, f.z = (float(c) for c in force)
+    t.x, t.y, t.z = (float(c) for c in torque)
+    request.options.CopyFrom(_options(options))
+    return request
 
 
 def _per_item_vectors(value, n: int, name: str) -> np.ndarray:
@@ -338,13 +344,20 @@ def batch_requests(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
     forces = forces.tolist()
     torques = torques.tolist()
     for i in range(n):
-        request = solve_request(grasps[i], forces[i], torques[i], opts[i])
-        item = request.ByteSize() + 6  # the field's tag and length
-        if not batches or len(batches[-1].requests) >= batch_limit or size + item > batch_bytes:
+        if not batches or len(batches[-1].requests) >= batch_limit:
             batches.append(pb.SolveBatchRequest())
             size = 0
-        # The message moves into the batch (append would copy it).
-        batches[-1].requests.add().MergeFrom(request)
+        # Built in place in the batch (a message appended would be copied);
+        # moved to a new batch in the rare case it overflows the bytes.
+        request = solve_request(grasps[i], forces[i], torques[i], opts[i],
+                                out=batches[-1].requests.add())
+        item = request.ByteSize() + 6  # the field's tag and length
+        if size + item > batch_bytes and len(batches[-1].requests) > 1:
+            moved = pb.SolveBatchRequest()
+            moved.requests.add().CopyFrom(request)
+            del batches[-1].requests[-1]
+            batches.append(moved)
+            size = 0
         size += item
     return batches
 
