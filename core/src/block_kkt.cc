@@ -88,6 +88,50 @@ class Eliminated {
     *nu = sol.template tail<R>();
   }
 
+  // step^T H step, block by block (positive, unlike -g . step, which
+  // cancels near the optimum).
+  double Curvature(const BlockKktProblem& p, const Eigen::VectorXd& dh, const Globals& dg) const {
+    double dec = 0.0;
+    for (int i = 0; i < k_; ++i) {
+      const Eigen::Vector4d d = dh.segment<4>(4 * i);
+      dec += d.dot((*p.blocks)[i] * d);
+    }
+    if constexpr (M > 0) {
+      for (int i = 0; i < k_; ++i) {
+        const Eigen::Matrix<double, 4, M> ci = p.coupling->template middleRows<4>(4 * i);
+        dec += 2.0 * dh.template segment<4>(4 * i).dot(ci * dg);
+      }
+      dec += dg.dot(*p.global_hessian * dg);
+    }
+    return dec;
+  }
+
+  // The exact step of a system with b3 = 0 keeps the equality rows and has
+  // d^T H d = b . d; a step that does both to 1e-7 needs no refinement.
+  bool Consistent(const BlockKktProblem& p, const Eigen::VectorXd& b1, const Globals& b2,
+                  const Eigen::VectorXd& dh, const Globals& dg) const {
+    const double curvature = Curvature(p, dh, dg);
+    double slope = b1.dot(dh);
+    if constexpr (M > 0) slope += b2.dot(dg);
+    if (!(std::abs(slope - curvature) <= 1e-7 * std::abs(curvature))) return false;
+    Rows rows = Rows::Zero();
+    double scale = 0.0;
+    for (int i = 0; i < k_; ++i) {
+      const Eigen::Matrix<double, R, 4> a = p.rows->template middleCols<4>(4 * i);
+      const Eigen::Vector4d d = dh.segment<4>(4 * i);
+      rows.noalias() += a * d;
+      scale += (a.cwiseAbs() * d.cwiseAbs()).sum();
+    }
+    if constexpr (M > 0) {
+      if (p.global_rows) {
+        const Eigen::Matrix<double, R, M> ag = *p.global_rows;  // fixed size: no allocation
+        rows.noalias() += ag * dg;
+        scale += (ag.cwiseAbs() * dg.cwiseAbs()).sum();
+      }
+    }
+    return rows.cwiseAbs().maxCoeff() <= 1e-12 * scale + 1e-300;
+  }
+
   // Residuals of the full system at (dh, dg, nu).
   void Residual(const Eigen::VectorXd& b1, const Globals& b2, const Rows& b3,
                 const Eigen::VectorXd& dh, const Globals& dg, const Rows& nu, Eigen::VectorXd* r1,
@@ -130,8 +174,11 @@ class Eliminated {
     // Iterative refinement: the eliminated system is ill-conditioned when the
     // blocks' curvatures differ by many orders (forces near a cone's edge
     // next to large ones); refinement recovers the digits elimination loses.
-    // A second round only when the first still changed the step.
-    for (int round = 0; round < 2; ++round) {
+    // Skipped for a step that is already consistent: on the equality rows
+    // and with d^T H d = -g . d, as the exact step is. A second round only
+    // when the first still changed the step.
+    const bool consistent = Consistent(p, b1_, b2, dh_, dg);
+    for (int round = 0; round < (consistent ? 0 : 2); ++round) {
       Globals r2, ddg = Globals::Zero();
       Rows r3, dnu;
       Residual(b1_, b2, b3, dh_, dg, nu, &r1_, &r2, &r3);
@@ -143,21 +190,7 @@ class Eliminated {
     }
     step->dh = dh_;
     step->dg = dg;
-    // step^T H step, block by block (positive, unlike -g . step, which
-    // cancels near the optimum).
-    double dec = 0.0;
-    for (int i = 0; i < k_; ++i) {
-      const Eigen::Vector4d d = dh_.segment<4>(4 * i);
-      dec += d.dot((*p.blocks)[i] * d);
-    }
-    if constexpr (M > 0) {
-      for (int i = 0; i < k_; ++i) {
-        const Eigen::Matrix<double, 4, M> ci = p.coupling->template middleRows<4>(4 * i);
-        dec += 2.0 * dh_.template segment<4>(4 * i).dot(ci * dg);
-      }
-      dec += dg.dot(*p.global_hessian * dg);
-    }
-    step->decrement_squared = dec;
+    step->decrement_squared = Curvature(p, dh_, dg);
     return step->dh.allFinite() && step->dg.allFinite();
   }
 
