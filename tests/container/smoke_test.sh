@@ -94,20 +94,24 @@ curl -sf "http://127.0.0.1:$METRICS_PORT/metrics" > "$WORK/metrics.txt" || true
 check "/metrics counts the solve" grep -qE '^graspd_requests_total\{.*rpc="Solve".*\} [1-9]' "$WORK/metrics.txt"
 check "/metrics has the solve-latency histogram" grep -q '^graspd_solve_duration_seconds_bucket' "$WORK/metrics.txt"
 
-# SIGTERM during a long call (a 3 x 10^5-step flow streamed every 3rd step,
-# a few seconds): it completes.
+# SIGTERM during a long call (a 10^6-step flow streamed every 3rd step, ~2 s
+# outside a container; 3 x 10^5 steps had come down to ~0.4 s, and a fixed
+# 0.5 s wait found it ended), sent once the call streams: it completes.
 $PY - "$REQUEST" "$WORK/long.json" <<'PYEOF'
 import json, sys
 r = json.load(open(sys.argv[1]))
 # A floor keeps the flow inside the cones: its ending is an answer.
-r["options"] = {"method": "GRADIENT_FLOW", "maxIterations": 300000, "coldStart": True,
+r["options"] = {"method": "GRADIENT_FLOW", "maxIterations": 1000000, "coldStart": True,
                 "traceEvery": 3, "marginFloor": 0.0}
 json.dump(r, open(sys.argv[2], "w"))
 PYEOF
 "$GRASPCTL" stream --server "$ADDR" --request "$WORK/long.json" --timeout 60 \
   > "$WORK/long-answer.txt" 2> "$WORK/long-error.txt" &
 long_call=$!
-sleep 0.5
+for _ in $(seq 200); do  # until the call streams (admitted, running)
+  [ -s "$WORK/long-answer.txt" ] && break
+  sleep 0.05
+done
 podman stop -t 30 "$NAME" > /dev/null
 long_rc=0
 wait "$long_call" || long_rc=$?

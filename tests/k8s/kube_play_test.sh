@@ -163,8 +163,8 @@ PYEOF
 }
 check "graspctl solve --server $ADDR: the paper's case, OPTIMAL, equal to graspctl --local" same_answer
 
-# Down during a long call (a 3 x 10^5-step flow streamed every 3rd step, a few
-# seconds): the call completes, graspd drains and exits 0. podman 4.3's
+# Down during a long call (a 10^6-step flow streamed every 3rd step, ~2 s
+# outside a container): the call completes, graspd drains and exits 0. podman 4.3's
 # `kube down` alone kills the containers at once (SIGKILL, no grace; fixed in
 # podman 5.1), and podman ignores terminationGracePeriodSeconds and runs no
 # preStop hooks. So down is what the kubelet does on deletion after preStop
@@ -175,7 +175,7 @@ $PY - "$REQUEST" "$WORK/long.json" <<'PYEOF'
 import json, sys
 r = json.load(open(sys.argv[1]))
 # A floor keeps the flow inside the cones: its ending is an answer.
-r["options"] = {"method": "GRADIENT_FLOW", "maxIterations": 300000, "coldStart": True,
+r["options"] = {"method": "GRADIENT_FLOW", "maxIterations": 1000000, "coldStart": True,
                 "traceEvery": 3, "marginFloor": 0.0}
 json.dump(r, open(sys.argv[2], "w"))
 PYEOF
