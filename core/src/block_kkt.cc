@@ -107,10 +107,10 @@ class Eliminated {
   }
 
   // The exact step of a system with b3 = 0 keeps the equality rows and has
-  // d^T H d = b . d; a step that does both to 1e-7 needs no refinement.
-  bool Consistent(const BlockKktProblem& p, const Eigen::VectorXd& b1, const Globals& b2,
-                  const Eigen::VectorXd& dh, const Globals& dg) const {
-    const double curvature = Curvature(p, dh, dg);
+  // d^T H d = b . d (curvature: Curvature(p, dh, dg)); a step that does both
+  // to 1e-7 needs no refinement.
+  bool Consistent(const BlockKktProblem& p, double curvature, const Eigen::VectorXd& b1,
+                  const Globals& b2, const Eigen::VectorXd& dh, const Globals& dg) const {
     double slope = b1.dot(dh);
     if constexpr (M > 0) slope += b2.dot(dg);
     if (!(std::abs(slope - curvature) <= 1e-7 * std::abs(curvature))) return false;
@@ -177,7 +177,8 @@ class Eliminated {
     // Skipped for a step that is already consistent: on the equality rows
     // and with d^T H d = -g . d, as the exact step is. A second round only
     // when the first still changed the step.
-    const bool consistent = Consistent(p, b1_, b2, dh_, dg);
+    double curvature = Curvature(p, dh_, dg);
+    const bool consistent = Consistent(p, curvature, b1_, b2, dh_, dg);
     for (int round = 0; round < (consistent ? 0 : 2); ++round) {
       Globals r2, ddg = Globals::Zero();
       Rows r3, dnu;
@@ -188,9 +189,10 @@ class Eliminated {
       nu += dnu;
       if (ddh_.squaredNorm() <= 1e-16 * dh_.squaredNorm()) break;
     }
+    if (!consistent) curvature = Curvature(p, dh_, dg);  // of the refined step
     step->dh = dh_;
     step->dg = dg;
-    step->decrement_squared = Curvature(p, dh_, dg);
+    step->decrement_squared = curvature;
     return step->dh.allFinite() && step->dg.allFinite();
   }
 
