@@ -63,6 +63,14 @@ class DualPhaseOne {
 
   Vector6d Y(const Vector5d& v) const { return y0_ + n_ * v; }
 
+  // The mean |z3| over the contacts at v: the slacks' scale.
+  double MeanAxis(const Vector5d& v) const {
+    double sum = 0.0;
+    for (const ContactTerm& t : terms_)
+      sum += std::abs(t.a.row(kNormalSlot).dot(v) + t.c[kNormalSlot]);
+    return sum / static_cast<double>(terms_.size());
+  }
+
   // The smallest axis slack min_i (z3 - |w .* z_t|) at v (u = 0).
   double SmallestSlack(const Vector5d& v) const {
     double m = kInfinity;
@@ -160,7 +168,7 @@ class DualPhaseOne {
     return t.w.cwiseProduct(z).squaredNorm();  // w is 0 on the normal slot
   }
   static double Tangential(const ContactTerm& t, const Eigen::Vector4d& z) {
-    return t.frictionless ? 0.0 : std::sqrt(std::max(0.0, TangentialSq(t, z)));
+    return std::sqrt(TangentialSq(t, z));  // 0 for frictionless contacts (w = 0)
   }
 
   Eigen::Matrix<double, 6, 5> n_;
@@ -199,10 +207,7 @@ bool CertifiesUnreachable(const GraspModel& model, const Vector6d& rhs, double m
   const auto& g = model.scaled_matrix();
   for (int i = 0; i < model.contact_count(); ++i) {
     const Eigen::Vector4d z = g.middleCols<4>(4 * i).transpose() * y;
-    const Eigen::Vector4d w = DualWeights(model.frame(i), kappa);
-    double tangential_sq = 0.0;
-    for (int j : kTangentSlots) tangential_sq += w[j] * z[j] * w[j] * z[j];
-    const double tangential = std::sqrt(tangential_sq);
+    const double tangential = DualWeights(model.frame(i), kappa).cwiseProduct(z).norm();
     // Inside the closed dual cone with room for the rounding of G^T y.
     const double room = 1e-12 * (std::abs(z[kNormalSlot]) + tangential);
     if (!(z[kNormalSlot] - tangential > room)) return false;
@@ -224,18 +229,14 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
   Vector5d v = Vector5d::Zero();
   // Start on the slacks' scale: u that far below the smallest slack, the
   // barrier weight where its pull on u (degree / scale) balances T.
-  double scale = 0.0;
-  const Vector6d y0 = phase.Y(v);
-  for (int i = 0; i < model.contact_count(); ++i) {
-    scale += std::abs(model.scaled_matrix().col(4 * i + kNormalSlot).dot(y0));
-  }
-  scale = std::max(scale / model.contact_count(), 1e-300);
+  const double scale = std::max(phase.MeanAxis(v), 1e-300);
   double u = phase.SmallestSlack(v) - scale;
 
   // A force from the point: scaled onto the load, put back exactly onto the
   // equilibrium, then its margins measured.
   Eigen::VectorXd f;
   const Vector6d r = model.ScaleRows(rhs);
+  const double g_norm = model.scaled_matrix().norm();
   const auto try_force = [&](double weight) {
     phase.PrimalForce(v, u, weight, &f);
     const double lambda = r.dot(model.scaled_matrix() * f) / r.squaredNorm();
@@ -245,7 +246,7 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
     // Forces far above the load balance it only to their own rounding: the
     // imbalance may be 1e-9 of the load, or 1e-14 of G f's terms.
     const Vector6d residual = model.ScaleRows(model.Apply(f) - rhs);
-    const double terms = model.scaled_matrix().norm() * f.norm();
+    const double terms = g_norm * f.norm();
     if (!(residual.norm() <= std::max(1e-9 * r.norm(), 1e-14 * terms))) return false;
     const double reached = Margins(model, f).minCoeff();
     if (!(reached > margin)) return false;

@@ -536,22 +536,30 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     }
   }
   if (!best && feasibility_only) return result;
-  // Before the full phase-I maximisation (30-50 steps of the 4k-variable
-  // system), one probe at the target (six variables): a force is the start,
-  // a proof sends the search straight to the largest margin.
-  bool proved = false, probed = false;
-  if (!best && !exact_best) {
-    probed = true;
-    MarginProbe probe = ProbeMargin(model, rhs, target, &result.iterations);
-    if (probe.outcome == MarginProbe::Outcome::kReached) {
-      last.h = std::move(probe.forces);
-      last.s = 1.0;
-      best = probe.reached_margin;
-      result.best_is_exact = false;
+  // One probe at the target (six variables), run at most once: a force
+  // becomes the start (into `last`), a proof stands behind a refusal.
+  std::optional<MarginProbe::Outcome> target_probe;
+  double target_reached = 0.0;
+  const auto probe_target = [&]() {
+    if (!target_probe) {
+      MarginProbe probe = ProbeMargin(model, rhs, target, &result.iterations);
+      target_probe = probe.outcome;
+      if (probe.outcome == MarginProbe::Outcome::kReached) {
+        last.h = std::move(probe.forces);
+        last.s = 1.0;
+        target_reached = probe.reached_margin;
+      }
     }
-    proved = probe.outcome == MarginProbe::Outcome::kUnreachable;
+    return *target_probe;
+  };
+  const auto proved = [&] { return target_probe == MarginProbe::Outcome::kUnreachable; };
+  // Before the full phase-I maximisation (30-50 steps of the 4k-variable
+  // system): a proof sends the search straight to the largest margin.
+  if (!best && !exact_best && probe_target() == MarginProbe::Outcome::kReached) {
+    best = target_reached;
+    result.best_is_exact = false;
   }
-  if (!best && !proved) best = climb(target, &last);
+  if (!best && !proved()) best = climb(target, &last);
   if (!best) {
     // Unreachable: say how far one can get.
     std::optional<double> from_zero;
@@ -562,7 +570,7 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     if (!from_zero) {
       result.best_is_negative = true;
       result.best_margin = 0.0;
-      result.refusal_proved = proved;
+      result.refusal_proved = proved();
       return result;
     }
     result.best_margin = *from_zero;
@@ -572,18 +580,11 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     // probe at the target decides: a proof stands behind the refusal, a
     // force is the start. A reachable target is never refused.
     if (!(*from_zero > target) || !(Margins(model, last.h / last.s).minCoeff() > target)) {
-      if (proved) {
-        result.refusal_proved = true;
-        return result;
-      }
-      if (probed) return result;  // the same probe decided nothing before
-      MarginProbe probe = ProbeMargin(model, rhs, target, &result.iterations);
-      result.refusal_proved = probe.outcome == MarginProbe::Outcome::kUnreachable;
-      if (probe.outcome != MarginProbe::Outcome::kReached) return result;
-      last.h = std::move(probe.forces);
-      last.s = 1.0;
-      result.best_margin = probe.reached_margin;
-      from_zero = probe.reached_margin;
+      const bool reached = probe_target() == MarginProbe::Outcome::kReached;
+      result.refusal_proved = proved();
+      if (!reached) return result;
+      result.best_margin = target_reached;
+      from_zero = target_reached;
     }
     best = from_zero;
   }
