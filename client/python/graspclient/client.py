@@ -50,11 +50,6 @@ def _vectors(value, k: int, name: str) -> np.ndarray:
     return arr
 
 
-def _vec3(v) -> "pb.Vec3":
-    x, y, z = (float(c) for c in v)
-    return pb.Vec3(x=x, y=y, z=z)
-
-
 @dataclasses.dataclass
 class Grasp:
     """k contacts on an object, in the object frame.
