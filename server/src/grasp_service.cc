@@ -423,11 +423,16 @@ grpc::Status GraspService::SolveStream(
       return Finish(call, start, item);
     }
     metrics->CountItem(call.rpc, grasp::v1::SolveStatus_Name(item.response.status()));
+    // A drain that began before this answer is written ends the stream after
+    // it; one that begins later finds the stream idle, and its next request
+    // is answered. (Checked after the write, a drain that a client started
+    // on reading the answer could end the stream before its next request.)
+    const bool drain_seen = service_->draining();
     watch.WriteStarting();
     const bool written = stream->Write(item.response);
     watch.WriteDone();
     if (!written) break;
-    if (service_->draining()) {
+    if (drain_seen) {
       out.refusal = Refusal::kDraining;
       out.label = "rejected";
       out.message = "graspd is draining; reopen the stream elsewhere (" +
