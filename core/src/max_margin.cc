@@ -19,6 +19,8 @@ constexpr int kS = 0;  // global variable indices
 constexpr int kU = 1;
 // Centring tolerance (lambda^2) of each barrier stage.
 constexpr double kCentred = 1e-10;
+// The quality's certificate: no force has every margin above quality + this.
+constexpr double kQualityResolution = 1e-4;
 
 struct PhaseOneResult {
   bool feasible = false;  // found u > 0
@@ -467,11 +469,67 @@ PhaseOne::PathPoint PathFromAPressingForce(const PhaseOne& phase_one, const Eige
 
 }  // namespace
 
+namespace {
+
+// The start from a force f* whose margins reach result->best_margin (>
+// target): the least force along the segment from f_p = G^+ rhs (of the
+// order of the load) through f* whose margins all reach m, halfway from the
+// target to the best margin: f_p + lambda d, d = f* - f_p an internal force,
+// lambda in the interval where the detector passes at m (it holds
+// lambda = 1).
+void PlaceTheStart(const GraspModel& model, const Vector6d& rhs, double target,
+                   const Eigen::VectorXd& f_star, MaxMarginResult* result) {
+  const double m = target + 0.5 * (result->best_margin - target);
+  result->start_margin = target + 0.25 * (result->best_margin - target);
+  const Eigen::VectorXd fp = model.PseudoInverseApply(rhs);
+  const Eigen::VectorXd d = model.ProjectToNullSpace(f_star - fp);
+  const RayInterval ray = PassingInterval(model, fp, d, m, /*torsion_check=*/false);
+  double lambda = 1.0;
+  if (!ray.empty() && ray.lo <= 1.0 && ray.hi >= 1.0) {
+    double push = 0.0;  // d(sum f3) / d lambda
+    for (int i = 0; i < model.contact_count(); ++i) push += d[4 * i + kNormalSlot];
+    // (f3 >= 0 bounds the interval wherever the sum of f3 decreases.)
+    lambda = push >= 0.0 ? ray.lo : (std::isfinite(ray.hi) ? ray.hi : 1.0);
+  }
+  result->forces = fp + lambda * d;
+  if (!(Margins(model, result->forces).minCoeff() > target)) result->forces = fp + d;
+  // Put the force back exactly onto the equilibrium.
+  result->forces -= model.PseudoInverseApply(model.Apply(result->forces) - rhs);
+  result->found = Margins(model, result->forces).minCoeff() > target;
+  if (!result->found) result->message = "max-margin start lost its margin";
+}
+
+// The refusal from a quality already computed for this wrench, where it
+// decides: no force has every margin above the quality + 1e-4 (a proof
+// says so, or, where the probes left it to the primal search, phase I
+// failed there), so a target above that is refused, stating the quality
+// (the start's own search would state its path's best, a lower bound a few
+// percent short at times). Not where the target lies within the quality's
+// 1e-4. (Its witness as the start's far end was tried too: Newton then took
+// 9-41 steps where it took 5-17.)
+bool RefuseByTheQuality(double target, const LargestMarginResult& known, MaxMarginResult* result) {
+  if (known.limit_reached || !(known.margin + kQualityResolution < target)) return false;
+  if (known.margin + kQualityResolution < 0.0) {
+    result->best_is_negative = true;
+  } else if (known.margin >= 0.0) {
+    result->best_margin = known.margin;
+  } else {
+    return false;  // within 1e-4 of 0: whether a force is inside every cone is open
+  }
+  result->refusal_proved = known.proof.has_value();
+  return true;
+}
+
+}  // namespace
+
 MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& external_wrench,
                                    double target, int max_steps, bool exact_best,
-                                   bool feasibility_only) {
+                                   bool feasibility_only, const LargestMarginResult* known) {
   MaxMarginResult result;
   const Vector6d rhs = -external_wrench;
+  if (known != nullptr && !feasibility_only && RefuseByTheQuality(target, *known, &result)) {
+    return result;
+  }
   PhaseOne phase_one(model, rhs);
 
   Eigen::VectorXd h0;
@@ -590,30 +648,7 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
   }
   result.best_margin = *best;
   if (!(result.best_margin > target)) return result;
-
-  // The least force along the segment from f_p = G^+ rhs (of the order of
-  // the load) through the max-margin force f* = h / s whose margins all
-  // reach m, halfway from the target to the best margin: f_p + lambda d,
-  // d = f* - f_p an internal force, lambda in the interval where the
-  // detector passes at m (it holds lambda = 1).
-  const double m = target + 0.5 * (result.best_margin - target);
-  result.start_margin = target + 0.25 * (result.best_margin - target);
-  const Eigen::VectorXd fp = model.PseudoInverseApply(rhs);
-  const Eigen::VectorXd d = model.ProjectToNullSpace(last.h / last.s - fp);
-  const RayInterval ray = PassingInterval(model, fp, d, m, /*torsion_check=*/false);
-  double lambda = 1.0;
-  if (!ray.empty() && ray.lo <= 1.0 && ray.hi >= 1.0) {
-    double push = 0.0;  // d(sum f3) / d lambda
-    for (int i = 0; i < model.contact_count(); ++i) push += d[4 * i + kNormalSlot];
-    // (f3 >= 0 bounds the interval wherever the sum of f3 decreases.)
-    lambda = push >= 0.0 ? ray.lo : (std::isfinite(ray.hi) ? ray.hi : 1.0);
-  }
-  result.forces = fp + lambda * d;
-  if (!(Margins(model, result.forces).minCoeff() > target)) result.forces = fp + d;
-  // Put the force back exactly onto the equilibrium.
-  result.forces -= model.PseudoInverseApply(model.Apply(result.forces) - rhs);
-  result.found = Margins(model, result.forces).minCoeff() > target;
-  if (!result.found) result.message = "max-margin start lost its margin";
+  PlaceTheStart(model, rhs, target, last.h / last.s, &result);
   result.limit_reached = result.iterations > max_steps;
   return result;
 }
@@ -669,16 +704,15 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
     r.limit_reached = r.iterations > max_steps;
     return r;
   };
-  constexpr double kResolution = 1e-4;
   // Probes gallop up from the best (steps growing 4x while forces are
   // found), then bisect between the best force and the lowest margin a
   // proof covers.
-  double proved = 1.0, reach = kResolution;
+  double proved = 1.0, reach = kQualityResolution;
   std::optional<double> retry;  // a margin to probe after an undecided probe
   int undecided = 0;
-  for (int round = 0; round < 40 && best + kResolution < std::min(proved, 1.0); ++round) {
+  for (int round = 0; round < 40 && best + kQualityResolution < std::min(proved, 1.0); ++round) {
     const double m = std::min(best + reach, 0.5 * (best + proved));
-    const double probed = retry ? *retry : std::max(m, best + kResolution);
+    const double probed = retry ? *retry : std::max(m, best + kQualityResolution);
     retry.reset();
     MarginProbe probe = ProbeMargin(model, rhs, probed, &r.iterations);
     if (probe.outcome == MarginProbe::Outcome::kUnreachable) {
@@ -690,18 +724,19 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
       // Undecided bands are narrow (near the largest margin, a ~1e-7 band
       // was seen): a proof just below best + 1e-4 still ends the search.
       if (++undecided > 2) break;
-      retry = best + kResolution * (undecided == 1 ? 0.7 : 0.4);
+      retry = best + kQualityResolution * (undecided == 1 ? 0.7 : 0.4);
       continue;
     }
     best = probe.reached_margin;
     r.witness = std::move(probe.forces);
     reach *= 4.0;
   }
-  if (proved <= best + kResolution) return done(best);
+  if (proved <= best + kQualityResolution) return done(best);
   r.proof.reset();
-  for (int round = 0; round < 20 && best + kResolution < 1.0; ++round) {
-    const MaxMarginResult above = FindMaxMarginStart(model, external_wrench, best + kResolution,
-                                                     max_steps, false, /*feasibility_only=*/true);
+  for (int round = 0; round < 20 && best + kQualityResolution < 1.0; ++round) {
+    const MaxMarginResult above =
+        FindMaxMarginStart(model, external_wrench, best + kQualityResolution, max_steps, false,
+                           /*feasibility_only=*/true);
     r.iterations += above.iterations;
     if (!above.found) break;
     const MaxMarginResult again =

@@ -39,16 +39,6 @@ struct MaxMarginResult {
   std::string message;
 };
 
-// feasibility_only: answer only whether a force above the target exists
-// (found), without the searches that say how far one can get.
-// The start's forces are the least-force point, along the segment from
-// -G^+ f_e to the max-margin force, whose margins reach halfway from the
-// target to the largest margin: of the order of the load, not of the
-// homogenised search's scale.
-MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& external_wrench,
-                                   double target, int max_steps, bool exact_best = false,
-                                   bool feasibility_only = false);
-
 // The largest reachable smallest margin (max over equilibrium forces of
 // min_i rho_i), certified to within 1e-4: no force has every margin above
 // the value + 1e-4. Where no force inside every cone balances the wrench,
@@ -64,5 +54,19 @@ struct LargestMarginResult {
 };
 LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& external_wrench,
                                       int max_steps);
+
+// feasibility_only: answer only whether a force above the target exists
+// (found), without the searches that say how far one can get.
+// The start's forces are the least-force point, along the segment from
+// -G^+ f_e to the max-margin force, whose margins reach halfway from the
+// target to the largest margin: of the order of the load, not of the
+// homogenised search's scale.
+// known: the quality, when the caller has already computed it for this
+// model and wrench (report_quality). A target more than 1e-4 above it is
+// refused without a search of its own, stating the quality as the best.
+MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& external_wrench,
+                                   double target, int max_steps, bool exact_best = false,
+                                   bool feasibility_only = false,
+                                   const LargestMarginResult* known = nullptr);
 
 }  // namespace grasp::internal

@@ -343,6 +343,9 @@ struct SolveWorkspace {
   Eigen::VectorXd warm;
   bool has_rejected = false;
   Eigen::VectorXd scratch;  // a blend, or a traced paper iterate
+  // The quality (report_quality), computed before the solve: where its
+  // proof decides, a refusal takes it instead of searching.
+  std::optional<internal::LargestMarginResult> quality;
 
   void SetFloor(double rho_min) {
     floor = rho_min;
@@ -506,7 +509,8 @@ bool FindStart(SolveWorkspace* run, Eigen::VectorXd* x, SolveSummary* s) {
   // The max-margin start: margins above max(rho_d, floor). It allocates (its
   // own buffers, and the shrink's options).
   const auto target_of = [&] { return std::max(p.target, run->guarded ? run->floor : 0.0); };
-  internal::MaxMarginResult mm = internal::FindMaxMarginStart(p.model, p.fe, target_of(), cap);
+  internal::MaxMarginResult mm = internal::FindMaxMarginStart(
+      p.model, p.fe, target_of(), cap, false, false, run->quality ? &*run->quality : nullptr);
   s->initial.iterations = mm.iterations;
   if (mm.limit_reached) {
     std::ostringstream out;
@@ -525,7 +529,8 @@ bool FindStart(SolveWorkspace* run, Eigen::VectorXd* x, SolveSummary* s) {
       << "; solved with the floor at half of it, " << Format(lowered);
     s->warnings.push_back(w.str());
     run->SetFloor(lowered);
-    mm = internal::FindMaxMarginStart(p.model, p.fe, target_of(), cap);
+    mm = internal::FindMaxMarginStart(p.model, p.fe, target_of(), cap, false, false,
+                                      run->quality ? &*run->quality : nullptr);
     s->initial.iterations += mm.iterations;
   }
   if (!mm.found || !usable(mm.forces)) {
@@ -725,15 +730,14 @@ void SolveInto(SolveWorkspace* run, const Grasp& grasp, const Wrench& wrench,
     Fail(Status::kInfeasibleWrench, RankMessage(run->problem), s);
     return;
   }
-  std::optional<double> quality;
+  run->quality.reset();
   if (options.report_quality) {
     // The quality's search allocates (max_margin.cc keeps no workspace).
-    quality = internal::FindLargestMargin(run->problem.model, run->problem.fe,
-                                          run->problem.options.ResolvedMaxInitialIterations())
-                  .margin;
+    run->quality = internal::FindLargestMargin(run->problem.model, run->problem.fe,
+                                               run->problem.options.ResolvedMaxInitialIterations());
   }
   SolveProblem(run, options, warm_start, hooks, t0, s);
-  s->max_margin = quality;
+  if (run->quality) s->max_margin = run->quality->margin;
 }
 
 // An exception inside the core (allocation failure, or one thrown by a

@@ -189,6 +189,34 @@ TEST(RobotAnswers, QualityIsTheLargestMarginToOneInTenThousand) {
   EXPECT_LE(beyond_the_start, compared / 5);
 }
 
+// With report_quality, the answer and the quality agree: a refusal states
+// the quality as its largest reachable margin, and a default floor out of
+// reach is lowered to half of the quality. (Without it, both come from the
+// start's own search, a lower bound that can sit a few percent below.)
+TEST(RobotAnswers, RefusalsAndLoweredFloorsStateTheQuality) {
+  int refused = 0, lowered = 0;
+  for (const Case& c : RandomCases(600, 83)) {
+    SolverOptions o;
+    o.report_quality = true;
+    const SolveSummary s = Solve(c.grasp, c.wrench, o);
+    if (!s.max_margin || *s.max_margin < 1e-3) continue;
+    if (s.margin_floor && !s.warnings.empty() &&
+        s.warnings.back().find("default margin floor") != std::string::npos) {
+      ++lowered;
+      EXPECT_EQ(*s.margin_floor, 0.5 * *s.max_margin) << s.warnings.back();
+      EXPECT_GE(s.min_margin, *s.margin_floor - 1e-9);
+    }
+    o.margin_floor = 0.3;
+    const SolveSummary floored = Solve(c.grasp, c.wrench, o);
+    if (floored.status == Status::kMarginUnreachable) {
+      ++refused;
+      EXPECT_EQ(floored.min_margin, *floored.max_margin) << floored.message;
+    }
+  }
+  EXPECT_GE(refused, 20);
+  EXPECT_GE(lowered, 5);
+}
+
 TEST(RobotAnswers, TheMaxMarginStartIsSizedToTheLoad) {
   int started = 0;
   for (const Case& c : RandomCases(300, 31)) {
