@@ -598,10 +598,12 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
   // becomes the start (into `last`), a proof stands behind a refusal.
   std::optional<MarginProbe::Outcome> target_probe;
   double target_reached = 0.0;
+  Vector6d target_proof = Vector6d::Zero();
   const auto probe_target = [&]() {
     if (!target_probe) {
       MarginProbe probe = ProbeMargin(model, rhs, target, &result.iterations);
       target_probe = probe.outcome;
+      if (probe.outcome == MarginProbe::Outcome::kUnreachable) target_proof = probe.y;
       if (probe.outcome == MarginProbe::Outcome::kReached) {
         last.h = std::move(probe.forces);
         last.s = 1.0;
@@ -618,6 +620,22 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     result.best_is_exact = false;
   }
   if (!best && !proved()) best = climb(target, &last);
+  // After a proof at the target: whether one also covers margin 0, so that
+  // no force lies inside every cone (the target's own proof, or one more
+  // probe at 0). Where the target's probe was undecided, so would this be.
+  const auto nothing_inside_the_cones = [&] {
+    if (!proved()) return false;
+    if (ProvedMargin(model, rhs, target_proof) <= 0.0) return true;
+    return ProbeMargin(model, rhs, 0.0, &result.iterations).outcome ==
+           MarginProbe::Outcome::kUnreachable;
+  };
+  if (!best && target > 0.0 && nothing_inside_the_cones()) {
+    // The path and the climb from 0 below would only confirm it (~40
+    // steps of the 4k-variable system).
+    result.best_is_negative = true;
+    result.refusal_proved = true;
+    return result;
+  }
   if (!best) {
     // Unreachable: say how far one can get.
     std::optional<double> from_zero;

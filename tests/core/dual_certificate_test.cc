@@ -161,5 +161,40 @@ TEST(MaxMarginStart, RefusesOnlyWithAProofAndStartsBelowTheLargestMargin) {
   std::printf("%d refusals, %d proved; %d starts\n", refused, proved, started);
 }
 
+// "No force lies inside every cone" agrees with the quality: said wherever
+// the quality is below 0 (mostly with a proof), never where it is above.
+TEST(MaxMarginStart, SaysNothingIsInsideTheConesExactlyWhereTheQualityIsNegative) {
+  int negative = 0, proved = 0, positive = 0;
+  for (const Case& c : testing::RandomCases(120, 29)) {
+    GraspModel m;
+    std::string error;
+    if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error) || m.rank() < 6) {
+      continue;
+    }
+    // The load as given, reversed, and with a torque 20 times its own: many
+    // grasps hold the first, fewer the others.
+    Vector6d loads[3] = {-Rhs(c.wrench), Rhs(c.wrench), -Rhs(c.wrench)};
+    loads[2].tail<3>() *= 20.0;
+    for (const Vector6d& fe : loads) {
+      const double quality = internal::FindLargestMargin(m, fe, 10000).margin;
+      if (std::abs(quality) < 1e-3) continue;
+      const internal::MaxMarginResult r = internal::FindMaxMarginStart(m, fe, 0.1, 10000);
+      if (quality < 0.0) {
+        ++negative;
+        EXPECT_FALSE(r.found);
+        EXPECT_TRUE(r.best_is_negative) << "quality " << quality;
+        if (r.best_is_negative && r.refusal_proved) ++proved;
+      } else {
+        ++positive;
+        EXPECT_FALSE(r.best_is_negative) << "quality " << quality;
+      }
+    }
+  }
+  EXPECT_GE(negative, 30);
+  EXPECT_GE(proved, negative * 3 / 4);  // the rest by the path and a climb from 0
+  EXPECT_GE(positive, 30);
+  std::printf("%d loads out of every cone (%d proved), %d inside\n", negative, proved, positive);
+}
+
 }  // namespace
 }  // namespace grasp
