@@ -26,13 +26,15 @@ class Eliminated {
   using Rows = Eigen::Matrix<double, R, 1>;
   using Both = Eigen::Matrix<double, C, 1>;
 
-  bool Factor(const BlockKktProblem& p) {
-    p_ = &p;
+  // s_ = [C, A_h^T]^T H^-1 [C, A_h^T], with H^-1 and H^-1 [C, A_h^T] per
+  // block for the solves.
+  bool EliminateBlocks(const BlockKktProblem& p) {
     k_ = static_cast<int>(p.blocks->size());
     inverse_.resize(k_);
     z_.resize(k_);
     y_.resize(k_);
-    Reduced s = Reduced::Zero();  // [C, A_h^T]^T H^-1 [C, A_h^T]
+    Reduced& s = s_;
+    s.setZero();
     for (int i = 0; i < k_; ++i) {
       // The blocks are Hessians of strictly convex barriers at interior
       // points, positive definite by construction: the closed-form 4x4
@@ -56,6 +58,19 @@ class Eliminated {
       }
     }
     s.template triangularView<Eigen::StrictlyLower>() = s.transpose();
+    return true;
+  }
+
+  // same_blocks: H, C and A as in the last Factor (only E changed), whose
+  // elimination (the O(k) part) is kept.
+  bool Factor(const BlockKktProblem& p, bool same_blocks) {
+    p_ = &p;
+    if (!same_blocks || !eliminated_) {
+      eliminated_ = false;
+      if (!EliminateBlocks(p)) return false;
+      eliminated_ = true;
+    }
+    const Reduced& s = s_;
     Reduced kkt = Reduced::Zero();
     if constexpr (M > 0) {
       Eigen::Matrix<double, M, R> ag_t = Eigen::Matrix<double, M, R>::Zero();
@@ -162,8 +177,8 @@ class Eliminated {
     }
   }
 
-  bool Run(const BlockKktProblem& p, BlockKktStep* step) {
-    if (!Factor(p)) return false;
+  bool Run(const BlockKktProblem& p, BlockKktStep* step, bool same_blocks) {
+    if (!Factor(p, same_blocks)) return false;
     b1_ = -*p.gradient;
     Globals b2 = Globals::Zero();
     if constexpr (M > 0) b2 = -*p.global_gradient;
@@ -209,6 +224,8 @@ class Eliminated {
   std::vector<Eigen::Matrix4d> inverse_;
   std::vector<Columns, Eigen::aligned_allocator<Columns>> z_;
   std::vector<Eigen::Vector4d> y_;
+  Reduced s_;
+  bool eliminated_ = false;  // s_ and the blocks' inverses hold a problem's elimination
   Eigen::PartialPivLU<Reduced> lu_;
   Eigen::VectorXd b1_, dh_, r1_, ddh_;
 };
@@ -226,11 +243,11 @@ class BlockKktSolver::Workspace {
 BlockKktSolver::BlockKktSolver() : workspace_(new Workspace) {}
 BlockKktSolver::~BlockKktSolver() { delete workspace_; }
 
-bool BlockKktSolver::Solve(const BlockKktProblem& p, BlockKktStep* step) {
+bool BlockKktSolver::Solve(const BlockKktProblem& p, BlockKktStep* step, bool same_blocks) {
   const int m = p.coupling ? static_cast<int>(p.coupling->cols()) : 0;
   const int r = static_cast<int>(p.rows->rows());
   if (m == 0 && r == 6) return workspace_->newton.Run(p, step);
-  if (m == 2 && r == 7) return workspace_->phase_one.Run(p, step);
+  if (m == 2 && r == 7) return workspace_->phase_one.Run(p, step, same_blocks);
   return false;
 }
 

@@ -46,7 +46,10 @@ class BlockKktSolver {
   BlockKktSolver& operator=(const BlockKktSolver&) = delete;
 
   // Returns false when a block or the reduced system is singular.
-  bool Solve(const BlockKktProblem& problem, BlockKktStep* step);
+  // same_blocks: the problem differs from the last one solved only in the
+  // globals' Hessian E (a damped retry), so the blocks' elimination is kept
+  // and only the small reduced system is factorised again.
+  bool Solve(const BlockKktProblem& problem, BlockKktStep* step, bool same_blocks = false);
 
  private:
   class Workspace;

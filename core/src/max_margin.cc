@@ -43,7 +43,8 @@ struct BarrierSystem {
   BlockKktStep step;
 
   // The step, with `damp` added to the second global's curvature; false
-  // when the system is singular.
+  // when the system is singular. A damp other than 0 retries the last
+  // system solved (the same blocks, coupling and rows).
   bool Solve(const Eigen::MatrixXd& rows, const Eigen::MatrixXd& global_rows, double damp = 0.0) {
     e_dynamic_ = e;
     e_dynamic_(1, 1) += damp;
@@ -56,7 +57,8 @@ struct BarrierSystem {
     p.global_gradient = &gg_dynamic_;
     p.rows = &rows;
     p.global_rows = &global_rows;
-    return solver_.Solve(p, &step);
+    // A damped retry changes only e: the blocks' elimination is kept.
+    return solver_.Solve(p, &step, /*same_blocks=*/damp != 0.0);
   }
   // The step's directional derivative g . dh + gg . dg.
   double Slope() const { return g.dot(step.dh) + gg.dot(step.dg); }
