@@ -36,6 +36,12 @@ struct ContactTerm {
   Eigen::Vector4d c;              // z at v = 0
   Eigen::Vector4d w;
   bool frictionless = false;
+  // d q / d x by slot, q = (w .* z_t, axis) (columns w_j (a_j, 0) on the
+  // tangential slots, 0 where inactive; (a_3, -1) on the normal slot), and
+  // the part of the barrier's Hessian that does not depend on x:
+  // sum_j l_j l_j^T - l_3 l_3^T (l_3 l_3^T for frictionless contacts).
+  Eigen::Matrix<double, 6, 4> l = Eigen::Matrix<double, 6, 4>::Zero();
+  Matrix6d fixed_curvature = Matrix6d::Zero();
 };
 
 class DualPhaseOne {
@@ -58,6 +64,15 @@ class DualPhaseOne {
       t.frictionless = model.frame(i).model == ContactModel::kFrictionless;
       t.w = DualWeights(model.frame(i), kappa);
       degree_ += t.frictionless ? 1.0 : 2.0;
+      for (int j : kTangentSlots) t.l.col(j).head<5>() = t.w[j] * t.a.row(j).transpose();
+      t.l.col(kNormalSlot).head<5>() = t.a.row(kNormalSlot).transpose();
+      t.l(5, kNormalSlot) = -1.0;
+      const auto axis_row = t.l.col(kNormalSlot);
+      t.fixed_curvature = axis_row * axis_row.transpose();
+      if (!t.frictionless) {
+        t.fixed_curvature = -t.fixed_curvature;
+        for (int j : kTangentSlots) t.fixed_curvature += t.l.col(j) * t.l.col(j).transpose();
+      }
     }
   }
 
@@ -96,7 +111,11 @@ class DualPhaseOne {
     return value;
   }
 
-  // Gradient and Hessian of Value in (v, u).
+  // Gradient and Hessian of Value in (v, u). Per contact, with q as in
+  // ContactTerm: -log(axis) for frictionless contacts; otherwise -log(d),
+  // d = axis^2 - |q_t|^2, whose q-gradient is -dd / d, dd = (-2 q_t,
+  // 2 axis), and q-Hessian diag(2, .., 2, -2) / d + dd dd^T / d^2: in x,
+  // grad -(l dd) / d and Hessian (2 / d) fixed_curvature + (l dd)(l dd)^T / d^2.
   void Derivatives(const Vector5d& v, double u, double weight, Vector6d* grad,
                    Matrix6d* hess) const {
     grad->setZero();
@@ -105,40 +124,18 @@ class DualPhaseOne {
     for (const ContactTerm& t : terms_) {
       const Eigen::Vector4d z = t.a * v + t.c;
       const double axis = z[kNormalSlot] - u;
-      // The rows of dq/dx, q = (w .* z_t, axis): the axis row last.
-      Eigen::Matrix<double, 4, 6> l = Eigen::Matrix<double, 4, 6>::Zero();
-      Eigen::Vector4d q = Eigen::Vector4d::Zero();
-      int rows = 0;
-      if (!t.frictionless) {
-        for (int j : kTangentSlots) {
-          if (t.w[j] == 0.0) continue;
-          l.row(rows).head<5>() = t.w[j] * t.a.row(j);
-          q[rows++] = t.w[j] * z[j];
-        }
-      }
-      l.row(rows).head<5>() = t.a.row(kNormalSlot);
-      l(rows, 5) = -1.0;
-      q[rows] = axis;
-      const int m = rows + 1;
       if (t.frictionless) {
-        // -log(axis)
-        *grad += -(1.0 / axis) * l.row(rows).transpose();
-        *hess += (1.0 / (axis * axis)) * l.row(rows).transpose() * l.row(rows);
+        *grad -= t.l.col(kNormalSlot) / axis;
+        hess->noalias() += t.fixed_curvature / (axis * axis);
         continue;
       }
-      // -log(d), d = axis^2 - |q_t|^2: grad_q = -dd / d with
-      // dd = (-2 q_t, 2 axis); hess_q = -diag(-2.., 2) / d + dd dd^T / d^2.
-      const double d = axis * axis - q.head(rows).squaredNorm();
-      Eigen::Vector4d dd = Eigen::Vector4d::Zero();
-      dd.head(rows) = -2.0 * q.head(rows);
-      dd[rows] = 2.0 * axis;
-      Eigen::Matrix4d hq = Eigen::Matrix4d::Zero();
-      for (int j = 0; j < rows; ++j) hq(j, j) = 2.0 / d;
-      hq(rows, rows) = -2.0 / d;
-      hq.topLeftCorner(m, m) += dd.head(m) * dd.head(m).transpose() / (d * d);
-      const auto lm = l.topRows(m);
-      *grad += -(lm.transpose() * dd.head(m)) / d;
-      *hess += lm.transpose() * hq.topLeftCorner(m, m) * lm;
+      Eigen::Vector4d dd;
+      for (int j : kTangentSlots) dd[j] = -2.0 * t.w[j] * z[j];  // -2 q_j
+      dd[kNormalSlot] = 2.0 * axis;
+      const double d = axis * axis - TangentialSq(t, z);
+      const Vector6d lg = t.l * dd;
+      *grad -= lg / d;
+      hess->noalias() += (2.0 / d) * t.fixed_curvature + lg * lg.transpose() / (d * d);
     }
   }
 
