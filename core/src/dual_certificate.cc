@@ -98,17 +98,22 @@ class DualPhaseOne {
 
   // Barrier -T u - sum log(axis^2 - |t|^2) (- log axis, frictionless);
   // +inf outside.
+  // (One log of the product, kept in range by its exponent: a log per
+  // contact was a tenth of a quality's time.)
   double Value(const Vector5d& v, double u, double weight) const {
-    double value = -weight * u;
+    double product = 1.0;
+    int exponent = 0;
     for (const ContactTerm& t : terms_) {
       const Eigen::Vector4d z = t.a * v + t.c;
       const double axis = z[kNormalSlot] - u;
       if (!(axis > 0.0)) return kInfinity;
       const double d = t.frictionless ? axis : axis * axis - TangentialSq(t, z);
-      if (!(d > 0.0)) return kInfinity;
-      value -= std::log(d);
+      if (!(d > 0.0) || !(d < kInfinity)) return kInfinity;
+      int e = 0;
+      product = std::frexp(product * d, &e);
+      exponent += e;
     }
-    return value;
+    return -weight * u - (std::log(product) + exponent * std::log(2.0));
   }
 
   // Gradient and Hessian of Value in (v, u). Per contact, with q as in
@@ -255,6 +260,7 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
 
   Vector6d grad, dx;
   Matrix6d hess;
+  double value = 0.0, value_weight = -1.0;  // Value at (v, u) and its weight
   // One damped Newton step on the barrier at `weight`; false when none
   // can be taken. *decrement_sq is the step's lambda^2 (0: at the centre).
   const auto newton_step = [&](double weight, double* decrement_sq) {
@@ -269,13 +275,15 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
       *decrement_sq = 0.0;
       return true;
     }
-    const double f0 = phase.Value(v, u, weight);
+    // The value at (v, u) is the last accepted trial's, at this weight.
+    if (weight != value_weight) value = phase.Value(v, u, weight), value_weight = weight;
     double alpha = 1.0;
     for (int ls = 0; ls < 60; ++ls, alpha *= 0.5) {
       const Vector5d vn = v + alpha * dx.head<5>();
       const double un = u + alpha * dx[5];
-      if (phase.Value(vn, un, weight) <= f0 - 0.25 * alpha * *decrement_sq) {
-        v = vn, u = un;
+      const double fn = phase.Value(vn, un, weight);
+      if (fn <= value - 0.25 * alpha * *decrement_sq) {
+        v = vn, u = un, value = fn;
         return true;
       }
     }
