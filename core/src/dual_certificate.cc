@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "friction_cone.h"
+#include "log_sum.h"
 
 namespace grasp::internal {
 namespace {
@@ -98,22 +99,17 @@ class DualPhaseOne {
 
   // Barrier -T u - sum log(axis^2 - |t|^2) (- log axis, frictionless);
   // +inf outside.
-  // (One log of the product, kept in range by its exponent: a log per
-  // contact was a tenth of a quality's time.)
   double Value(const Vector5d& v, double u, double weight) const {
-    double product = 1.0;
-    int exponent = 0;
+    LogSum logs;
     for (const ContactTerm& t : terms_) {
       const Eigen::Vector4d z = t.a * v + t.c;
       const double axis = z[kNormalSlot] - u;
       if (!(axis > 0.0)) return kInfinity;
       const double d = t.frictionless ? axis : axis * axis - TangentialSq(t, z);
       if (!(d > 0.0) || !(d < kInfinity)) return kInfinity;
-      int e = 0;
-      product = std::frexp(product * d, &e);
-      exponent += e;
+      logs.Add(d);
     }
-    return -weight * u - (std::log(product) + exponent * std::log(2.0));
+    return -weight * u - logs.Value();
   }
 
   // Gradient and Hessian of Value in (v, u). Per contact, with q as in

@@ -11,6 +11,7 @@
 #include "dual_certificate.h"
 #include "friction_cone.h"
 #include "initial_values.h"
+#include "log_sum.h"
 
 namespace grasp::internal {
 namespace {
@@ -89,27 +90,28 @@ class PhaseOne {
 
   // Barrier F = -T u - sum log det-like terms; returns +inf outside.
   double Value(const Eigen::VectorXd& h, double s, double u, double sigma, double t_weight) const {
-    if (!(s > 0.0)) return kInfinity;
-    double value = -t_weight * u - std::log(s);
+    if (!(s > 0.0) || !(s < kInfinity)) return kInfinity;
+    LogSum logs;
+    logs.Add(s);
     for (int i = 0; i < k_; ++i) {
       const ContactFrame& f = model_.frame(i);
       const double* x = h.data() + 4 * i;
       const double w = x[kNormalSlot] - u;
-      if (!(w > 0.0)) return kInfinity;
+      if (!(w > 0.0) || !(w < kInfinity)) return kInfinity;
       if (f.model == ContactModel::kFrictionless) {
-        value -= std::log(w);
+        logs.Add(w);
       } else {
         const double d = w * w - sigma * sigma * TangentialSq(f, x);
-        if (!(d > 0.0)) return kInfinity;
-        value -= std::log(d);
+        if (!(d > 0.0) || !(d < kInfinity)) return kInfinity;
+        logs.Add(d);
       }
       if (f.max_normal_force > 0.0) {
         const double q = f.max_normal_force * s - x[kNormalSlot];
         if (!(q > 0.0)) return kInfinity;
-        value -= std::log(q);
+        logs.Add(q);
       }
     }
-    return value;
+    return -t_weight * u - logs.Value();
   }
 
   void Derivatives(const Eigen::VectorXd& h, double s, double u, double sigma, double t_weight,
@@ -193,8 +195,12 @@ class PhaseOne {
     }
     double u = MinEigenvalue(h, sigma) - scale;
     BarrierSystem sys;
+    Eigen::VectorXd hn;
     for (double t_weight = t_start; t_weight < 1e13; t_weight *= 10.0) {
       bool centred = false;  // the gap below bounds u* only on the central path
+      // The barrier's value at (h, s, u), once known at this weight: the
+      // line search's last accepted trial.
+      std::optional<double> value;
       for (int inner = 0; inner < 60; ++inner) {
         Derivatives(h, s, u, sigma, t_weight, &sys.g, &sys.blocks, &sys.c, &sys.e, &sys.gg);
         if (!sys.Solve(rows_, global_rows_)) break;
@@ -204,16 +210,16 @@ class PhaseOne {
           centred = true;
           break;
         }
-        const double f0 = Value(h, s, u, sigma, t_weight);
+        if (!value) value = Value(h, s, u, sigma, t_weight);
         double alpha = 1.0;
         bool moved = false;
         for (int ls = 0; ls < 60; ++ls, alpha *= 0.5) {
-          const Eigen::VectorXd hn = h + alpha * step.dh;
+          hn = h + alpha * step.dh;
           const double sn = s + alpha * step.dg[kS];
           const double un = u + alpha * step.dg[kU];
           const double fn = Value(hn, sn, un, sigma, t_weight);
-          if (fn <= f0 - 0.25 * alpha * step.decrement_squared) {
-            h = hn, s = sn, u = un;
+          if (fn <= *value - 0.25 * alpha * step.decrement_squared) {
+            h.swap(hn), s = sn, u = un, value = fn;
             moved = true;
             break;
           }
@@ -269,6 +275,7 @@ class PhaseOne {
     // From a gap of a tenth of kappa, 100x per stage: ~30 % fewer steps
     // than from the full gap by 10x (the stages' Newton steps adapt).
     for (double t_weight = 10.0 * degree_ / std::max(kappa, 1e-3); !stop; t_weight *= 100.0) {
+      std::optional<double> value;  // ValueK at (h, s, kappa), as in Run
       for (int inner = 0; inner < 50; ++inner) {
         DerivativesK(h, s, kappa, t_weight, &sys.g, &sys.blocks, &sys.c, &sys.e, &sys.gg);
         bool solved = false;
@@ -290,7 +297,7 @@ class PhaseOne {
         }
         ++r.steps;
         if (step.decrement_squared < 1e-3) break;
-        const double f0 = ValueK(h, s, kappa, t_weight);
+        if (!value) value = ValueK(h, s, kappa, t_weight);
         double alpha = 1.0;
         bool moved = false;
         for (int ls = 0; ls < 60; ++ls, alpha *= 0.5) {
@@ -298,8 +305,8 @@ class PhaseOne {
           const double sn = s + alpha * step.dg[kS];
           const double kn = kappa + alpha * step.dg[1];
           const double fn = ValueK(hn, sn, kn, t_weight);
-          if (fn <= f0 + 0.25 * alpha * sys.Slope()) {
-            h.swap(hn), s = sn, kappa = kn;
+          if (fn <= *value + 0.25 * alpha * sys.Slope()) {
+            h.swap(hn), s = sn, kappa = kn, value = fn;
             moved = true;
             break;
           }
@@ -325,27 +332,28 @@ class PhaseOne {
   static constexpr double kInfinity = std::numeric_limits<double>::infinity();
 
   double ValueK(const Eigen::VectorXd& h, double s, double kappa, double t_weight) const {
-    if (!(s > 0.0) || !(kappa > 0.0)) return kInfinity;
-    double value = t_weight * kappa - std::log(s);
+    if (!(s > 0.0) || !(s < kInfinity) || !(kappa > 0.0)) return kInfinity;
+    LogSum logs;
+    logs.Add(s);
     for (int i = 0; i < k_; ++i) {
       const ContactFrame& f = model_.frame(i);
       const double* x = h.data() + 4 * i;
       const double a = x[kNormalSlot];
-      if (!(a > 0.0)) return kInfinity;
+      if (!(a > 0.0) || !(a < kInfinity)) return kInfinity;
       if (f.model == ContactModel::kFrictionless) {
-        value -= std::log(a);
+        logs.Add(a);
       } else {
         const double d = kappa * kappa * a * a - TangentialSq(f, x);
-        if (!(d > 0.0)) return kInfinity;
-        value -= std::log(d);
+        if (!(d > 0.0) || !(d < kInfinity)) return kInfinity;
+        logs.Add(d);
       }
       if (f.max_normal_force > 0.0) {
         const double q = f.max_normal_force * s - a;
         if (!(q > 0.0)) return kInfinity;
-        value -= std::log(q);
+        logs.Add(q);
       }
     }
-    return value;
+    return t_weight * kappa - logs.Value();
   }
 
   // Gradient and Hessian of ValueK: blocks in h, coupling to (s, kappa),
