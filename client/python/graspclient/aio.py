@@ -82,11 +82,11 @@ class GraspClient(ClientBase):
         solutions: List[Solution] = []
         for batch in self._batches(grasps, forces, torques, options):
             try:
-                response = await self._stub.SolveBatch(batch, timeout=timeout or self._timeout,
-                                                       metadata=call_metadata(self._token))
+                response = await self._solve_batch(batch.data, timeout=timeout or self._timeout,
+                                                   metadata=call_metadata(self._token))
             except grpc.RpcError as e:
                 raise GraspError(e.code(), e.details()) from None
-            solutions.extend(batch_solutions(batch, response))
+            solutions.extend(batch_solutions(batch.items, response))
         return solutions
 
     async def stream_iterations(self, grasp: Grasp, force: ArrayLike = (0, 0, 0),

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Dict, Iterator, List, Optional, Sequence, Tuple, Union
+from typing import Dict, Iterator, List, NamedTuple, Optional, Sequence, Tuple, Union
 
 import grpc
 import numpy as np
 from google.protobuf import json_format
 
+from graspclient import wire
 from graspclient._proto import health_pb2, health_pb2_grpc, pb, pb_grpc
+from graspclient.wire import ContactArrays
 
 ArrayLike = Union[Sequence[float], Sequence[Sequence[float]], np.ndarray]
 
@@ -34,10 +36,14 @@ class GraspError(Exception):
         self.message = message
 
 
-def _per_contact(value, k: int, name: str) -> np.ndarray:
+def _per_contact(value, k: int, name: str) -> Union[float, np.ndarray]:
+    """A (k,) array, or a float for every contact (cheaper to check and to
+    send)."""
+    if type(value) is float:
+        return value
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0:
-        return np.full(k, float(arr))
+        return float(arr)
     if arr.shape != (k,):
         raise ValueError(f"{name} must be a scalar or have {k} entries, got shape {arr.shape}")
     return arr
@@ -78,8 +84,9 @@ class Grasp:
     def __len__(self) -> int:
         return int(np.asarray(self.positions).shape[0])
 
-    def to_proto(self, out: Optional["pb.Grasp"] = None) -> "pb.Grasp":
-        """The grasp.v1.Grasp message; filled into `out` (returned) when given."""
+    def contacts(self) -> ContactArrays:
+        """The contacts as checked arrays, or the ValueError that says what is
+        wrong; what to_proto and solve_many's encoder both send."""
         k = len(self)
         positions = _vectors(self.positions, k, "positions")
         normals = _vectors(self.normals, k, "normals")
@@ -95,33 +102,35 @@ class Grasp:
             if "soft" in models:
                 raise ValueError("torsional_friction is required for soft fingers "
                                  "(a length under Coulomb's convention)")
-            torsion = np.zeros(k)
+            torsion = 0.0
         else:
             torsion = _per_contact(self.torsional_friction, k, "torsional_friction")
         fmax = _per_contact(self.max_normal_force, k, "max_normal_force")
+        return ContactArrays(positions, normals, tangents, bitangents, _model_numbers(models),
+                             friction, torsion, fmax)
+
+    def to_proto(self, out: Optional["pb.Grasp"] = None) -> "pb.Grasp":
+        """The grasp.v1.Grasp message; filled into `out` (returned) when given."""
+        contacts = self.contacts()
         grasp = pb.Grasp() if out is None else out
         grasp.id = self.id
-        self.fill_proto(grasp, models, positions.tolist(), normals.tolist(), friction.tolist(),
-                        torsion.tolist(), fmax.tolist(),
-                        None if tangents is None else tangents.tolist(),
-                        None if bitangents is None else bitangents.tolist())
-        return grasp
-
-    @staticmethod
-    def fill_proto(grasp, models, positions, normals, friction, torsion, fmax, tangents,
-                   bitangents) -> None:
-        # Field by field on plain Python floats: planners send thousands of
-        # these per call, and building sub-messages to copy them in costs
-        # several times more.
-        for i, model in enumerate(models):
-            if model not in _MODELS:
-                raise ValueError(f"contact {i}: model must be one of {sorted(_MODELS)}")
+        # Field by field on plain Python floats: building sub-messages to
+        # copy them in costs several times more.
+        k = len(contacts.models)
+        positions, normals, tangents, bitangents = (
+            None if a is None else a.tolist()
+            for a in (contacts.positions, contacts.normals, contacts.tangents,
+                      contacts.bitangents))
+        friction, torsion, fmax = (
+            [a] * k if isinstance(a, float) else a.tolist()
+            for a in (contacts.friction, contacts.torsion, contacts.max_normal_force))
+        for i, model in enumerate(contacts.models):
             c = grasp.contacts.add()
             p = c.position
             p.x, p.y, p.z = positions[i]
             n = c.normal
             n.x, n.y, n.z = normals[i]
-            c.model = _MODELS[model]
+            c.model = model
             c.friction = friction[i]
             c.torsional_friction = torsion[i]
             c.max_normal_force = fmax[i]
@@ -131,6 +140,14 @@ class Grasp:
             if bitangents is not None:
                 b = c.bitangent
                 b.x, b.y, b.z = bitangents[i]
+        return grasp
+
+
+def _model_numbers(models: List[str]) -> List[int]:
+    numbers = [_MODELS.get(model) for model in models]
+    if None in numbers:
+        raise ValueError(f"contact {numbers.index(None)}: model must be one of {sorted(_MODELS)}")
+    return numbers
 
 
 def _forces(forces) -> np.ndarray:
@@ -165,7 +182,7 @@ class Quality:
 
 @dataclasses.dataclass
 class Solution:
-    """A SolveResponse as numpy arrays.
+    """A SolveResponse as numpy arrays (solve_many's read on first access).
 
     forces: k x 4, [t, tau, n, torsion] in each contact's frame; object_forces
     and object_moments: k x 3 in the object frame; frames: k x 3 x 3 (rows
@@ -211,40 +228,94 @@ class Solution:
         return self.status in _SAFE
 
     @classmethod
+    def lazy(cls, r: "pb.SolveResponse") -> "Solution":
+        """The scalars read now; the arrays and violations on first access,
+        then kept (solve_many answers thousands of items, which planners
+        mostly rank by status and quality before reading a few's forces)."""
+        solution = cls.__new__(cls)
+        solution.__dict__.update(_scalars(r))
+        return solution
+
+    @classmethod
     def from_proto(cls, r: "pb.SolveResponse") -> "Solution":
-        # One pass over the contacts for the forces, margins and object-frame
-        # vectors (solve_many reads thousands of these).
-        rows = []
-        for f in r.forces:
-            o, m = f.force, f.moment
-            rows.append((f.tangent, f.bitangent, f.normal, f.torsion, f.margin,
-                         o.x, o.y, o.z, m.x, m.y, m.z))
-        contacts = np.array(rows, dtype=float).reshape(-1, 11)
-        return cls(
-            status=pb.SolveStatus.Name(r.status),
-            message=r.message,
-            forces=contacts[:, 0:4].copy(),
-            margins=contacts[:, 4].copy(),
-            initial_forces=_forces(r.initial.forces),
-            initial_iterations=r.initial.iterations,
-            initializer=pb.Initializer.Name(r.initial.initializer),
-            cost=r.cost,
-            iterations=r.iterations,
-            min_margin=r.min_margin,
-            equilibrium_residual=r.equilibrium_residual,
-            warm_started=r.warm_started,
-            violations=[json_format.MessageToDict(v) for v in r.violations],
-            warnings=list(r.warnings),
-            object_forces=contacts[:, 5:8].copy(),
-            object_moments=contacts[:, 8:11].copy(),
-            frames=np.array([[[a.x, a.y, a.z] for a in (f.tangent, f.bitangent, f.normal)]
-                             for f in r.frames], dtype=float).reshape(-1, 3, 3),
-            friction_convention=pb.FrictionConvention.Name(r.friction_convention),
-            margin_floor=r.margin_floor if r.HasField("margin_floor") else None,
-            quality=Quality(r.quality.max_margin) if r.HasField("quality") else None,
-            grasp_id=r.grasp_id,
-            raw=r,
-        )
+        solution = cls.lazy(r)
+        for decode, _ in _DECODERS:
+            solution.__dict__.update(decode(r))
+        return solution
+
+    def __getattr__(self, name: str):
+        # Python calls this only for attributes not set yet: a lazy
+        # Solution's arrays, decoded with the others of their pass.
+        for decode, names in _DECODERS:
+            if name in names and "raw" in self.__dict__:
+                self.__dict__.update(decode(self.raw))
+                return self.__dict__[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+
+def _enum_names(enum) -> Dict[int, str]:
+    return {v.number: v.name for v in enum.DESCRIPTOR.values}
+
+
+_STATUS_NAMES = _enum_names(pb.SolveStatus)
+_INITIALIZER_NAMES = _enum_names(pb.Initializer)
+_CONVENTION_NAMES = _enum_names(pb.FrictionConvention)
+
+
+def _name(names: Dict[int, str], enum, value: int) -> str:
+    # A number unknown to these stubs: the enum's own error.
+    return names.get(value) or enum.Name(value)
+
+
+def _scalars(r: "pb.SolveResponse") -> dict:
+    initial = r.initial
+    return dict(
+        status=_name(_STATUS_NAMES, pb.SolveStatus, r.status),
+        message=r.message,
+        initial_iterations=initial.iterations,
+        initializer=_name(_INITIALIZER_NAMES, pb.Initializer, initial.initializer),
+        cost=r.cost,
+        iterations=r.iterations,
+        min_margin=r.min_margin,
+        equilibrium_residual=r.equilibrium_residual,
+        warm_started=r.warm_started,
+        warnings=list(r.warnings),
+        friction_convention=_name(_CONVENTION_NAMES, pb.FrictionConvention,
+                                  r.friction_convention),
+        margin_floor=r.margin_floor if r.HasField("margin_floor") else None,
+        quality=Quality(r.quality.max_margin) if r.HasField("quality") else None,
+        grasp_id=r.grasp_id,
+        raw=r,
+    )
+
+
+def _contact_forces(r: "pb.SolveResponse") -> dict:
+    # One pass over the contacts for the forces, margins and object-frame
+    # vectors.
+    rows = []
+    for f in r.forces:
+        o, m = f.force, f.moment
+        rows.append((f.tangent, f.bitangent, f.normal, f.torsion, f.margin,
+                     o.x, o.y, o.z, m.x, m.y, m.z))
+    contacts = np.array(rows, dtype=float).reshape(-1, 11)
+    return dict(forces=contacts[:, 0:4].copy(), margins=contacts[:, 4].copy(),
+                object_forces=contacts[:, 5:8].copy(), object_moments=contacts[:, 8:11].copy())
+
+
+def _frames(r: "pb.SolveResponse") -> dict:
+    return dict(frames=np.array([[[a.x, a.y, a.z] for a in (f.tangent, f.bitangent, f.normal)]
+                                 for f in r.frames], dtype=float).reshape(-1, 3, 3))
+
+
+# Solution's fields that Solution.lazy leaves to first access, by the decoder
+# that reads them from the SolveResponse.
+_DECODERS = (
+    (_contact_forces, ("forces", "margins", "object_forces", "object_moments")),
+    (_frames, ("frames",)),
+    (lambda r: dict(initial_forces=_forces(r.initial.forces)), ("initial_forces",)),
+    (lambda r: dict(violations=[json_format.MessageToDict(v) for v in r.violations]),
+     ("violations",)),
+)
 
 
 @dataclasses.dataclass
@@ -302,19 +373,17 @@ def _per_item_vectors(value, n: int, name: str) -> np.ndarray:
     return arr
 
 
-def batch_requests(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
-                   torques: Optional[ArrayLike], options: ManyOptions,
-                   batch_limit: int, batch_bytes: int = DEFAULT_BATCH_BYTES
-                   ) -> List["pb.SolveBatchRequest"]:
-    """The SolveBatchRequests for solve_many: item i is grasps[i] under
-    (forces[i], torques[i]), in chunks of at most batch_limit items and
-    batch_bytes serialized bytes (an item larger than that goes alone).
+class _BatchItems(NamedTuple):
+    grasps: List[Grasp]
+    forces: np.ndarray  # (n, 3)
+    torques: np.ndarray
+    options: List["pb.SolveOptions"]
 
-    grasps: a sequence of Grasp, or one Grasp for every wrench. forces,
-    torques: (n, 3) arrays or lists, or one 3-vector for every grasp;
-    torques None: zero. options: one (dict or SolveOptions) for every item,
-    or a list of n.
-    """
+
+def _batch_items(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
+                 torques: Optional[ArrayLike], options: ManyOptions,
+                 batch_limit: int) -> _BatchItems:
+    """solve_many's arguments checked and broadcast to one entry per item."""
     if isinstance(grasps, Grasp):
         n = np.asarray(forces, dtype=float).reshape(-1, 3).shape[0]
         grasps = [grasps] * n
@@ -334,36 +403,106 @@ def batch_requests(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
     else:
         opts = [_options(options)] * n
     check_batch_limit(batch_limit)
-    batches: List["pb.SolveBatchRequest"] = []
-    size = 0
-    forces = forces.tolist()
-    torques = torques.tolist()
-    for i in range(n):
-        if not batches or len(batches[-1].requests) >= batch_limit:
-            batches.append(pb.SolveBatchRequest())
-            size = 0
-        # Built in place in the batch (a message appended would be copied);
-        # moved to a new batch in the rare case it overflows the bytes.
-        request = solve_request(grasps[i], forces[i], torques[i], opts[i],
-                                out=batches[-1].requests.add())
-        item = request.ByteSize() + 6  # the field's tag and length
-        if size + item > batch_bytes and len(batches[-1].requests) > 1:
-            moved = pb.SolveBatchRequest()
-            moved.requests.add().CopyFrom(request)
-            del batches[-1].requests[-1]
-            batches.append(moved)
-            size = 0
+    return _BatchItems(grasps, forces, torques, opts)
+
+
+# A SolveBatchRequest.requests field's tag and length take at most this many
+# bytes besides the item's own.
+_ITEM_FRAMING = 6
+
+
+def _chunks(sizes: Sequence[int], batch_limit: int, batch_bytes: int) -> List[range]:
+    """Consecutive items, at most batch_limit of them and batch_bytes of
+    their sizes a chunk; an item larger than batch_bytes goes alone."""
+    chunks: List[range] = []
+    start, size = 0, 0
+    for i, item in enumerate(sizes):
+        if i > start and (i - start >= batch_limit or size + item > batch_bytes):
+            chunks.append(range(start, i))
+            start, size = i, 0
         size += item
+    if len(sizes) > start:
+        chunks.append(range(start, len(sizes)))
+    return chunks
+
+
+def batch_requests(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
+                   torques: Optional[ArrayLike], options: ManyOptions,
+                   batch_limit: int, batch_bytes: int = DEFAULT_BATCH_BYTES
+                   ) -> List["pb.SolveBatchRequest"]:
+    """The SolveBatchRequests for solve_many: item i is grasps[i] under
+    (forces[i], torques[i]), in chunks of at most batch_limit items and
+    batch_bytes serialized bytes (an item larger than that goes alone).
+
+    grasps: a sequence of Grasp, or one Grasp for every wrench. forces,
+    torques: (n, 3) arrays or lists, or one 3-vector for every grasp;
+    torques None: zero. options: one (dict or SolveOptions) for every item,
+    or a list of n.
+
+    solve_many sends encoded_batches, the same messages already serialized.
+    """
+    items = _batch_items(grasps, forces, torques, options, batch_limit)
+    requests = [solve_request(g, f, t, o) for g, f, t, o in
+                zip(items.grasps, items.forces.tolist(), items.torques.tolist(), items.options)]
+    batches = []
+    for chunk in _chunks([r.ByteSize() + _ITEM_FRAMING for r in requests], batch_limit,
+                         batch_bytes):
+        batch = pb.SolveBatchRequest()
+        batch.requests.extend(requests[chunk.start:chunk.stop])
+        batches.append(batch)
     return batches
 
 
-def batch_solutions(request: "pb.SolveBatchRequest",
-                    response: "pb.SolveBatchResponse") -> List[Solution]:
-    if len(response.responses) != len(request.requests):
+class EncodedBatch(NamedTuple):
+    data: bytes  # a serialized SolveBatchRequest
+    items: int
+
+
+def _id_bytes(grasp_id) -> bytes:
+    if type(grasp_id) is str:
+        try:
+            return grasp_id.encode()
+        except UnicodeEncodeError:
+            pass
+    return pb.Grasp(id=grasp_id).id.encode()  # protobuf's own checks and errors
+
+
+def encoded_batches(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
+                    torques: Optional[ArrayLike], options: ManyOptions,
+                    batch_limit: int, batch_bytes: int = DEFAULT_BATCH_BYTES
+                    ) -> List[EncodedBatch]:
+    """batch_requests' chunks as the bytes SerializeToString writes for
+    them, built by graspclient.wire at a fraction of the cost."""
+    items = _batch_items(grasps, forces, torques, options, batch_limit)
+    # One check per Grasp object and one serialization per options object:
+    # one grasp under many wrenches, one options message for every item.
+    checked = {}
+    contacts, ids = [], []
+    for g in items.grasps:
+        known = checked.get(id(g))
+        if known is None:
+            known = checked[id(g)] = (g.contacts(), _id_bytes(g.id))
+        contacts.append(known[0])
+        ids.append(known[1])
+    serialized = {}
+    for o in items.options:
+        if id(o) not in serialized:
+            serialized[id(o)] = o.SerializeToString()
+    requests = wire.solve_requests(contacts, ids, np.asarray(items.forces),
+                                   np.asarray(items.torques),
+                                   [serialized[id(o)] for o in items.options])
+    return [EncodedBatch(wire.solve_batch_request(requests[chunk.start:chunk.stop]), len(chunk))
+            for chunk in _chunks([len(r) + _ITEM_FRAMING for r in requests], batch_limit,
+                                 batch_bytes)]
+
+
+def batch_solutions(requested: int, response: "pb.SolveBatchResponse") -> List[Solution]:
+    """A SolveBatch call's answers, read lazily (Solution.lazy)."""
+    if len(response.responses) != requested:
         raise GraspError(grpc.StatusCode.INTERNAL,
                          f"SolveBatch answered {len(response.responses)} items "
-                         f"for {len(request.requests)} requests")
-    return [Solution.from_proto(r) for r in response.responses]
+                         f"for {requested} requests")
+    return [Solution.lazy(r) for r in response.responses]
 
 
 def iteration_or_solution(event: "pb.SolveEvent") -> Union[Iteration, Solution]:
@@ -404,6 +543,10 @@ def check_batch_limit(value: int, name: str = "batch_limit") -> int:
     return value
 
 
+_SOLVE_BATCH = "/{}/SolveBatch".format(
+    pb.DESCRIPTOR.services_by_name["GraspForceOptimizer"].full_name)
+
+
 class ClientBase:
     """What the blocking and the asyncio clients share: the channel (from
     grpc or grpc.aio), the stubs, the deadline, the token, the batch limits."""
@@ -416,15 +559,19 @@ class ClientBase:
         else:
             self._channel = channels.insecure_channel(address, options=CHANNEL_OPTIONS)
         self._stub = pb_grpc.GraspForceOptimizerStub(self._channel)
+        # SolveBatch on requests already serialized (encoded_batches): with
+        # no serializer grpc sends the bytes as they are.
+        self._solve_batch = self._channel.unary_unary(
+            _SOLVE_BATCH, response_deserializer=pb.SolveBatchResponse.FromString)
         self._health = health_pb2_grpc.HealthStub(self._channel)
         self._timeout = timeout
         self._token = token
         self.batch_limit = check_batch_limit(batch_limit)
         self.batch_bytes = check_batch_limit(batch_bytes, "batch_bytes")
 
-    def _batches(self, grasps, forces, torques, options) -> List["pb.SolveBatchRequest"]:
-        return batch_requests(grasps, forces, torques, options, self.batch_limit,
-                              self.batch_bytes)
+    def _batches(self, grasps, forces, torques, options) -> List[EncodedBatch]:
+        return encoded_batches(grasps, forces, torques, options, self.batch_limit,
+                               self.batch_bytes)
 
 
 class GraspClient(ClientBase):
@@ -482,11 +629,11 @@ class GraspClient(ClientBase):
         solutions: List[Solution] = []
         for batch in self._batches(grasps, forces, torques, options):
             try:
-                response = self._stub.SolveBatch(batch, timeout=timeout or self._timeout,
-                                                 metadata=call_metadata(self._token))
+                response = self._solve_batch(batch.data, timeout=timeout or self._timeout,
+                                             metadata=call_metadata(self._token))
             except grpc.RpcError as e:
                 raise GraspError(e.code(), e.details()) from None
-            solutions.extend(batch_solutions(batch, response))
+            solutions.extend(batch_solutions(batch.items, response))
         return solutions
 
     def stream_iterations(self, grasp: Grasp, force: ArrayLike = (0, 0, 0),
