@@ -126,17 +126,19 @@ def in_process(graspctl, grasps, workers):
 
 
 def breakdown(client, grasps, repeats=7):
-    """Prints the medians of solve_many's three parts for these candidates."""
-    from graspclient.client import batch_requests, batch_solutions
-    parts = {"build the requests": [], "SolveBatch calls": [], "read the answers": []}
+    """Prints the medians of solve_many's three parts for these candidates:
+    encoding the requests, the SolveBatch calls on those bytes (answers
+    parsed), reading the answers into Solutions."""
+    from graspclient.client import batch_solutions, encoded_batches
+    parts = {"encode the requests": [], "SolveBatch calls": [], "read the answers": []}
     for _ in range(repeats):
         t0 = time.perf_counter()
-        batches = batch_requests(grasps, LOAD, None, OPTIONS, 10000)
+        batches = encoded_batches(grasps, LOAD, None, OPTIONS, 10000)
         t1 = time.perf_counter()
-        responses = [client._stub.SolveBatch(b, timeout=120) for b in batches]
+        responses = [client._solve_batch(b.data, timeout=120) for b in batches]
         t2 = time.perf_counter()
         for b, r in zip(batches, responses):
-            batch_solutions(b, r)
+            batch_solutions(b.items, r)
         t3 = time.perf_counter()
         for name, seconds in zip(parts, (t1 - t0, t2 - t1, t3 - t2)):
             parts[name].append(seconds)
@@ -154,7 +156,7 @@ def main(argv=None):
     p.add_argument("--no-quality", action="store_true",
                    help="leave options.reportQuality off (the solve alone)")
     p.add_argument("--breakdown", action="store_true",
-                   help="also time solve_many's parts: building the requests, the SolveBatch "
+                   help="also time solve_many's parts: encoding the requests, the SolveBatch "
                         "calls, reading the answers (medians of 7)")
     args = p.parse_args(argv)
     if args.no_quality:
