@@ -229,11 +229,12 @@ class Solution:
 
     @classmethod
     def lazy(cls, r: "pb.SolveResponse") -> "Solution":
-        """The scalars read now; the arrays and violations on first access,
-        then kept (solve_many answers thousands of items, which planners
-        mostly rank by status and quality before reading a few's forces)."""
+        """The scalars read now; the arrays, the initial values, violations
+        and warnings on first access, then kept (solve_many answers
+        thousands of items, which planners mostly rank by status and
+        quality before reading a few's forces)."""
         solution = cls.__new__(cls)
-        solution.__dict__.update(_scalars(r))
+        solution.__dict__ = _scalars(r)
         return solution
 
     @classmethod
@@ -262,31 +263,32 @@ _INITIALIZER_NAMES = _enum_names(pb.Initializer)
 _CONVENTION_NAMES = _enum_names(pb.FrictionConvention)
 
 
-def _name(names: Dict[int, str], enum, value: int) -> str:
-    # A number unknown to these stubs: the enum's own error.
-    return names.get(value) or enum.Name(value)
-
-
 def _scalars(r: "pb.SolveResponse") -> dict:
+    status = r.status
+    convention = r.friction_convention
+    return {
+        # A number unknown to these stubs: the enum's own error.
+        "status": _STATUS_NAMES.get(status) or pb.SolveStatus.Name(status),
+        "message": r.message,
+        "cost": r.cost,
+        "iterations": r.iterations,
+        "min_margin": r.min_margin,
+        "equilibrium_residual": r.equilibrium_residual,
+        "warm_started": r.warm_started,
+        "friction_convention": (_CONVENTION_NAMES.get(convention)
+                                or pb.FrictionConvention.Name(convention)),
+        "margin_floor": r.margin_floor if r.HasField("margin_floor") else None,
+        "quality": Quality(r.quality.max_margin) if r.HasField("quality") else None,
+        "grasp_id": r.grasp_id,
+        "raw": r,
+    }
+
+
+def _initial(r: "pb.SolveResponse") -> dict:
     initial = r.initial
-    return dict(
-        status=_name(_STATUS_NAMES, pb.SolveStatus, r.status),
-        message=r.message,
-        initial_iterations=initial.iterations,
-        initializer=_name(_INITIALIZER_NAMES, pb.Initializer, initial.initializer),
-        cost=r.cost,
-        iterations=r.iterations,
-        min_margin=r.min_margin,
-        equilibrium_residual=r.equilibrium_residual,
-        warm_started=r.warm_started,
-        warnings=list(r.warnings),
-        friction_convention=_name(_CONVENTION_NAMES, pb.FrictionConvention,
-                                  r.friction_convention),
-        margin_floor=r.margin_floor if r.HasField("margin_floor") else None,
-        quality=Quality(r.quality.max_margin) if r.HasField("quality") else None,
-        grasp_id=r.grasp_id,
-        raw=r,
-    )
+    return dict(initial_forces=_forces(initial.forces), initial_iterations=initial.iterations,
+                initializer=(_INITIALIZER_NAMES.get(initial.initializer)
+                             or pb.Initializer.Name(initial.initializer)))
 
 
 def _contact_forces(r: "pb.SolveResponse") -> dict:
@@ -312,9 +314,9 @@ def _frames(r: "pb.SolveResponse") -> dict:
 _DECODERS = (
     (_contact_forces, ("forces", "margins", "object_forces", "object_moments")),
     (_frames, ("frames",)),
-    (lambda r: dict(initial_forces=_forces(r.initial.forces)), ("initial_forces",)),
-    (lambda r: dict(violations=[json_format.MessageToDict(v) for v in r.violations]),
-     ("violations",)),
+    (_initial, ("initial_forces", "initial_iterations", "initializer")),
+    (lambda r: dict(violations=[json_format.MessageToDict(v) for v in r.violations],
+                    warnings=list(r.warnings)), ("violations", "warnings")),
 )
 
 
@@ -488,11 +490,11 @@ def encoded_batches(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
     for o in items.options:
         if id(o) not in serialized:
             serialized[id(o)] = o.SerializeToString()
-    requests = wire.solve_requests(contacts, ids, np.asarray(items.forces),
-                                   np.asarray(items.torques),
-                                   [serialized[id(o)] for o in items.options])
-    return [EncodedBatch(wire.solve_batch_request(requests[chunk.start:chunk.stop]), len(chunk))
-            for chunk in _chunks([len(r) + _ITEM_FRAMING for r in requests], batch_limit,
+    requests = wire.SolveRequests(contacts, ids, np.asarray(items.forces),
+                                  np.asarray(items.torques),
+                                  [serialized[id(o)] for o in items.options])
+    return [EncodedBatch(requests.batch(chunk), len(chunk))
+            for chunk in _chunks([size + _ITEM_FRAMING for size in requests.sizes], batch_limit,
                                  batch_bytes)]
 
 

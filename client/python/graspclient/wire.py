@@ -32,12 +32,21 @@ def varint(value: int) -> bytes:
     """value (>= 0) as a protobuf varint: 7 bits a byte, low bits first."""
     if value < 0x80:
         return _SHORT_VARINTS[value]
+    if value < 0x4000:  # most requests' lengths
+        return bytes(((value & 0x7F) | 0x80, value >> 7))
     out = bytearray()
     while value >= 0x80:
         out.append((value & 0x7F) | 0x80)
         value >>= 7
     out.append(value)
     return bytes(out)
+
+
+def _varint_sizes(values: np.ndarray) -> np.ndarray:
+    sizes = np.ones_like(values)
+    for bits in range(7, 64, 7):
+        sizes += values >= (1 << bits)
+    return sizes
 
 
 def _key(number: int, wire_type: int) -> int:
@@ -169,12 +178,18 @@ class _Record:
         return size if optional is None else size * present[optional]
 
 
-# A Grasp.contacts field (a Contact), and a SolveRequest.wrench field. A
-# contact with both tangents takes up to 145 bytes: two length bytes.
-_CONTACT = _Record(_Message(2, (_vec3(1), _vec3(2), _vec3(3, optional=True),
-                                _vec3(4, optional=True), _Enum(5), _Double(6), _Double(7),
-                                _Double(8)), length_bytes=2))
-_WRENCH = _Record(_Message(2, (_vec3(1), _vec3(2))))
+def _contact(tangent: bool, bitangent: bool) -> _Message:
+    """A Grasp.contacts field (a Contact), with room for the optional frame
+    vectors only when some contact of the call has them. With both, a
+    contact takes up to 145 bytes: two length bytes."""
+    frames = ((_vec3(3, optional=True),) if tangent else ()) + \
+        ((_vec3(4, optional=True),) if bitangent else ())
+    return _Message(2, (_vec3(1), _vec3(2)) + frames +
+                    (_Enum(5), _Double(6), _Double(7), _Double(8)), length_bytes=2)
+
+
+_CONTACTS = {(t, b): _Record(_contact(t, b)) for t in (False, True) for b in (False, True)}
+_WRENCH = _Record(_Message(2, (_vec3(1), _vec3(2))))  # a SolveRequest.wrench field
 # SolveBatchRequest.requests, SolveRequest.grasp and Grasp.id are all field 1.
 _FIELD_1 = bytes([_key(1, _LEN)])
 _OPTIONS = bytes([_key(3, _LEN)])
@@ -185,25 +200,31 @@ def length_delimited(key: bytes, content: bytes) -> bytes:
 
 
 def _contact_columns(grasps: Sequence[ContactArrays]):
-    """The encoder's inputs for every contact of every grasp: doubles (15, m)
-    in the Contact record's order, models (1, m), tangent and bitangent
-    presence (2, m), and where each grasp's contacts start (n + 1 offsets)."""
+    """The Contact record to use and its inputs for every contact of every
+    grasp: doubles (15, m, or 12 or 9 without tangents or bitangents) in the
+    record's order, models (1, m), tangent and/or bitangent presence (0 to
+    2, m), and where each grasp's contacts start (n + 1 offsets)."""
     starts = np.zeros(len(grasps) + 1, np.int64)
     np.cumsum([len(g.models) for g in grasps], out=starts[1:])
     m = int(starts[-1])
-    doubles = np.zeros((15, m))
-    present = np.zeros((2, m), bool)
+    frames = ([g.tangents for g in grasps], [g.bitangents for g in grasps])
+    given = tuple(any(v is not None for v in vectors) for vectors in frames)
+    record = _CONTACTS[given]
+    frames = [vectors for vectors, any_given in zip(frames, given) if any_given]
+    doubles = np.zeros((9 + 3 * len(frames), m))
+    present = np.zeros((len(frames), m), bool)
     if m == 0:
-        return doubles, np.zeros((1, 0), np.uint8), present, starts
+        return record, doubles, np.zeros((1, 0), np.uint8), present, starts
     doubles[0:3] = np.concatenate([g.positions for g in grasps]).T
     doubles[3:6] = np.concatenate([g.normals for g in grasps]).T
-    for i, g in enumerate(grasps):
-        for row, (frame, first) in enumerate(((g.tangents, 6), (g.bitangents, 9))):
-            if frame is not None:
-                doubles[first:first + 3, starts[i]:starts[i + 1]] = frame.T
-                present[row, starts[i]:starts[i + 1]] = True
+    for row, vectors in enumerate(frames):
+        first = 6 + 3 * row
+        for i in (i for i, v in enumerate(vectors) if v is not None):
+            doubles[first:first + 3, starts[i]:starts[i + 1]] = vectors[i].T
+            present[row, starts[i]:starts[i + 1]] = True
     counts = np.diff(starts)
-    for row, name in ((12, "friction"), (13, "torsion"), (14, "max_normal_force")):
+    for row, name in zip(range(len(doubles) - 3, len(doubles)),
+                         ("friction", "torsion", "max_normal_force")):
         values = [getattr(g, name) for g in grasps]
         if all(isinstance(v, float) for v in values):
             doubles[row] = np.repeat(values, counts)
@@ -211,39 +232,43 @@ def _contact_columns(grasps: Sequence[ContactArrays]):
             doubles[row] = np.concatenate([np.full(k, v) if isinstance(v, float) else v
                                            for v, k in zip(values, counts)])
     models = np.array([code for g in grasps for code in g.models], np.uint8).reshape(1, m)
-    return doubles, models, present, starts
+    return record, doubles, models, present, starts
 
 
-def solve_requests(grasps: Sequence[ContactArrays], ids: Sequence[bytes], forces: np.ndarray,
-                   torques: np.ndarray, options: Sequence[bytes]) -> List[bytes]:
+class SolveRequests:
     """Serialized SolveRequests: item i is grasps[i], with the UTF-8 id
     ids[i], under (forces[i], torques[i]) ((n, 3) arrays), with the
-    serialized SolveOptions options[i]; the bytes protobuf would write."""
-    doubles, models, present, starts = _contact_columns(grasps)
-    contacts, contact_sizes = _CONTACT.encode(doubles, models, present)
-    ends = np.concatenate(([0], np.cumsum(contact_sizes)))[starts].tolist()
-    wrenches, wrench_sizes = _WRENCH.encode(np.concatenate((forces.T, torques.T)))
-    wrench_ends = [0] + np.cumsum(wrench_sizes).tolist()
-    contacts = memoryview(contacts.tobytes())
-    wrenches = memoryview(wrenches.tobytes())
-    option_fields = {}  # most calls share one options message
-    items = []
-    for i, grasp_id in enumerate(ids):
-        id_field = length_delimited(_FIELD_1, grasp_id) if grasp_id else b""
-        option = options[i]
-        option_field = option_fields.get(option)
-        if option_field is None:
-            option_field = option_fields[option] = length_delimited(_OPTIONS, option)
-        items.append(b"".join((
-            _FIELD_1, varint(len(id_field) + ends[i + 1] - ends[i]), id_field,
-            contacts[ends[i]:ends[i + 1]],
-            wrenches[wrench_ends[i]:wrench_ends[i + 1]], option_field)))
-    return items
+    serialized SolveOptions options[i]; the bytes protobuf would write,
+    held as parts until batch() joins some into a SolveBatchRequest."""
 
+    def __init__(self, grasps: Sequence[ContactArrays], ids: Sequence[bytes],
+                 forces: np.ndarray, torques: np.ndarray, options: Sequence[bytes]):
+        record, doubles, models, present, starts = _contact_columns(grasps)
+        contacts, contact_sizes = record.encode(doubles, models, present)
+        contact_ends = np.zeros(len(contact_sizes) + 1, np.int64)
+        np.cumsum(contact_sizes, out=contact_ends[1:])
+        contact_ends = contact_ends[starts]
+        wrenches, wrench_sizes = _WRENCH.encode(np.concatenate((forces.T, torques.T)))
+        self._contacts = memoryview(contacts.tobytes())
+        self._wrenches = memoryview(wrenches.tobytes())
+        self._contact_ends = contact_ends.tolist()
+        self._wrench_ends = [0] + np.cumsum(wrench_sizes).tolist()
+        self._ids = [length_delimited(_FIELD_1, i) if i else b"" for i in ids]
+        fields = {}  # most calls share one options message
+        self._options = [fields.get(o) or fields.setdefault(o, length_delimited(_OPTIONS, o))
+                         for o in options]
+        grasp_sizes = np.fromiter(map(len, self._ids), np.int64, len(ids)) + np.diff(contact_ends)
+        self._grasp_sizes = grasp_sizes.tolist()
+        self.sizes: List[int] = (
+            1 + _varint_sizes(grasp_sizes) + grasp_sizes + wrench_sizes
+            + np.fromiter(map(len, self._options), np.int64, len(ids))).tolist()
 
-def solve_batch_request(items: Sequence[bytes]) -> bytes:
-    """The serialized SolveBatchRequest of these serialized SolveRequests."""
-    parts = []
-    for item in items:
-        parts += (_FIELD_1, varint(len(item)), item)
-    return b"".join(parts)
+    def batch(self, items: range) -> bytes:
+        """The serialized SolveBatchRequest of these items."""
+        parts = []
+        contact_ends, wrench_ends = self._contact_ends, self._wrench_ends
+        for i in items:
+            parts += (_FIELD_1, varint(self.sizes[i]), _FIELD_1, varint(self._grasp_sizes[i]),
+                      self._ids[i], self._contacts[contact_ends[i]:contact_ends[i + 1]],
+                      self._wrenches[wrench_ends[i]:wrench_ends[i + 1]], self._options[i])
+        return b"".join(parts)
