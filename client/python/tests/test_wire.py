@@ -121,6 +121,20 @@ def test_every_optional_field_and_long_lengths():
     assert len(expected[0].requests[0].grasp.contacts[0].SerializeToString()) == 145
 
 
+@pytest.mark.parametrize("frames", [(), ("tangents",), ("bitangents",),
+                                    ("tangents", "bitangents")])
+def test_every_contact_layout(frames):
+    # The Contact record leaves room for the frame vectors some grasp has.
+    rng = np.random.default_rng(5)
+    grasps = box_grasps(6)
+    for g in grasps[::2]:
+        for name in frames:
+            setattr(g, name, rng.normal(size=(len(g), 3)))
+    expected = batch_requests(grasps, [0, 0, -5], None, None, 10)
+    assert [b.data for b in encoded_batches(grasps, [0, 0, -5], None, None, 10)] \
+        == serialized(expected)
+
+
 def test_one_grasp_under_many_wrenches():
     grasp = box_grasps(1)[0]
     forces = [[0, 0, -1], [0, 0, 0], [1, 2, 3]]
@@ -225,7 +239,7 @@ def test_lazy_solutions_hold_what_the_eager_decode_reads(graspd):
     assert {"CONE_VIOLATED", "OPTIMAL", "MARGIN_UNREACHABLE"} <= statuses, statuses
     assert lazy[0].raw.violations  # the flow's violations are read lazily too
     names = [f.name for f in dataclasses.fields(Solution)]
-    arrays = set(arrays_from(lazy[0].raw)) | {"violations"}
+    arrays = set(arrays_from(lazy[0].raw)) | {"violations", "warnings", "initializer"}
     for s in lazy:
         assert not arrays & set(vars(s)), "arrays decoded before first access"
         eager = Solution.from_proto(s.raw)
