@@ -128,22 +128,31 @@ def in_process(graspctl, grasps, workers):
 def breakdown(client, grasps, repeats=7):
     """Prints the medians of solve_many's three parts for these candidates:
     encoding the requests, the SolveBatch calls on those bytes (answers
-    parsed), reading the answers into Solutions."""
-    from graspclient.client import batch_solutions, encoded_batches
-    parts = {"encode the requests": [], "SolveBatch calls": [], "read the answers": []}
+    parsed), reading the answers into Solutions; then, for reference, the
+    same calls with bytes in and bytes out (no parsing), and decoding every
+    answer's forces (what the Solutions leave to first access)."""
+    from graspclient.client import _SOLVE_BATCH, batch_solutions, encoded_batches
+    unparsed = client._channel.unary_unary(_SOLVE_BATCH)
+    parts = {"encode the requests": [], "SolveBatch calls": [], "read the answers": [],
+             "(calls, bytes only)": [], "(every answer's forces)": []}
     for _ in range(repeats):
         t0 = time.perf_counter()
         batches = encoded_batches(grasps, LOAD, None, OPTIONS, 10000)
         t1 = time.perf_counter()
         responses = [client._solve_batch(b.data, timeout=120) for b in batches]
         t2 = time.perf_counter()
-        for b, r in zip(batches, responses):
-            batch_solutions(b.items, r)
+        solutions = [s for b, r in zip(batches, responses) for s in batch_solutions(b.items, r)]
         t3 = time.perf_counter()
-        for name, seconds in zip(parts, (t1 - t0, t2 - t1, t3 - t2)):
+        for b in batches:
+            unparsed(b.data, timeout=120)
+        t4 = time.perf_counter()
+        for s in solutions:
+            s.forces
+        t5 = time.perf_counter()
+        for name, seconds in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
             parts[name].append(seconds)
     for name, seconds in parts.items():
-        print(f"  solve_many: {name:20s} {1e3 * sorted(seconds)[repeats // 2]:8.1f} ms")
+        print(f"  solve_many: {name:24s} {1e3 * sorted(seconds)[repeats // 2]:8.1f} ms")
 
 
 def main(argv=None):
@@ -157,7 +166,8 @@ def main(argv=None):
                    help="leave options.reportQuality off (the solve alone)")
     p.add_argument("--breakdown", action="store_true",
                    help="also time solve_many's parts: encoding the requests, the SolveBatch "
-                        "calls, reading the answers (medians of 7)")
+                        "calls, reading the answers (medians of 7), and for reference the calls "
+                        "on bytes alone and decoding every answer's forces")
     args = p.parse_args(argv)
     if args.no_quality:
         OPTIONS.clear()
