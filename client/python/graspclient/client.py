@@ -144,6 +144,9 @@ class Grasp:
 
 
 def _model_numbers(models: List[str]) -> List[int]:
+    first = _MODELS.get(models[0]) if models else None
+    if first is not None and models.count(models[0]) == len(models):  # one model for all
+        return [first] * len(models)
     numbers = [_MODELS.get(model) for model in models]
     if None in numbers:
         raise ValueError(f"contact {numbers.index(None)}: model must be one of {sorted(_MODELS)}")
