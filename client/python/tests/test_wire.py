@@ -203,11 +203,11 @@ def test_argument_errors_are_unchanged(arguments):
     assert str(got.value) == str(expected.value)
 
 
-@pytest.mark.parametrize("value", [0, 1, 127, 128, 300, 16383, 16384, 2**21, 2**31 - 1])
+@pytest.mark.parametrize("value", [1, 127, 128, 300, 16383, 16384, 2**21, 2**31 - 1, 2**35,
+                                   2**64 - 1])
 def test_varints_are_protobufs(value):
-    # SolveOptions.max_iterations is field 6, a varint: key 0x30.
-    assert b"\x30" + varint(value) == pb.SolveOptions(max_iterations=value).SerializeToString() \
-        or value == 0
+    # TraceEvent.call_id is field 2, a uint64: key 0x10.
+    assert b"\x10" + varint(value) == pb.TraceEvent(call_id=value).SerializeToString()
     assert varint(0) == b"\x00"
 
 
