@@ -469,7 +469,9 @@ def _id_bytes(grasp_id) -> bytes:
             return grasp_id.encode()
         except UnicodeEncodeError:
             pass
-    return pb.Grasp(id=grasp_id).id.encode()  # protobuf's own checks and errors
+    message = pb.Grasp()
+    message.id = grasp_id  # protobuf's own checks and errors (a constructor would take None)
+    return message.id.encode()
 
 
 def encoded_batches(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,

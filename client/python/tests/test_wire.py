@@ -135,6 +135,13 @@ def test_every_contact_layout(frames):
         == serialized(expected)
 
 
+def test_an_id_given_as_utf8_bytes():
+    grasp = box_grasps(1)[0]
+    grasp.id = "grïff".encode()
+    assert encoded_batches(grasp, [0, 0, -5], None, None, 10)[0].data == \
+        batch_requests(grasp, [0, 0, -5], None, None, 10)[0].SerializeToString()
+
+
 def test_one_grasp_under_many_wrenches():
     grasp = box_grasps(1)[0]
     forces = [[0, 0, -1], [0, 0, 0], [1, 2, 3]]
@@ -173,6 +180,12 @@ BAD = [
     (ValueError, lambda g: [Grasp(np.eye(3), np.eye(3), friction=0.5, model="hard",
                                   max_normal_force=np.ones((3, 1)))]),
     (TypeError, lambda g: [g[0], "box"]),
+    (TypeError, lambda g: [Grasp(g[0].positions, g[0].normals, friction=0.5,
+                                 torsional_friction=1.0, id=None)]),
+    (TypeError, lambda g: [Grasp(g[0].positions, g[0].normals, friction=0.5,
+                                 torsional_friction=1.0, id=7)]),
+    (ValueError, lambda g: [Grasp(g[0].positions, g[0].normals, friction=0.5,
+                                  torsional_friction=1.0, id="\ud800")]),
 ]
 
 
