@@ -770,7 +770,9 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
     const MaxMarginResult again =
         FindMaxMarginStart(model, external_wrench, above.best_margin, max_steps, true);
     r.iterations += again.iterations;
-    best = std::max({best, above.best_margin, again.best_margin});
+    // (A search that found nothing above its target says best_is_negative,
+    // with 0 for best_margin: no margin of any force.)
+    best = std::max({best, above.best_margin, again.best_is_negative ? -1.0 : again.best_margin});
     r.witness.resize(0);  // the climbs keep their force to themselves
   }
   return done(best);

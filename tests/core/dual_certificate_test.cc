@@ -196,5 +196,30 @@ TEST(MaxMarginStart, SaysNothingIsInsideTheConesExactlyWhereTheQualityIsNegative
   std::printf("%d loads out of every cone (%d proved), %d inside\n", negative, proved, positive);
 }
 
+// The quality's other side: a force whose margins all reach the quality
+// (less 1e-3) exists, found by the start's own search, also where the
+// probes were undecided and the primal fallback ended the search.
+TEST(LargestMargin, SomeForceReachesEveryQuality) {
+  int checked = 0;
+  for (const Case& c : testing::RandomCases(200, 37)) {
+    GraspModel m;
+    std::string error;
+    if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error) || m.rank() < 6) {
+      continue;
+    }
+    Vector6d loads[3] = {-Rhs(c.wrench), Rhs(c.wrench), -Rhs(c.wrench)};
+    loads[2].tail<3>() *= 20.0;
+    for (const Vector6d& fe : loads) {
+      const double quality = internal::FindLargestMargin(m, fe, 10000).margin;
+      if (!(quality > -0.99 && quality < 0.99)) continue;
+      ++checked;
+      const internal::MaxMarginResult start =
+          internal::FindMaxMarginStart(m, fe, quality - 1e-3, 10000);
+      EXPECT_TRUE(start.found) << "quality " << quality << " k " << m.contact_count();
+    }
+  }
+  EXPECT_GE(checked, 200);
+}
+
 }  // namespace
 }  // namespace grasp

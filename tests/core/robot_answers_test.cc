@@ -217,6 +217,39 @@ TEST(RobotAnswers, RefusalsAndLoweredFloorsStateTheQuality) {
   EXPECT_GE(lowered, 5);
 }
 
+// Three soft fingers around a cylinder, normals horizontal, the load
+// vertical: no force inside the cones holds it (the quality is about -0.83),
+// and the probes at the path's best are undecided, so the primal search
+// ends the quality. It read 0 (a failed search's placeholder taken for a
+// margin), and the refusal then stated 0 as the largest margin.
+TEST(RobotAnswers, ANegativeQualityStaysNegativeWhereTheProbesAreUndecided) {
+  Grasp grasp;
+  const double positions[3][3] = {{-20.478481014199524, -14.339868038133046, -19.004121771958708},
+                                  {12.77975613971809, -21.486689670801727, -10.582179543326752},
+                                  {-24.994537661774178, 0.522577337962977, -38.395690210984064}};
+  const double normals[3][2] = {{0.8191392405679809, 0.5735947215253219},
+                                {-0.5111902455887236, 0.8594675868320691},
+                                {0.9997815064709671, -0.02090309351851908}};
+  for (int i = 0; i < 3; ++i) {
+    Contact c;
+    c.position = Eigen::Vector3d(positions[i][0], positions[i][1], positions[i][2]);
+    c.normal = Eigen::Vector3d(normals[i][0], normals[i][1], 0.0);
+    c.friction = 0.5;
+    c.torsional_friction = 1.0;
+    grasp.contacts.push_back(c);
+  }
+  Wrench load;
+  load.force = Eigen::Vector3d(0.0, 0.0, -5.0);
+  SolverOptions o;
+  o.report_quality = true;
+  const SolveSummary s = Solve(grasp, load, o);
+  ASSERT_TRUE(s.max_margin.has_value());
+  EXPECT_LT(*s.max_margin, -0.8);
+  EXPECT_GT(*s.max_margin, -0.84);
+  EXPECT_EQ(s.status, Status::kMarginUnreachable);
+  EXPECT_EQ(s.message, "no force balancing the wrench lies inside every friction cone");
+}
+
 TEST(RobotAnswers, TheMaxMarginStartIsSizedToTheLoad) {
   int started = 0;
   for (const Case& c : RandomCases(300, 31)) {
