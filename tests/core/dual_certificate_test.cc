@@ -161,33 +161,44 @@ TEST(MaxMarginStart, RefusesOnlyWithAProofAndStartsBelowTheLargestMargin) {
   std::printf("%d refusals, %d proved; %d starts\n", refused, proved, started);
 }
 
-// "No force lies inside every cone" agrees with the quality: said wherever
-// the quality is below 0 (mostly with a proof), never where it is above.
-TEST(MaxMarginStart, SaysNothingIsInsideTheConesExactlyWhereTheQualityIsNegative) {
-  int negative = 0, proved = 0, positive = 0;
-  for (const Case& c : testing::RandomCases(120, 29)) {
+// Random grasps (rank 6, Coulomb) under their load as given, reversed, and
+// with a torque 20 times its own: many grasps hold the first, fewer the
+// others.
+struct Loaded {
+  GraspModel model;
+  Vector6d fe;
+};
+std::vector<Loaded> UnderThreeLoads(int count, unsigned seed) {
+  std::vector<Loaded> out;
+  for (const Case& c : testing::RandomCases(count, seed)) {
     GraspModel m;
     std::string error;
     if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error) || m.rank() < 6) {
       continue;
     }
-    // The load as given, reversed, and with a torque 20 times its own: many
-    // grasps hold the first, fewer the others.
     Vector6d loads[3] = {-Rhs(c.wrench), Rhs(c.wrench), -Rhs(c.wrench)};
     loads[2].tail<3>() *= 20.0;
-    for (const Vector6d& fe : loads) {
-      const double quality = internal::FindLargestMargin(m, fe, 10000).margin;
-      if (std::abs(quality) < 1e-3) continue;
-      const internal::MaxMarginResult r = internal::FindMaxMarginStart(m, fe, 0.1, 10000);
-      if (quality < 0.0) {
-        ++negative;
-        EXPECT_FALSE(r.found);
-        EXPECT_TRUE(r.best_is_negative) << "quality " << quality;
-        if (r.best_is_negative && r.refusal_proved) ++proved;
-      } else {
-        ++positive;
-        EXPECT_FALSE(r.best_is_negative) << "quality " << quality;
-      }
+    for (const Vector6d& fe : loads) out.push_back({m, fe});
+  }
+  return out;
+}
+
+// "No force lies inside every cone" agrees with the quality: said wherever
+// the quality is below 0 (mostly with a proof), never where it is above.
+TEST(MaxMarginStart, SaysNothingIsInsideTheConesExactlyWhereTheQualityIsNegative) {
+  int negative = 0, proved = 0, positive = 0;
+  for (const auto& [m, fe] : UnderThreeLoads(120, 29)) {
+    const double quality = internal::FindLargestMargin(m, fe, 10000).margin;
+    if (std::abs(quality) < 1e-3) continue;
+    const internal::MaxMarginResult r = internal::FindMaxMarginStart(m, fe, 0.1, 10000);
+    if (quality < 0.0) {
+      ++negative;
+      EXPECT_FALSE(r.found);
+      EXPECT_TRUE(r.best_is_negative) << "quality " << quality;
+      if (r.best_is_negative && r.refusal_proved) ++proved;
+    } else {
+      ++positive;
+      EXPECT_FALSE(r.best_is_negative) << "quality " << quality;
     }
   }
   EXPECT_GE(negative, 30);
@@ -201,22 +212,13 @@ TEST(MaxMarginStart, SaysNothingIsInsideTheConesExactlyWhereTheQualityIsNegative
 // probes were undecided and the primal fallback ended the search.
 TEST(LargestMargin, SomeForceReachesEveryQuality) {
   int checked = 0;
-  for (const Case& c : testing::RandomCases(200, 37)) {
-    GraspModel m;
-    std::string error;
-    if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error) || m.rank() < 6) {
-      continue;
-    }
-    Vector6d loads[3] = {-Rhs(c.wrench), Rhs(c.wrench), -Rhs(c.wrench)};
-    loads[2].tail<3>() *= 20.0;
-    for (const Vector6d& fe : loads) {
-      const double quality = internal::FindLargestMargin(m, fe, 10000).margin;
-      if (!(quality > -0.99 && quality < 0.99)) continue;
-      ++checked;
-      const internal::MaxMarginResult start =
-          internal::FindMaxMarginStart(m, fe, quality - 1e-3, 10000);
-      EXPECT_TRUE(start.found) << "quality " << quality << " k " << m.contact_count();
-    }
+  for (const auto& [m, fe] : UnderThreeLoads(200, 37)) {
+    const double quality = internal::FindLargestMargin(m, fe, 10000).margin;
+    if (!(quality > -0.99 && quality < 0.99)) continue;
+    ++checked;
+    const internal::MaxMarginResult start =
+        internal::FindMaxMarginStart(m, fe, quality - 1e-3, 10000);
+    EXPECT_TRUE(start.found) << "quality " << quality << " k " << m.contact_count();
   }
   EXPECT_GE(checked, 200);
 }
