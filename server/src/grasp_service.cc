@@ -62,6 +62,11 @@ CallInfo FromContext(const char* rpc, grpc::ServerContextBase* context) {
   }
   const auto deadline = context->deadline();
   call.deadline_passed = [deadline] { return std::chrono::system_clock::now() > deadline; };
+  // Transit (the client's deadline timer against the server's) took tens of
+  // milliseconds on a loaded machine; a quarter of a second covers it.
+  call.deadline_near = [deadline] {
+    return std::chrono::system_clock::now() > deadline - std::chrono::milliseconds(250);
+  };
   auto poll = std::make_shared<CancelPoll>(context);
   call.cancelled = [poll] { return (*poll)(); };
   return call;

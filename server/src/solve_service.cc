@@ -235,7 +235,7 @@ Outcome SolveService::Answer(const CallInfo& call, const grasp::v1::SolveRequest
     Outcome o;
     if (call.stalled && call.stalled()) {
       o = Refuse(Refusal::kStalled, StalledMessage());
-    } else if (deadline_passed()) {
+    } else if (deadline_passed() || (call.deadline_near && call.deadline_near())) {
       o = Refuse(Refusal::kDeadline, std::string("deadline passed ") + when);
     } else {
       o = Refuse(Refusal::kCancelled, write_failed ? "client stopped reading the stream"

@@ -30,6 +30,10 @@ struct CallInfo {
   std::string authorization;        // the header's value, or empty
   std::function<bool()> cancelled;  // the client went away
   std::function<bool()> deadline_passed;
+  // Close enough to the deadline that a cancellation is the client's
+  // deadline expiring: the server's deadline runs from the request's
+  // arrival, so it falls later than the client's by the transit time.
+  std::function<bool()> deadline_near;
   std::function<bool()> stalled;  // the reader took no data for too long
   bool read_only = false;         // neither read nor write the cache
 };

@@ -4,6 +4,7 @@
 #include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cmath>
@@ -367,7 +368,9 @@ TEST(GraspdStream, CancelMidStreamStopsTheSolve) {
 }
 
 TEST(GraspdBatchAndStream, AuthIsRequired) {
-  const std::string token_file = ::testing::TempDir() + "/graspd_batch_token";
+  // Per process: test binaries run side by side share TempDir.
+  const std::string token_file =
+      ::testing::TempDir() + "/graspd_batch_token." + std::to_string(getpid());
   std::ofstream(token_file) << "batch-token\n";
   Server server({"--auth-token-file=" + token_file});
   ASSERT_TRUE(server.started());
