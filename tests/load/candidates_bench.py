@@ -27,7 +27,6 @@ import numpy as np
 from google.protobuf import json_format
 
 from graspclient import Grasp, GraspClient, GraspError
-from graspclient._proto import pb, pb_grpc
 from graspclient.client import solve_request
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "client", "python",
@@ -95,11 +94,9 @@ def one_solve_each(client, grasps):
 
 
 def solve_stream(address, grasps):
-    import grpc
-    with grpc.insecure_channel(address) as channel:
-        stub = pb_grpc.GraspForceOptimizerStub(channel)
-        requests = (solve_request(g, LOAD, (0, 0, 0), OPTIONS) for g in grasps)
-        return [r.status for r in stub.SolveStream(requests, timeout=120)]
+    with GraspClient(address) as client:
+        return [s.status for s in client.solve_stream(((g, LOAD) for g in grasps),
+                                                      options=OPTIONS, timeout=120)]
 
 
 def in_process(graspctl, grasps, workers):
@@ -198,7 +195,7 @@ def main(argv=None):
         proc.wait()
     rates[f"in-process core, {args.workers} workers"] = len(grasps) / in_process(
         args.graspctl, grasps, args.workers)
-    names = [pb.SolveStatus.Name(s) for s in streamed]
+    names = streamed
     counts = {n: names.count(n) for n in sorted(set(names))}
     assert [s.status for s in many] == names, "solve_many and SolveStream disagree"
     print(f"{len(grasps)} candidates: {counts}")

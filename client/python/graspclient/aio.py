@@ -15,7 +15,7 @@ to one loop).
 
 from __future__ import annotations
 
-from typing import AsyncIterator, List, Optional, Sequence, Union
+from typing import AsyncIterable, AsyncIterator, Iterable, List, Optional, Sequence, Union
 
 import grpc
 import grpc.aio
@@ -31,6 +31,8 @@ from graspclient.client import (
     ManyOptions,
     Options,
     Solution,
+    StreamItem,
+    StreamRequests,
     batch_solutions,
     call_metadata,
     health_name,
@@ -88,6 +90,24 @@ class GraspClient(ClientBase):
                 raise GraspError(e.code(), e.details()) from None
             solutions.extend(batch_solutions(batch.items, response))
         return solutions
+
+    async def solve_stream(self, items: Union[Iterable[StreamItem], AsyncIterable[StreamItem]],
+                           *, options: Options = None,
+                           timeout: Optional[float] = None) -> AsyncIterator[Solution]:
+        """As graspclient.GraspClient.solve_stream; items may be an async
+        iterable too."""
+        requests = StreamRequests(items, options)
+        call = self._stub.SolveStream(requests.__aiter__(), timeout=timeout,
+                                      metadata=call_metadata(self._token))
+        try:
+            async for response in call:
+                yield Solution.lazy(response)
+        except grpc.RpcError as e:
+            raise GraspError(e.code(), e.details()) from None
+        finally:
+            call.cancel()
+        if requests.failure is not None:
+            raise requests.failure
 
     async def stream_iterations(self, grasp: Grasp, force: ArrayLike = (0, 0, 0),
                                 torque: ArrayLike = (0, 0, 0), *, options: Options = None,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Dict, Iterator, List, NamedTuple, Optional, Sequence, Tuple, Union
+from typing import Dict, Iterable, Iterator, List, NamedTuple, Optional, Sequence, Tuple, Union
 
 import grpc
 import numpy as np
@@ -369,6 +369,63 @@ def solve_request(grasp: Grasp, force, torque, options: Options,
     return request
 
 
+# solve_stream's items: (grasp, force) or (grasp, force, torque).
+StreamItem = Union[Tuple[Grasp, ArrayLike], Tuple[Grasp, ArrayLike, ArrayLike]]
+
+
+def stream_request(index: int, item: StreamItem,
+                   options: "pb.SolveOptions") -> "pb.SolveRequest":
+    """solve_stream's request for its item number `index` (named in errors)."""
+    if not isinstance(item, tuple) or len(item) not in (2, 3) or not isinstance(item[0], Grasp):
+        raise TypeError(f"solve_stream item {index} must be (grasp, force) or "
+                        f"(grasp, force, torque), not {type(item).__name__}")
+    vectors = []
+    for name, value in zip(("force", "torque"), (item[1], item[2] if len(item) == 3 else (0, 0, 0))):
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (3,):
+            raise ValueError(f"solve_stream item {index}: {name} must have 3 entries, "
+                             f"got shape {arr.shape}")
+        vectors.append(arr.tolist())
+    return solve_request(item[0], vectors[0], vectors[1], options)
+
+
+class StreamRequests:
+    """The requests of one solve_stream call, made from its items as gRPC
+    takes them. An item that cannot be sent ends the requests (graspd then
+    answers those before it and ends the call) and is kept to be raised on
+    the caller's side once they are read: gRPC would only cancel the call."""
+
+    def __init__(self, items, options: Options):
+        self._items = items
+        self._options = _options(options)
+        self.failure: Optional[Exception] = None
+
+    def __iter__(self):
+        for index, item in enumerate(self._items):
+            try:
+                request = stream_request(index, item, self._options)
+            except Exception as e:  # raised by the caller's loop instead
+                self.failure = e
+                return
+            yield request
+
+    async def __aiter__(self):
+        # Items from a plain or an async iterable.
+        if hasattr(self._items, "__aiter__"):
+            index = 0
+            async for item in self._items:
+                try:
+                    request = stream_request(index, item, self._options)
+                except Exception as e:
+                    self.failure = e
+                    return
+                index += 1
+                yield request
+        else:
+            for request in self:
+                yield request
+
+
 def _per_item_vectors(value, n: int, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape == (3,):
@@ -642,6 +699,35 @@ class GraspClient(ClientBase):
                 raise GraspError(e.code(), e.details()) from None
             solutions.extend(batch_solutions(batch.items, response))
         return solutions
+
+    def solve_stream(self, items: Iterable[StreamItem], *, options: Options = None,
+                     timeout: Optional[float] = None) -> Iterator[Solution]:
+        """One SolveStream call: a Solution per item, in order, as graspd
+        answers them.
+
+        items: (grasp, force) or (grasp, force, torque) tuples, each solved
+        with `options`, taken from the iterable as the call goes (a wrench
+        per control tick, say): graspd reads a request once it has written
+        the answer before it, and warm-starts each from the last answer for
+        the same grasp.id. Statuses are data, as in solve_many. timeout: the
+        whole call's deadline in seconds (None: none, the call lasts as long
+        as the items). Raises GraspError when the call fails (unreachable,
+        authentication, draining, the deadline), and an item's own error
+        (TypeError, ValueError) after the answers before it. Leaving the
+        loop early cancels the call.
+        """
+        requests = StreamRequests(items, options)
+        call = self._stub.SolveStream(iter(requests), timeout=timeout,
+                                      metadata=call_metadata(self._token))
+        try:
+            for response in call:
+                yield Solution.lazy(response)
+        except grpc.RpcError as e:
+            raise GraspError(e.code(), e.details()) from None
+        finally:
+            call.cancel()
+        if requests.failure is not None:
+            raise requests.failure
 
     def stream_iterations(self, grasp: Grasp, force: ArrayLike = (0, 0, 0),
                           torque: ArrayLike = (0, 0, 0), *, options: Options = None,
