@@ -111,6 +111,51 @@ class GraspClient {
     return answers;
   }
 
+  // One SolveStream call, for a controller or a planner walking a
+  // trajectory: an async iterable of SolveResponses (with `safe`), one per
+  // request, in order, as graspd answers. requests: an iterable or async
+  // iterable of SolveRequests, taken as the call goes (a wrench per control
+  // tick); graspd warm-starts each from the last answer for the same
+  // grasp.id. Statuses are data, as in solveMany. Throws GraspError when
+  // the call fails (unreachable, authentication, draining, the deadline).
+  // Leaving the loop early cancels the call. options.timeoutMs: the whole
+  // call's deadline (default none: the call lasts as long as the requests).
+  //   for await (const answer of client.solveStream(ticks())) { ... }
+  async *solveStream(requests, { timeoutMs } = {}) {
+    if (requests === null || typeof requests !== 'object' ||
+        !(Symbol.iterator in requests || Symbol.asyncIterator in requests)) {
+      throw new TypeError('solveStream takes an iterable of SolveRequests');
+    }
+    const callOptions = timeoutMs === undefined ? {} : { deadline: new Date(Date.now() + timeoutMs) };
+    const call = this.stub.SolveStream(this.metadata(null), callOptions);
+    // After the loop below has ended, a late error (the cancel) has no one
+    // to throw to; without a listener Node would raise it.
+    call.on('error', () => {});
+    let requestError = null;
+    // Requests are written as they come, as fast as the call takes them;
+    // graspd answers them one at a time.
+    (async () => {
+      try {
+        for await (const request of requests) {
+          if (!call.write(request)) await new Promise((resolve) => call.once('drain', resolve));
+        }
+        call.end();
+      } catch (err) {
+        requestError = err;
+        call.cancel();
+      }
+    })();
+    try {
+      for await (const response of call) yield markSafety(response);
+    } catch (err) {
+      if (requestError) throw requestError;
+      throw err.code !== undefined ? new GraspError(err) : err;
+    } finally {
+      call.cancel();
+    }
+    if (requestError) throw requestError;
+  }
+
   // Calls onIteration(iteration) per streamed iterate; resolves with the
   // final SolveResponse.
   streamIterations(request, onIteration) {

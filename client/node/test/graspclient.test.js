@@ -125,6 +125,59 @@ test('solveMany: statuses are data, in order, like Solve one by one', { skip: !b
   client.close();
 });
 
+test('solveStream: answers in order, statuses as data, warm starts along a trajectory', { skip: !binary }, async () => {
+  const client = new GraspClient(address);
+  const options = { reportQuality: true };
+  const paper = load('paper_gravity_margin0.json');
+  const below = boxRequest([[10, 0, -20], [-10, 10, -20], [-10, -10, -20]],
+    [[0, 0, 1], [0, 0, 1], [0, 0, 1]], [0, 0, 5], options);
+  const requests = [paper, below, paper];
+  const streamed = [];
+  for await (const answer of client.solveStream(requests)) streamed.push(answer);
+  const many = await client.solveMany(requests);
+  assert.deepEqual(streamed.map((a) => a.status), many.map((a) => a.status));
+  assert.deepEqual(streamed.map((a) => a.safe), [true, false, true]);
+  assert.ok(streamed[1].quality.maxMargin < 0);
+
+  // A trajectory from an async generator: one grasp id, a wrench per tick.
+  async function* ticks() {
+    for (let t = 0; t < 10; t++) {
+      const tick = load('paper_gravity_margin0.json');
+      tick.grasp.id = 'node-stream-trajectory';
+      tick.wrench.force.z *= 1 + 0.002 * t;
+      yield tick;
+    }
+  }
+  const warm = [];
+  for await (const answer of client.solveStream(ticks())) warm.push(answer.warmStarted);
+  assert.deepEqual(warm, [false, true, true, true, true, true, true, true, true, true]);
+  client.close();
+});
+
+test('solveStream: leaving early cancels the call, failures are GraspErrors', { skip: !binary }, async () => {
+  const client = new GraspClient(address);
+  function* endless() {
+    for (;;) yield load('paper_gravity_margin0.json');
+  }
+  let answered = 0;
+  for await (const answer of client.solveStream(endless())) {
+    assert.equal(answer.status, 'OPTIMAL');
+    if (++answered === 3) break;
+  }
+  assert.equal(answered, 3);
+  // The connection still serves.
+  assert.equal((await client.solve(load('paper_gravity_margin0.json'))).status, 'OPTIMAL');
+  client.close();
+  await assert.rejects(async () => {
+    for await (const _ of new GraspClient('127.0.0.1:1').solveStream([{}], { timeoutMs: 2000 })) {
+      // nothing is answered
+    }
+  }, (err) => err.code === grpc.status.UNAVAILABLE || err.code === grpc.status.DEADLINE_EXCEEDED);
+  await assert.rejects(async () => {
+    for await (const _ of client.solveStream(null)) { /* nothing */ }
+  }, TypeError);
+});
+
 test('solveMany validates its arguments and its batch limit', async () => {
   assert.throws(() => new GraspClient('127.0.0.1:1', { batchLimit: 0 }), /batchLimit/);
   assert.throws(() => new GraspClient('127.0.0.1:1', { batchLimit: 2.5 }), /batchLimit/);
