@@ -10,9 +10,12 @@ class LogSum {
  public:
   // term > 0 and finite (the caller checks).
   void Add(double term) {
-    int e = 0;
-    product_ = std::frexp(product_ * term, &e);  // kept in [0.5, 1): no overflow
-    exponent_ += e;
+    // Both factors in [0.5, 1) before they are multiplied: neither overflow
+    // nor a subnormal term rounding to 0.
+    int e_term = 0, e = 0;
+    const double mantissa = std::frexp(term, &e_term);
+    product_ = std::frexp(product_ * mantissa, &e);
+    exponent_ += e + e_term;
   }
   // log of the product of the terms added.
   double Value() const { return std::log(product_) + exponent_ * kLn2; }

@@ -509,16 +509,20 @@ void PlaceTheStart(const GraspModel& model, const Vector6d& rhs, double target,
   if (!result->found) result->message = "max-margin start lost its margin";
 }
 
-// The refusal from a quality already computed for this wrench, where it
-// decides: no force has every margin above the quality + 1e-4 (a proof
-// says so, or, where the probes left it to the primal search, phase I
-// failed there), so a target above that is refused, stating the quality
-// (the start's own search would state its path's best, a lower bound a few
-// percent short at times). Not where the target lies within the quality's
-// 1e-4. (Its witness as the start's far end was tried too: Newton then took
-// 9-41 steps where it took 5-17.)
+// The refusal from a quality already computed for this wrench, where its
+// proof decides: no force has every margin above the quality + 1e-4, so a
+// target above that is refused, stating the quality (the start's own search
+// would state its path's best, a lower bound a few percent short at times).
+// Not without a proof: a quality the primal search ended (phase I failing
+// once at quality + 1e-4) can be low, and a reachable target was refused
+// (RandomCases(400, 5)[221]: quality 0.76871, a floor 5e-4 above it
+// solved); the start's own search decides those. Not where the target lies
+// within the quality's 1e-4 either. (Its witness as the start's far end was
+// tried too: Newton then took 9-41 steps where it took 5-17.)
 bool RefuseByTheQuality(double target, const LargestMarginResult& known, MaxMarginResult* result) {
-  if (known.limit_reached || !(known.margin + kQualityResolution < target)) return false;
+  if (!known.proof || known.limit_reached || !(known.margin + kQualityResolution < target)) {
+    return false;
+  }
   if (known.margin + kQualityResolution < 0.0) {
     result->best_is_negative = true;
   } else if (known.margin >= 0.0) {
@@ -526,7 +530,7 @@ bool RefuseByTheQuality(double target, const LargestMarginResult& known, MaxMarg
   } else {
     return false;  // within 1e-4 of 0: whether a force is inside every cone is open
   }
-  result->refusal_proved = known.proof.has_value();
+  result->refusal_proved = true;
   return true;
 }
 

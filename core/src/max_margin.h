@@ -62,8 +62,9 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
 // target to the largest margin: of the order of the load, not of the
 // homogenised search's scale.
 // known: the quality, when the caller has already computed it for this
-// model and wrench (report_quality). A target more than 1e-4 above it is
-// refused without a search of its own, stating the quality as the best.
+// model and wrench (report_quality). Where its proof covers a target (more
+// than 1e-4 above it), the target is refused without a search of its own,
+// stating the quality as the best.
 MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& external_wrench,
                                    double target, int max_steps, bool exact_best = false,
                                    bool feasibility_only = false,

@@ -63,9 +63,14 @@ CallInfo FromContext(const char* rpc, grpc::ServerContextBase* context) {
   const auto deadline = context->deadline();
   call.deadline_passed = [deadline] { return std::chrono::system_clock::now() > deadline; };
   // Transit (the client's deadline timer against the server's) took tens of
-  // milliseconds on a loaded machine; a quarter of a second covers it.
-  call.deadline_near = [deadline] {
-    return std::chrono::system_clock::now() > deadline - std::chrono::milliseconds(250);
+  // milliseconds on a loaded machine; a quarter of a second covers it. Only
+  // for calls that had more than that to begin with: for a shorter one the
+  // window would cover its whole life, and every cancel would read as its
+  // deadline.
+  constexpr auto kTransit = std::chrono::milliseconds(250);
+  const bool long_enough = deadline - std::chrono::system_clock::now() > kTransit;
+  call.deadline_near = [deadline, long_enough, kTransit] {
+    return long_enough && std::chrono::system_clock::now() > deadline - kTransit;
   };
   auto poll = std::make_shared<CancelPoll>(context);
   call.cancelled = [poll] { return (*poll)(); };

@@ -189,12 +189,13 @@ TEST(RobotAnswers, QualityIsTheLargestMarginToOneInTenThousand) {
   EXPECT_LE(beyond_the_start, compared / 5);
 }
 
-// With report_quality, the answer and the quality agree: a refusal states
-// the quality as its largest reachable margin, and a default floor out of
-// reach is lowered to half of the quality. (Without it, both come from the
-// start's own search, a lower bound that can sit a few percent below.)
+// With report_quality, the answer and the quality agree where the quality
+// has its proof: a refusal states the quality as its largest reachable
+// margin, and a default floor out of reach is lowered to half of the
+// quality. (Without a proof, and without report_quality, both come from the
+// start's own search, a lower bound that can sit a little below.)
 TEST(RobotAnswers, RefusalsAndLoweredFloorsStateTheQuality) {
-  int refused = 0, lowered = 0;
+  int refused = 0, refused_exact = 0, lowered = 0, lowered_exact = 0;
   for (const Case& c : RandomCases(600, 83)) {
     SolverOptions o;
     o.report_quality = true;
@@ -203,18 +204,38 @@ TEST(RobotAnswers, RefusalsAndLoweredFloorsStateTheQuality) {
     if (s.margin_floor && !s.warnings.empty() &&
         s.warnings.back().find("default margin floor") != std::string::npos) {
       ++lowered;
-      EXPECT_EQ(*s.margin_floor, 0.5 * *s.max_margin) << s.warnings.back();
+      if (*s.margin_floor == 0.5 * *s.max_margin) ++lowered_exact;
+      EXPECT_NEAR(*s.margin_floor, 0.5 * *s.max_margin, 1e-3) << s.warnings.back();
       EXPECT_GE(s.min_margin, *s.margin_floor - 1e-9);
     }
     o.margin_floor = 0.3;
     const SolveSummary floored = Solve(c.grasp, c.wrench, o);
     if (floored.status == Status::kMarginUnreachable) {
       ++refused;
-      EXPECT_EQ(floored.min_margin, *floored.max_margin) << floored.message;
+      if (floored.min_margin == *floored.max_margin) ++refused_exact;
+      EXPECT_NEAR(floored.min_margin, *floored.max_margin, 1e-3) << floored.message;
     }
   }
   EXPECT_GE(refused, 20);
+  EXPECT_GE(refused_exact, refused * 3 / 4);
   EXPECT_GE(lowered, 5);
+  EXPECT_GE(lowered_exact, lowered / 2);
+}
+
+// A quality the primal search ended (no proof) sits more than 1e-4 low
+// here: a floor 2e-4 above it is reachable, and must not be refused on the
+// quality's word (it was, until refusals took the quality only with its
+// proof).
+TEST(RobotAnswers, AQualityWithoutItsProofRefusesNothing) {
+  const Case c = RandomCases(400, 5)[221];
+  SolverOptions o;
+  o.report_quality = true;
+  const SolveSummary s = Solve(c.grasp, c.wrench, o);
+  ASSERT_TRUE(s.max_margin.has_value());
+  o.margin_floor = *s.max_margin + 2e-4;
+  const SolveSummary above = Solve(c.grasp, c.wrench, o);
+  EXPECT_EQ(above.status, Status::kOptimal) << above.message;
+  EXPECT_GE(above.min_margin, *o.margin_floor - 1e-9);
 }
 
 // Three soft fingers around a cylinder, normals horizontal, the load
