@@ -2,10 +2,8 @@
 
 import json
 import os
-import re
 import subprocess
 import sys
-import urllib.request
 
 import pytest
 
@@ -29,21 +27,11 @@ def bench(graspctl, server, *flags, check=True):
     return out, (json.loads(out.stdout) if out.stdout.strip() else None)
 
 
-def metric(server, name, **labels):
-    text = urllib.request.urlopen(f"http://127.0.0.1:{server.metrics_port}/metrics").read().decode()
-    total = 0.0
-    for line in text.splitlines():
-        m = re.match(rf"^{name}(\{{[^}}]*\}})? (\S+)$", line)
-        if m and all(f'{k}="{v}"' in (m.group(1) or "") for k, v in labels.items()):
-            total += float(m.group(2))
-    return total
-
-
 def test_closed_loop_counts_match_the_server_and_warmup_is_not_counted(graspctl):
     with running_graspd() as server:
         _, r = bench(graspctl, server, "--concurrency", "2", "--duration", "1",
                      "--warmup", "2")
-        served = metric(server, "graspd_requests_total", rpc="Solve", code="OK")
+        served = server.metric("graspd_requests_total", rpc="Solve", code="OK")
     assert r["rpc"] == "solve" and r["concurrency"] == 2 and r["warmup_seconds"] == 2
     assert r["errors"] == {}
     assert r["ok"] > 0 and 0.9 < r["seconds"] < 3  # the measured phase only (not 3 s)
@@ -56,7 +44,7 @@ def test_closed_loop_counts_match_the_server_and_warmup_is_not_counted(graspctl)
 def test_open_loop_holds_its_rate_and_ids_fill_the_cache(graspctl):
     with running_graspd() as server:
         _, r = bench(graspctl, server, "--rate", "200", "--duration", "2", "--ids", "50")
-        entries = metric(server, "graspd_cache_entries")
+        entries = server.metric("graspd_cache_entries")
     assert r["rate"] == 200 and r["ids"] == 50
     assert 360 <= r["ok"] <= 401  # 400 due, minus any still due at the end
     assert entries == 50
@@ -68,9 +56,9 @@ def test_check_and_stream(graspctl, rpc, counted):
         _, r = bench(graspctl, server, "--rpc", rpc, "--duration", "0.5")
         assert r["rpc"] == rpc and r["ok"] > 0 and r["errors"] == {}
         if counted:
-            assert metric(server, "graspd_requests_total", rpc=counted, code="OK") >= r["ok"]
+            assert server.metric("graspd_requests_total", rpc=counted, code="OK") >= r["ok"]
         else:
-            assert metric(server, "graspd_requests_total", rpc="Solve") == 0
+            assert server.metric("graspd_requests_total", rpc="Solve") == 0
 
 
 def test_errors_are_counted_by_code_and_exit_4(graspctl, tmp_path):

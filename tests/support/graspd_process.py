@@ -3,10 +3,12 @@
 import contextlib
 import json
 import os
+import re
 import signal
 import subprocess
 import tempfile
 import time
+import urllib.request
 
 import pytest
 
@@ -31,6 +33,18 @@ class Graspd:
         """What graspd has logged so far (for failure messages)."""
         with open(self.log_path) as f:
             return f.read()
+
+    def metric(self, name: str, **labels) -> float:
+        """The sum of /metrics' series `name` whose labels include these
+        (0 when none is exported yet)."""
+        url = f"http://127.0.0.1:{self.metrics_port}/metrics"
+        text = urllib.request.urlopen(url, timeout=10).read().decode()
+        total = 0.0
+        for line in text.splitlines():
+            m = re.match(rf"^{name}(\{{[^}}]*\}})? (\S+)$", line)
+            if m and all(f'{k}="{v}"' in (m.group(1) or "") for k, v in labels.items()):
+                total += float(m.group(2))
+        return total
 
 
 @contextlib.contextmanager

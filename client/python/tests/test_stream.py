@@ -3,9 +3,7 @@ statuses as data, warm starts along a trajectory, an item's own error, and
 leaving early cancels the call; the same on grpc.aio."""
 
 import asyncio
-import re
 import time
-import urllib.request
 
 import numpy as np
 import pytest
@@ -27,12 +25,6 @@ def mixed_items():
     items = [(paper, force, torque), (BELOW, [0, 0, 5]), (paper, force, torque)]
     items += [(g, [0, 0, -5]) for g in box_grasps(5)]
     return items
-
-
-def metric(metrics_port, name):
-    text = urllib.request.urlopen(f"http://127.0.0.1:{metrics_port}/metrics", timeout=5).read()
-    m = re.search(re.escape(name) + r" ([0-9.e+-]+)", text.decode())
-    return float(m.group(1)) if m else 0.0
 
 
 def test_answers_come_in_order_with_statuses_as_data(graspd):
@@ -90,17 +82,19 @@ def leave_early(server):
         while True:
             yield (paper, force, torque)
 
-    name = 'graspd_requests_total{code="CANCELLED",rpc="SolveStream"}'
-    before = metric(server.metrics_port, name)
+    def cancelled():
+        return server.metric("graspd_requests_total", code="CANCELLED", rpc="SolveStream")
+
+    before = cancelled()
     with GraspClient(server.address) as client:
         stream = client.solve_stream(endless())
         assert next(stream).status == "OPTIMAL"
         stream.close()
     for _ in range(100):
-        if metric(server.metrics_port, name) == before + 1:
+        if cancelled() == before + 1:
             break
         time.sleep(0.05)
-    assert metric(server.metrics_port, name) == before + 1
+    assert cancelled() == before + 1
 
 
 def test_call_failures_are_grasp_errors():
