@@ -106,8 +106,7 @@ class GraspClient(ClientBase):
             raise GraspError(e.code(), e.details()) from None
         finally:
             call.cancel()
-        if requests.failure is not None:
-            raise requests.failure
+        requests.raise_failure()
 
     async def stream_iterations(self, grasp: Grasp, force: ArrayLike = (0, 0, 0),
                                 torque: ArrayLike = (0, 0, 0), *, options: Options = None,

@@ -400,30 +400,38 @@ class StreamRequests:
         self._options = _options(options)
         self.failure: Optional[Exception] = None
 
+    def _request(self, index: int, item) -> Optional["pb.SolveRequest"]:
+        try:
+            return stream_request(index, item, self._options)
+        except Exception as e:  # raised by the caller's loop instead
+            self.failure = e
+            return None
+
     def __iter__(self):
         for index, item in enumerate(self._items):
-            try:
-                request = stream_request(index, item, self._options)
-            except Exception as e:  # raised by the caller's loop instead
-                self.failure = e
+            request = self._request(index, item)
+            if request is None:
                 return
             yield request
 
     async def __aiter__(self):
         # Items from a plain or an async iterable.
-        if hasattr(self._items, "__aiter__"):
-            index = 0
-            async for item in self._items:
-                try:
-                    request = stream_request(index, item, self._options)
-                except Exception as e:
-                    self.failure = e
-                    return
-                index += 1
-                yield request
-        else:
+        if not hasattr(self._items, "__aiter__"):
             for request in self:
                 yield request
+            return
+        index = 0
+        async for item in self._items:
+            request = self._request(index, item)
+            if request is None:
+                return
+            index += 1
+            yield request
+
+    def raise_failure(self) -> None:
+        """Raises the item error that ended the requests, if one did."""
+        if self.failure is not None:
+            raise self.failure
 
 
 def _per_item_vectors(value, n: int, name: str) -> np.ndarray:
@@ -726,8 +734,7 @@ class GraspClient(ClientBase):
             raise GraspError(e.code(), e.details()) from None
         finally:
             call.cancel()
-        if requests.failure is not None:
-            raise requests.failure
+        requests.raise_failure()
 
     def stream_iterations(self, grasp: Grasp, force: ArrayLike = (0, 0, 0),
                           torque: ArrayLike = (0, 0, 0), *, options: Options = None,
