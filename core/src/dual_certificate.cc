@@ -213,6 +213,13 @@ bool CertifiesUnreachable(const GraspModel& model, const Vector6d& rhs, double m
   return true;
 }
 
+namespace {
+
+// A stage's centring tolerance (lambda^2).
+constexpr double kCentredEnough = 1e-2;
+
+}  // namespace
+
 MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double margin, int* steps) {
   MarginProbe probe;
   if (!(margin < 1.0 && margin > -1.0) || !(model.ScaleRows(rhs).squaredNorm() > 0.0)) {
@@ -303,12 +310,18 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
         }
         return probe;
       }
-      if (decrement_sq < 1e-10) {
+      // Centred enough for the next stage at lambda ~ 0.1: the stage's
+      // outcome needs no more (a proof is any iterate with u > 0, checked
+      // exactly; a force is taken after the polish below), and each stage
+      // saves its last two or three quadratic steps (1e-10 before: 19 350
+      // against 15 289 probe steps on phase_ratios' 300 grasps).
+      if (decrement_sq < kCentredEnough) {
         centred = true;
         break;
       }
     }
-    // From a centred point, u* <= u + degree / T: no proof exists, and the
+    // From a centred point, u* <= u + degree / T (at lambda ~ 0.1 nearly so:
+    // a guide to what to try next, never a claim): no proof exists, and the
     // point's force balances a multiple lambda ~ -u* of the load. That
     // multiple can be small (forces far above the load), so the centre is
     // first polished until the force's imbalance is far below it.

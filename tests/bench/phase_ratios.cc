@@ -2,7 +2,7 @@
 // default options: Coulomb, the default floor), in each solve's own
 // timings: the max-margin start's time against the Newton phase's, and a
 // solve with report_quality against the same solve without, and the time
-// of MaxMargin (the quality alone). Prints medians and 90th percentiles; the
+// of MaxMargin (the quality alone), also against the solve without. Prints medians and 90th percentiles; the
 // ratios are the readable part on a shared machine.
 //
 //   build/tests/bench/phase_ratios [k]   (k = 0: 3..9 contacts in turn)
@@ -44,7 +44,7 @@ int main(int argc, char** argv) {
   std::mt19937 rng(5);
   const grasp::ContactModel models[] = {grasp::ContactModel::kSoftFinger,
                                         grasp::ContactModel::kHardFinger};
-  std::vector<double> start_ratio, quality_ratio, quality_seconds;
+  std::vector<double> start_ratio, quality_ratio, quality_seconds, alone_ratio;
   for (int i = 0; i < 300; ++i) {
     const grasp::Grasp g = grasp::testing::SurfaceGrasp(
         static_cast<grasp::testing::Shape>(i % 3), k > 0 ? k : 3 + i % 7, models[i % 2], 1.0, &rng);
@@ -62,6 +62,7 @@ int main(int argc, char** argv) {
     for (int r = 0; r < 5; ++r) grasp::MaxMargin(g, w, SolverOptions());
     quality_seconds.push_back(
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / 5);
+    alone_ratio.push_back(quality_seconds.back() / plain);
   }
   std::printf(
       "k %d: %zu max-margin starts, start / Newton phase median %.2f (p90 %.2f); "
@@ -70,4 +71,6 @@ int main(int argc, char** argv) {
       k, start_ratio.size(), Quantile(start_ratio, 0.5), Quantile(start_ratio, 0.9),
       quality_ratio.size(), Quantile(quality_ratio, 0.5), Quantile(quality_ratio, 0.9),
       1e6 * Quantile(quality_seconds, 0.5), 1e6 * Quantile(quality_seconds, 0.9));
+  std::printf("MaxMargin alone / solve without quality median %.2f (p90 %.2f)\n",
+              Quantile(alone_ratio, 0.5), Quantile(alone_ratio, 0.9));
 }
