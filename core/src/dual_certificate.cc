@@ -217,10 +217,16 @@ namespace {
 
 // A stage's centring tolerance (lambda^2).
 constexpr double kCentredEnough = 1e-2;
+// A trail point's barrier gap against the margins' difference (on the
+// slacks' scale) that lets a new probe start there: 1, the deepest such
+// point (10 and 3 left more steps: 12 400 and 11 700 against 11 300 on
+// phase_ratios' grasps; a start too deep is caught by the caller's retry).
+constexpr double kTrailRoom = 1.0;
 
 }  // namespace
 
-MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double margin, int* steps) {
+MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double margin, int* steps,
+                        ProbeTrail* trail) {
   MarginProbe probe;
   if (!(margin < 1.0 && margin > -1.0) || !(model.ScaleRows(rhs).squaredNorm() > 0.0)) {
     return probe;
@@ -236,6 +242,36 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
   // barrier weight where its pull on u (degree / scale) balances T.
   const double scale = std::max(phase.MeanAxis(v), 1e-300);
   double u = phase.SmallestSlack(v) - scale;
+  double first_weight = phase.degree() / scale;
+  std::vector<ProbeTrail::Point> passed;  // this probe's trail
+  if (trail != nullptr) {
+    // The deepest point of the last probe whose stage's gap (degree / T, on
+    // the slacks' scale) is at least kTrailRoom times the margins'
+    // difference; its u is taken anew, as far below the smallest slack as
+    // the gap (the new margin's cones differ).
+    const double room = kTrailRoom * std::abs(margin - trail->margin) * scale;
+    for (const ProbeTrail::Point& p : trail->points) {
+      if (!(phase.degree() / p.weight >= room)) break;
+      const double slack = phase.SmallestSlack(p.v);
+      if (!std::isfinite(slack)) break;
+      v = p.v;
+      first_weight = p.weight;
+      u = slack - phase.degree() / p.weight;
+      passed.push_back(p);
+    }
+    trail->started_deeper = passed.size() > 1;
+    if (!passed.empty()) passed.pop_back();  // recorded again as its stage starts
+    trail->margin = margin;
+    trail->points.clear();
+  }
+  // Every return below leaves this probe's trail behind.
+  struct TrailKeeper {
+    ProbeTrail* trail;
+    std::vector<ProbeTrail::Point>* passed;
+    ~TrailKeeper() {
+      if (trail != nullptr) trail->points.swap(*passed);
+    }
+  } keeper{trail, &passed};
 
   // A force from the point: scaled onto the load, put back exactly onto the
   // equilibrium, then its margins measured.
@@ -297,8 +333,9 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
   // A probe that can decide does so in tens of steps; where the barrier is
   // unbounded (contacts squeezing among themselves) stages never centre.
   const int step_limit = *steps + 150;
-  for (double weight = phase.degree() / scale; weight < 1e14 / scale; weight *= 10.0) {
+  for (double weight = first_weight; weight < 1e14 / scale; weight *= 10.0) {
     bool centred = false;
+    if (trail != nullptr) passed.push_back({v, weight});
     if (*steps > step_limit) return probe;
     for (int inner = 0; inner < 50; ++inner) {
       double decrement_sq = 0.0;
@@ -329,6 +366,9 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
       if (try_force(weight)) return probe;
       continue;
     }
+    // The centre's force first: it often has the margin already, and the
+    // polish below costs up to six steps.
+    if (try_force(weight)) return probe;
     for (int polish = 0; polish < 6; ++polish) {
       double decrement_sq = 0.0;
       if (!newton_step(weight, &decrement_sq) || decrement_sq < 1e-28) break;

@@ -15,6 +15,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <vector>
 
 #include "grasp/core/grasp_model.h"
 
@@ -34,12 +35,30 @@ struct MarginProbe {
   double reached_margin = 0.0;    // kReached: min_i rho_i of forces
 };
 
+// The centred points a probe passed through, one at the start of each
+// barrier stage, and its margin. A later probe of the same grasp and load
+// at a nearby margin starts from the deepest of them whose stage is still
+// coarse against the margins' difference (its barrier gap is wider), instead
+// of from the first stage: successive probes of one quality retrace the
+// same coarse stages otherwise.
+struct ProbeTrail {
+  struct Point {
+    Eigen::Matrix<double, 5, 1> v;
+    double weight = 0.0;
+  };
+  double margin = 0.0;
+  std::vector<Point> points;
+  bool started_deeper = false;  // the last probe started past its first stage
+};
+
 // Undecided where neither was found: with no normal-force limits, that is
 // where a subset of the contacts can squeeze the object among themselves
 // above the margin (every proof then sits on the dual cones' boundary, out
 // of the barrier's reach). Contacts with a normal-force limit are not
 // handled (undecided). *steps counts Newton steps whatever the outcome.
-MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double margin, int* steps);
+// trail (optional): read for the start, then replaced by this probe's own.
+MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double margin, int* steps,
+                        ProbeTrail* trail = nullptr);
 
 // The lowest margin y proves out of reach (>= every contact's
 // 1 - z3 / |D^-1 z_t|); 1 or more when y proves nothing.

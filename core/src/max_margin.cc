@@ -742,11 +742,16 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
   double proved = 1.0, reach = kQualityResolution;
   std::optional<double> retry;  // a margin to probe after an undecided probe
   int undecided = 0;
+  ProbeTrail trail;  // each probe starts where the last one's stages allow
   for (int round = 0; round < 40 && best + kQualityResolution < std::min(proved, 1.0); ++round) {
     const double m = std::min(best + reach, 0.5 * (best + proved));
     const double probed = retry ? *retry : std::max(m, best + kQualityResolution);
     retry.reset();
-    MarginProbe probe = ProbeMargin(model, rhs, probed, &r.iterations);
+    MarginProbe probe = ProbeMargin(model, rhs, probed, &r.iterations, &trail);
+    if (trail.started_deeper && probe.outcome == MarginProbe::Outcome::kUndecided) {
+      trail.points.clear();  // the same probe from its first stage
+      probe = ProbeMargin(model, rhs, probed, &r.iterations, &trail);
+    }
     if (probe.outcome == MarginProbe::Outcome::kUnreachable) {
       proved = std::min({proved, probed, ProvedMargin(model, rhs, probe.y)});
       r.proof = probe.y;

@@ -86,6 +86,46 @@ TEST(MarginProbe, NeverProvesAReachedMarginUnreachable) {
   EXPECT_GE(checked, 40);
 }
 
+// A probe that starts from the last probe's trail (dual_certificate.h)
+// answers as the same probe from its first stage does, wherever both decide,
+// and the probes of a quality's search take fewer steps from their trails.
+TEST(MarginProbe, AProbeFromATrailDecidesAsAColdOne) {
+  int compared = 0, started_deeper = 0, warm_steps = 0, cold_steps = 0;
+  for (const Case& c : testing::RandomCases(150, 23)) {
+    GraspModel m;
+    std::string error;
+    if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error) || m.rank() < 6) {
+      continue;
+    }
+    const Vector6d rhs = Rhs(c.wrench);
+    const internal::LargestMarginResult q = internal::FindLargestMargin(m, -rhs, 10000);
+    if (!q.proof || q.margin <= -0.9 || q.margin >= 0.9) continue;
+    // A search's sequence: below the quality, then above it, then between.
+    internal::ProbeTrail trail;
+    for (double offset : {-3e-3, 4e-4, -2e-4, 1.5e-4}) {
+      const double margin = q.margin + offset;
+      int cold = 0;
+      const internal::MarginProbe a = internal::ProbeMargin(m, rhs, margin, &cold);
+      int warm = 0;
+      const internal::MarginProbe b = internal::ProbeMargin(m, rhs, margin, &warm, &trail);
+      started_deeper += trail.started_deeper ? 1 : 0;
+      cold_steps += cold, warm_steps += warm;
+      using Outcome = internal::MarginProbe::Outcome;
+      if (a.outcome == Outcome::kUndecided || b.outcome == Outcome::kUndecided) continue;
+      ++compared;
+      EXPECT_EQ(a.outcome, b.outcome) << "margin " << margin << " quality " << q.margin;
+      // Above the quality's proof no force exists; below its witness a
+      // proof cannot.
+      EXPECT_EQ(b.outcome, offset > 0.0 ? Outcome::kUnreachable : Outcome::kReached);
+      if (b.outcome == Outcome::kReached) EXPECT_GT(SmallestMargin(m, b.forces), margin);
+    }
+  }
+  // (196 compared, 72 started deeper, 2 478 steps against 3 673 when written.)
+  EXPECT_GE(compared, 150);
+  EXPECT_GE(started_deeper, compared / 4);
+  EXPECT_LT(warm_steps, cold_steps);
+}
+
 TEST(LargestMargin, EveryQualityIsWitnessedByAForceAndMostByAProof) {
   std::mt19937 rng(11);
   int witnessed = 0, proved = 0, compared = 0;
