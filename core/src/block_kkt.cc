@@ -1,12 +1,13 @@
 #include "block_kkt.h"
 
 #include <Eigen/Cholesky>
-#include <Eigen/LU>
+#include <Eigen/LU>  // the 4x4 inverse
 #include <cmath>
 #include <memory>
 #include <vector>
 
 #include "newton_kkt.h"
+#include "small_lu.h"
 
 namespace grasp::internal {
 namespace {
@@ -31,6 +32,7 @@ class Eliminated {
   bool EliminateBlocks(const BlockKktProblem& p) {
     k_ = static_cast<int>(p.blocks->size());
     inverse_.resize(k_);
+    columns_.resize(k_);
     z_.resize(k_);
     y_.resize(k_);
     Reduced& s = s_;
@@ -48,7 +50,8 @@ class Eliminated {
         if (llt.info() != Eigen::Success) return false;
         inverse_[i] = llt.solve(Eigen::Matrix4d::Identity());
       }
-      const Columns b = BlockColumns(i);
+      columns_[i] = BlockColumns(p, i);
+      const Columns& b = columns_[i];
       z_[i].noalias() = inverse_[i] * b;
       // The upper triangle only (s is symmetric), coefficient-wise: at
       // 9 x 4 x 9 (phase-I) Eigen's operator* would take its general matrix
@@ -80,7 +83,7 @@ class Eliminated {
       kkt.template bottomLeftCorner<R, M>() = kkt.template topRightCorner<M, R>().transpose();
     }
     kkt.template bottomRightCorner<R, R>() = -s.template bottomRightCorner<R, R>();
-    lu_.compute(kkt);
+    lu_.Compute(kkt);
     // Partial pivoting has no rank test: reject a (near) singular pivot.
     const double smallest = lu_.matrixLU().diagonal().cwiseAbs().minCoeff();
     const double largest = lu_.matrixLU().diagonal().cwiseAbs().maxCoeff();
@@ -94,9 +97,9 @@ class Eliminated {
     rhs.template tail<R>() = b3;
     for (int i = 0; i < k_; ++i) {
       y_[i].noalias() = inverse_[i] * b1.segment<4>(4 * i);
-      rhs.noalias() -= BlockColumns(i).transpose() * y_[i];
+      rhs.noalias() -= columns_[i].transpose() * y_[i];
     }
-    const Both sol = lu_.solve(rhs);
+    const Both sol = lu_.Solve(rhs);
     dh->resize(4 * k_);
     for (int i = 0; i < k_; ++i) dh->segment<4>(4 * i) = y_[i] - z_[i] * sol;
     if constexpr (M > 0) *dg = sol.template head<M>();
@@ -212,21 +215,22 @@ class Eliminated {
   }
 
  private:
-  Columns BlockColumns(int i) const {
+  static Columns BlockColumns(const BlockKktProblem& p, int i) {
     Columns b;
-    if constexpr (M > 0) b.template leftCols<M>() = p_->coupling->template middleRows<4>(4 * i);
-    b.template rightCols<R>() = p_->rows->template middleCols<4>(4 * i).transpose();
+    if constexpr (M > 0) b.template leftCols<M>() = p.coupling->template middleRows<4>(4 * i);
+    b.template rightCols<R>() = p.rows->template middleCols<4>(4 * i).transpose();
     return b;
   }
 
   const BlockKktProblem* p_ = nullptr;
   int k_ = 0;
   std::vector<Eigen::Matrix4d> inverse_;
-  std::vector<Columns, Eigen::aligned_allocator<Columns>> z_;
+  // [C, A_h^T] per block, and H^-1 times it.
+  std::vector<Columns, Eigen::aligned_allocator<Columns>> columns_, z_;
   std::vector<Eigen::Vector4d> y_;
   Reduced s_;
   bool eliminated_ = false;  // s_ and the blocks' inverses hold a problem's elimination
-  Eigen::PartialPivLU<Reduced> lu_;
+  SmallLu<C> lu_;
   Eigen::VectorXd b1_, dh_, r1_, ddh_;
 };
 
