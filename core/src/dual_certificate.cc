@@ -228,6 +228,14 @@ constexpr double kTrailRoom = 1.0;
 MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double margin, int* steps,
                         ProbeTrail* trail) {
   MarginProbe probe;
+  // The last probe's trail is read below; from here on the trail is this
+  // probe's (empty where it returns before its first stage).
+  ProbeTrail last;
+  if (trail != nullptr) {
+    last = std::move(*trail);
+    *trail = ProbeTrail{};
+    trail->margin = margin;
+  }
   if (!(margin < 1.0 && margin > -1.0) || !(model.ScaleRows(rhs).squaredNorm() > 0.0)) {
     return probe;
   }
@@ -249,8 +257,8 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
     // the slacks' scale) is at least kTrailRoom times the margins'
     // difference; its u is taken anew, as far below the smallest slack as
     // the gap (the new margin's cones differ).
-    const double room = kTrailRoom * std::abs(margin - trail->margin) * scale;
-    for (const ProbeTrail::Point& p : trail->points) {
+    const double room = kTrailRoom * std::abs(margin - last.margin) * scale;
+    for (const ProbeTrail::Point& p : last.points) {
       if (!(phase.degree() / p.weight >= room)) break;
       const double slack = phase.SmallestSlack(p.v);
       if (!std::isfinite(slack)) break;
@@ -261,8 +269,6 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
     }
     trail->started_deeper = passed.size() > 1;
     if (!passed.empty()) passed.pop_back();  // recorded again as its stage starts
-    trail->margin = margin;
-    trail->points.clear();
   }
   // Every return below leaves this probe's trail behind.
   struct TrailKeeper {

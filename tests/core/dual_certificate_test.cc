@@ -126,6 +126,27 @@ TEST(MarginProbe, AProbeFromATrailDecidesAsAColdOne) {
   EXPECT_LT(warm_steps, cold_steps);
 }
 
+// A probe that returns before its first stage (a margin outside (-1, 1))
+// leaves an empty trail of its own, not the last probe's.
+TEST(MarginProbe, AProbeThatCannotStartLeavesAnEmptyTrail) {
+  const Case c = testing::RandomCases(40, 23)[3];
+  GraspModel m;
+  std::string error;
+  ASSERT_TRUE(GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error)) << error;
+  const Vector6d rhs = Rhs(c.wrench);
+  const internal::LargestMarginResult q = internal::FindLargestMargin(m, -rhs, 10000);
+  internal::ProbeTrail trail;
+  int steps = 0;
+  internal::ProbeMargin(m, rhs, q.margin - 1e-3, &steps, &trail);
+  internal::ProbeMargin(m, rhs, q.margin - 5e-4, &steps, &trail);
+  ASSERT_FALSE(trail.points.empty());
+  const internal::MarginProbe out = internal::ProbeMargin(m, rhs, 1.0, &steps, &trail);
+  EXPECT_EQ(out.outcome, internal::MarginProbe::Outcome::kUndecided);
+  EXPECT_TRUE(trail.points.empty());
+  EXPECT_FALSE(trail.started_deeper);
+  EXPECT_EQ(trail.margin, 1.0);
+}
+
 TEST(LargestMargin, EveryQualityIsWitnessedByAForceAndMostByAProof) {
   std::mt19937 rng(11);
   int witnessed = 0, proved = 0, compared = 0;
