@@ -25,6 +25,7 @@ constexpr double kQualityResolution = 1e-4;
 
 struct PhaseOneResult {
   bool feasible = false;  // found u > 0
+  bool proved_infeasible = false;  // a centred point's gap shows u* < 0
   double u = -std::numeric_limits<double>::infinity();
   double u_upper = std::numeric_limits<double>::infinity();
   Eigen::VectorXd h;
@@ -238,7 +239,10 @@ class PhaseOne {
         r.feasible = true;
         return r;
       }
-      if (centred && r.u_upper < 0.0) return r;  // certified: no force for this margin
+      if (centred && r.u_upper < 0.0) {  // certified: no force for this margin
+        r.proved_infeasible = true;
+        return r;
+      }
     }
     r.feasible = u > 0.0;
     return r;
@@ -461,9 +465,11 @@ bool HomogenisedStart(const GraspModel& model, const Vector6d& rhs, Eigen::Vecto
 
 // The largest margin's barrier path (LargestMarginPath), started from any
 // force pressing at every contact: margins above -1, by the quick search
-// and then the full one. *pressing is false where no such force exists.
+// and then the full one. *pressing is false where no such force was found,
+// and *none_proved (optional) then says whether the search proved none exists.
 PhaseOne::PathPoint PathFromAPressingForce(const PhaseOne& phase_one, const Eigen::VectorXd& h0,
-                                           double s0, bool* pressing, int* steps) {
+                                           double s0, bool* pressing, int* steps,
+                                           bool* none_proved = nullptr) {
   PhaseOneResult any = phase_one.Run(h0, s0, Sigma(-1.0), true, true);
   *steps += any.steps;
   if (!any.feasible) {
@@ -471,6 +477,7 @@ PhaseOne::PathPoint PathFromAPressingForce(const PhaseOne& phase_one, const Eige
     *steps += any.steps;
   }
   *pressing = any.feasible;
+  if (none_proved != nullptr) *none_proved = !any.feasible && any.proved_infeasible;
   if (!any.feasible) return {};
   PhaseOne::PathPoint end = phase_one.LargestMarginPath(any.h, any.s);
   *steps += end.steps;
@@ -699,8 +706,8 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
   std::optional<double> path_best;
   if (HomogenisedStart(model, rhs, &h0, &s0)) {
     bool pressing = false;
-    const PhaseOne::PathPoint end =
-        PathFromAPressingForce(phase_one, h0, s0, &pressing, &r.iterations);
+    const PhaseOne::PathPoint end = PathFromAPressingForce(phase_one, h0, s0, &pressing,
+                                                           &r.iterations, &r.none_pressing_proved);
     if (!pressing) {  // no force presses at every contact
       r.margin = -1.0;
       return r;

@@ -51,6 +51,14 @@ struct LargestMarginResult {
   std::optional<Vector6d> proof;
   int iterations = 0;
   bool limit_reached = false;
+  // margin -1: the phase-I search proved that no force presses at every
+  // contact (every force has a margin of -1 or below somewhere).
+  bool none_pressing_proved = false;
+  // Within 1e-4 for certain: by the proof, by the bound 1 no margin exceeds,
+  // or (at -1, "-1 and below") by the phase-I's proof.
+  bool certified() const {
+    return proof.has_value() || margin + 1e-4 >= 1.0 || (margin <= -1.0 && none_pressing_proved);
+  }
 };
 LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& external_wrench,
                                       int max_steps);

@@ -139,6 +139,7 @@ void ClearForASolve(SolveSummary* s) {
   s->initial.seconds = 0.0;
   s->margin_floor.reset();
   s->max_margin.reset();
+  s->max_margin_certified = false;
   s->cost = 0.0;
   s->iterations = 0;
   s->min_margin = 0.0;
@@ -737,7 +738,10 @@ void SolveInto(SolveWorkspace* run, const Grasp& grasp, const Wrench& wrench,
                                                run->problem.options.ResolvedMaxInitialIterations());
   }
   SolveProblem(run, options, warm_start, hooks, t0, s);
-  if (run->quality) s->max_margin = run->quality->margin;
+  if (run->quality) {
+    s->max_margin = run->quality->margin;
+    s->max_margin_certified = run->quality->certified();
+  }
 }
 
 // An exception inside the core (allocation failure, or one thrown by a

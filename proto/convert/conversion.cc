@@ -180,6 +180,7 @@ void ToProto(const SolveSummary& s, v1::SolveResponse* r) {
   }
   if (s.max_margin) {
     r->mutable_quality()->set_max_margin(*s.max_margin);
+    r->mutable_quality()->set_certified(s.max_margin_certified);
   } else {
     r->clear_quality();
   }

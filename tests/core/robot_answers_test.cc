@@ -236,6 +236,33 @@ TEST(RobotAnswers, AQualityWithoutItsProofRefusesNothing) {
   const SolveSummary above = Solve(c.grasp, c.wrench, o);
   EXPECT_EQ(above.status, Status::kOptimal) << above.message;
   EXPECT_GE(above.min_margin, *o.margin_floor - 1e-9);
+  // So that quality cannot say it is certain to 1e-4.
+  EXPECT_FALSE(s.max_margin_certified);
+}
+
+// A quality that says it is certified to 1e-4 is: a floor 2e-4 above it
+// cannot be reached by a solve that searches on its own (without the
+// quality, whose proof would refuse it at once). Most are certified.
+TEST(RobotAnswers, ACertifiedQualityHasNoForceAboveIt) {
+  int certified = 0, checked = 0, with_quality = 0;
+  for (const Case& c : RandomCases(400, 5)) {
+    SolverOptions o;
+    o.report_quality = true;
+    const SolveSummary s = Solve(c.grasp, c.wrench, o);
+    if (!s.max_margin) continue;
+    ++with_quality;
+    if (!s.max_margin_certified) continue;
+    ++certified;
+    if (*s.max_margin <= -1.0 || *s.max_margin + 2e-4 >= 1.0) continue;
+    SolverOptions floor;
+    floor.margin_floor = *s.max_margin + 2e-4;
+    const SolveSummary above = Solve(c.grasp, c.wrench, floor);
+    ++checked;
+    EXPECT_NE(above.status, Status::kOptimal)
+        << "quality " << *s.max_margin << " reached " << above.min_margin;
+  }
+  EXPECT_GE(checked, 150);  // 175 when written
+  EXPECT_GE(certified, with_quality * 95 / 100) << certified << " of " << with_quality;
 }
 
 // Three soft fingers around a cylinder, normals horizontal, the load
@@ -267,6 +294,7 @@ TEST(RobotAnswers, ANegativeQualityStaysNegativeWhereTheProbesAreUndecided) {
   ASSERT_TRUE(s.max_margin.has_value());
   EXPECT_LT(*s.max_margin, -0.8);
   EXPECT_GT(*s.max_margin, -0.84);
+  EXPECT_FALSE(s.max_margin_certified);  // the primal search's, without a proof
   EXPECT_EQ(s.status, Status::kMarginUnreachable);
   EXPECT_EQ(s.message, "no force balancing the wrench lies inside every friction cone");
 }

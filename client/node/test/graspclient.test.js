@@ -109,6 +109,9 @@ test('solveMany: statuses are data, in order, like Solve one by one', { skip: !b
   assert.match(answers[1].message, /contact 2: friction/);
   assert.equal(answers[2].safe, false);
   assert.ok(answers[2].quality.maxMargin < 0);
+  // Each quality says whether a dual proof certifies it to 1e-4.
+  assert.equal(answers[0].quality.certified, true);
+  assert.equal(typeof answers[2].quality.certified, 'boolean');
   for (const [i, request] of requests.entries()) {
     let one = null;
     try {

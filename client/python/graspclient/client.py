@@ -178,9 +178,12 @@ class Quality:
     """SolveResponse.quality (options report_quality): max_margin is the
     largest achievable smallest safety margin for the wrench, in the
     request's friction convention; negative when no force inside the cones
-    balances it."""
+    balances it. certified: max_margin is certain to 1e-4 (a dual proof);
+    False where it is only a force's margin, a lower bound that may be a few
+    1e-4 below the largest margin."""
 
     max_margin: float
+    certified: bool
 
 
 @dataclasses.dataclass
@@ -281,7 +284,8 @@ def _scalars(r: "pb.SolveResponse") -> dict:
         "friction_convention": (_CONVENTION_NAMES.get(convention)
                                 or pb.FrictionConvention.Name(convention)),
         "margin_floor": r.margin_floor if r.HasField("margin_floor") else None,
-        "quality": Quality(r.quality.max_margin) if r.HasField("quality") else None,
+        "quality": (Quality(r.quality.max_margin, r.quality.certified)
+                    if r.HasField("quality") else None),
         "grasp_id": r.grasp_id,
         "raw": r,
     }

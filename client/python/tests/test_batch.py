@@ -13,7 +13,7 @@ import pytest
 
 from graspclient import DEFAULT_BATCH_LIMIT, Grasp, GraspClient, GraspError, Solution
 from graspclient._proto import pb
-from graspclient.client import batch_requests
+from graspclient.client import Quality, batch_requests
 from rpc_support import example, skip_if_unimplemented
 
 from test_client import load_case
@@ -111,6 +111,10 @@ def test_a_refused_item_without_forces_is_a_solution():
     s = Solution.from_proto(r)
     assert (s.status, s.safe, s.grasp_id) == ("MARGIN_UNREACHABLE", False, "box-7")
     assert s.message == r.message and s.quality.max_margin == 0.0625
+    assert s.quality.certified is False  # not set on the wire: not certified
+    certified = Solution.from_proto(pb.SolveResponse(
+        quality=pb.GraspQuality(max_margin=0.5, certified=True))).quality
+    assert certified == Quality(0.5, True)
     assert s.forces.shape == (0, 4) and s.object_forces.shape == (0, 3)
     assert s.frames.shape == (0, 3, 3) and s.margins.shape == (0,)
     assert s.warnings == [] and s.margin_floor is None
@@ -180,6 +184,8 @@ def test_quality_matches_a_bisection_on_the_margin(graspd):
         with skip_if_unimplemented("SolveBatch"):
             batch = client.solve_many(grasps, [0, 0, -5], options={"reportQuality": True})
         assert all(s.quality is not None for s in batch)
+        # graspd says which qualities a dual proof certifies: nearly all.
+        assert sum(s.quality.certified for s in batch) >= len(batch) - 2
         feasible = [i for i, s in enumerate(batch) if s.quality.max_margin > 1e-3][:8]
         assert len(feasible) >= 3, [s.status for s in batch]
         for i in feasible:
