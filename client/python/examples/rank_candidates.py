@@ -96,15 +96,18 @@ def main(argv=None) -> int:
     print("statuses: " + ", ".join(f"{k} {v}" for k, v in counts.most_common()))
     margins = np.array([s.quality.max_margin for s in solutions if s.quality is not None])
     if margins.size:
+        uncertain = sum(1 for s in solutions if s.quality is not None and not s.quality.certified)
         print(f"quality (max margin): {np.sum(margins > 0)} can hold the load, "
-              f"median {np.median(margins):.4f}, max {margins.max():.4f}")
+              f"median {np.median(margins):.4f}, max {margins.max():.4f}, "
+              f"{uncertain} not certified to 1e-4")
     best = best_candidate(solutions)
     if best < 0:
         print("no candidate can hold the load")
     else:
         s, g = solutions[best], grasps[best]
-        print(f"best: candidate {best}, max margin {s.quality.max_margin:.4f}, status {s.status}, "
-              f"min margin of the forces {s.min_margin:.4f}")
+        certainty = "certified" if s.quality.certified else "a lower bound"
+        print(f"best: candidate {best}, max margin {s.quality.max_margin:.4f} ({certainty}), "
+              f"status {s.status}, min margin of the forces {s.min_margin:.4f}")
         for i, (pos, n, f) in enumerate(zip(np.asarray(g.positions), np.asarray(g.normals),
                                             s.object_forces)):
             print(f"  contact {i}: at ({pos[0]:7.2f}, {pos[1]:7.2f}, {pos[2]:7.2f}) mm, "

@@ -256,5 +256,7 @@ def test_rank_candidates_example(graspd):
     margins = [s.quality.max_margin for s in solutions if s.safe]
     assert solutions[best].quality.max_margin == max(margins)
     assert f"best: candidate {best}, max margin {max(margins):.4f}" in out.stdout
+    uncertain = sum(1 for s in solutions if not s.quality.certified)
+    assert f"{uncertain} not certified to 1e-4" in out.stdout
     assert sum(1 for s in solutions if s.quality.max_margin < 0) > 0  # some cannot hold it
     assert f"OPTIMAL {sum(s.status == 'OPTIMAL' for s in solutions)}" in out.stdout
