@@ -20,8 +20,6 @@ constexpr int kS = 0;  // global variable indices
 constexpr int kU = 1;
 // Centring tolerance (lambda^2) of each barrier stage.
 constexpr double kCentred = 1e-10;
-// The quality's certificate: no force has every margin above quality + this.
-constexpr double kQualityResolution = 1e-4;
 
 struct PhaseOneResult {
   bool feasible = false;  // found u > 0

@@ -39,6 +39,9 @@ struct MaxMarginResult {
   std::string message;
 };
 
+// The quality's certificate: no force has every margin above quality + this.
+constexpr double kQualityResolution = 1e-4;
+
 // The largest reachable smallest margin (max over equilibrium forces of
 // min_i rho_i), certified to within 1e-4: no force has every margin above
 // the value + 1e-4. Where no force inside every cone balances the wrench,
@@ -57,7 +60,8 @@ struct LargestMarginResult {
   // Within 1e-4 for certain: by the proof, by the bound 1 no margin exceeds,
   // or (at -1, "-1 and below") by the phase-I's proof.
   bool certified() const {
-    return proof.has_value() || margin + 1e-4 >= 1.0 || (margin <= -1.0 && none_pressing_proved);
+    return proof.has_value() || margin + kQualityResolution >= 1.0 ||
+           (margin <= -1.0 && none_pressing_proved);
   }
 };
 LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& external_wrench,

@@ -510,8 +510,9 @@ bool FindStart(SolveWorkspace* run, Eigen::VectorXd* x, SolveSummary* s) {
   // The max-margin start: margins above max(rho_d, floor). It allocates (its
   // own buffers, and the shrink's options).
   const auto target_of = [&] { return std::max(p.target, run->guarded ? run->floor : 0.0); };
-  internal::MaxMarginResult mm = internal::FindMaxMarginStart(
-      p.model, p.fe, target_of(), cap, false, false, run->quality ? &*run->quality : nullptr);
+  const internal::LargestMarginResult* known = run->quality ? &*run->quality : nullptr;
+  internal::MaxMarginResult mm =
+      internal::FindMaxMarginStart(p.model, p.fe, target_of(), cap, false, false, known);
   s->initial.iterations = mm.iterations;
   if (mm.limit_reached) {
     std::ostringstream out;
@@ -530,8 +531,7 @@ bool FindStart(SolveWorkspace* run, Eigen::VectorXd* x, SolveSummary* s) {
       << "; solved with the floor at half of it, " << Format(lowered);
     s->warnings.push_back(w.str());
     run->SetFloor(lowered);
-    mm = internal::FindMaxMarginStart(p.model, p.fe, target_of(), cap, false, false,
-                                      run->quality ? &*run->quality : nullptr);
+    mm = internal::FindMaxMarginStart(p.model, p.fe, target_of(), cap, false, false, known);
     s->initial.iterations += mm.iterations;
   }
   if (!mm.found || !usable(mm.forces)) {

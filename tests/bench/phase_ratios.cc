@@ -2,8 +2,9 @@
 // default options: Coulomb, the default floor), in each solve's own
 // timings: the max-margin start's time against the Newton phase's, and a
 // solve with report_quality against the same solve without, and the time
-// of MaxMargin (the quality alone), also against the solve without. Prints medians and 90th percentiles; the
-// ratios are the readable part on a shared machine.
+// of MaxMargin (the quality alone), also against the solve without. Prints
+// medians and 90th percentiles; the ratios are the readable part on a
+// shared machine.
 //
 //   build/tests/bench/phase_ratios [k]   (k = 0: 3..9 contacts in turn)
 #include <algorithm>

@@ -195,9 +195,8 @@ def main(argv=None):
         proc.wait()
     rates[f"in-process core, {args.workers} workers"] = len(grasps) / in_process(
         args.graspctl, grasps, args.workers)
-    names = streamed
-    counts = {n: names.count(n) for n in sorted(set(names))}
-    assert [s.status for s in many] == names, "solve_many and SolveStream disagree"
+    counts = {n: streamed.count(n) for n in sorted(set(streamed))}
+    assert [s.status for s in many] == streamed, "solve_many and SolveStream disagree"
     print(f"{len(grasps)} candidates: {counts}")
     for name, rate in rates.items():
         print(f"{name:32s} {rate:10.0f} candidates/s")
