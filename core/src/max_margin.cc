@@ -195,14 +195,20 @@ class PhaseOne {
     double u = MinEigenvalue(h, sigma) - scale;
     BarrierSystem sys;
     Eigen::VectorXd hn;
-    for (double t_weight = t_start; t_weight < 1e13; t_weight *= 10.0) {
+    bool singular = false;
+    for (double t_weight = t_start; t_weight < 1e13 && !singular; t_weight *= 10.0) {
       bool centred = false;  // the gap below bounds u* only on the central path
       // The barrier's value at (h, s, u), once known at this weight: the
       // line search's last accepted trial.
       std::optional<double> value;
       for (int inner = 0; inner < 60; ++inner) {
         Derivatives(h, s, u, sigma, t_weight, &sys.g, &sys.blocks, &sys.c, &sys.e, &sys.gg);
-        if (!sys.Solve(rows_, global_rows_)) break;
+        // The Hessian does not depend on the weight: a system singular here
+        // is singular at every later weight, and the point no longer moves.
+        if (!sys.Solve(rows_, global_rows_)) {
+          singular = true;
+          break;
+        }
         const BlockKktStep& step = sys.step;
         ++r.steps;
         if (step.decrement_squared < kCentred) {
