@@ -210,6 +210,7 @@ class Eliminated {
     if (!consistent) curvature = Curvature(p, dh_, dg);  // of the refined step
     step->dh = dh_;
     step->dg = dg;
+    step->nu = nu;
     step->decrement_squared = curvature;
     return step->dh.allFinite() && step->dg.allFinite();
   }

@@ -32,6 +32,9 @@ struct BlockKktStep {
   Eigen::VectorXd dg;
   // Newton decrement squared: -(g . step), equal to step^T H step.
   double decrement_squared = 0.0;
+  // The rows' multipliers (the phase-I shape only): at a centred point,
+  // A_h^T nu = -g_h and A_g^T nu = -g_g.
+  Eigen::VectorXd nu;
 };
 
 // Solves the system above with iterative refinement (Newton's shape, see

@@ -78,6 +78,8 @@ class DualPhaseOne {
   }
 
   Vector6d Y(const Vector5d& v) const { return y0_ + n_ * v; }
+  // v of a y on the plane r . y = -1.
+  Vector5d V(const Vector6d& y) const { return n_.transpose() * (y - y0_); }
 
   // The mean |z3| over the contacts at v: the slacks' scale.
   double MeanAxis(const Vector5d& v) const {
@@ -224,6 +226,20 @@ constexpr double kCentredEnough = 1e-2;
 constexpr double kTrailRoom = 1.0;
 
 }  // namespace
+
+ProbeTrail TrailFromDualPoint(const GraspModel& model, const Vector6d& rhs, double margin,
+                              const Vector6d& y, double u) {
+  ProbeTrail trail;
+  trail.margin = margin;
+  if (!(margin < 1.0 && margin > -1.0) || !y.allFinite()) return trail;
+  const DualPhaseOne phase(model, rhs, 1.0 - margin);
+  const Vector5d v = phase.V(y);
+  const double below = phase.SmallestSlack(v) - u;
+  if (!(below > 0.0) || !std::isfinite(below)) return trail;
+  const double deepest = phase.degree() / below;
+  for (int j = 4; j >= 0; --j) trail.points.push_back({v, deepest * std::pow(10.0, -j)});
+  return trail;
+}
 
 MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double margin, int* steps,
                         ProbeTrail* trail) {

@@ -51,6 +51,16 @@ struct ProbeTrail {
   bool started_deeper = false;  // the last probe started past its first stage
 };
 
+// A trail for a first probe, from a dual point known elsewhere (the
+// largest-margin path's multipliers): y with r . y = -1 and a shift u such
+// that G_i^T y - u e3 lies inside the dual cones of `margin` at every contact.
+// Its points are y at barrier weights from the one that puts u as far below
+// the smallest slack as the barrier's gap, down by 10x four times (the probe
+// starts from the deepest its margin's difference allows). Empty where u is
+// not below every slack.
+ProbeTrail TrailFromDualPoint(const GraspModel& model, const Vector6d& rhs, double margin,
+                              const Vector6d& y, double u);
+
 // Undecided where neither was found: with no normal-force limits, that is
 // where a subset of the contacts can squeeze the object among themselves
 // above the margin (every proof then sits on the dual cones' boundary, out

@@ -266,6 +266,12 @@ class PhaseOne {
     double s = 0.0, kappa = 0.0;
     int steps = 0;
     bool ok = false;
+    // The dual point of the last centred stage (its multipliers): y with
+    // r . y = -1 and u such that G_i^T y - u e3 lies inside the dual cones
+    // of the margin 1 - dual_kappa (has_dual false: no stage centred).
+    bool has_dual = false;
+    Vector6d dual_y = Vector6d::Zero();
+    double dual_u = 0.0, dual_kappa = 0.0;
   };
   PathPoint LargestMarginPath(Eigen::VectorXd h, double s) const {
     PathPoint r;
@@ -304,7 +310,10 @@ class PhaseOne {
           break;
         }
         ++r.steps;
-        if (step.decrement_squared < 1e-3) break;
+        if (step.decrement_squared < 1e-3) {
+          KeepDualPoint(step.nu, s, kappa, &r);
+          break;
+        }
         if (!value) value = ValueK(h, s, kappa, t_weight);
         double alpha = 1.0;
         bool moved = false;
@@ -325,6 +334,21 @@ class PhaseOne {
     }
     r.h = std::move(h), r.s = s, r.kappa = kappa, r.ok = true;
     return r;
+  }
+
+  // At a centred point the multipliers nu of the rows [G; e3^T] (the
+  // normalisation) have G_i^T nu_G + nu_6 e3 = -g_i, the barrier's -gradient,
+  // inside the dual cone of K_kappa, and -r . nu_G + nu_6 = 1 / s: with
+  // y' = nu_G and u' = -nu_6 scaled by 1 / (u' + 1 / s), a dual point on the
+  // probes' plane r . y = -1. (No limits here: the probes take none.)
+  void KeepDualPoint(const Eigen::VectorXd& nu, double s, double kappa, PathPoint* r) const {
+    if (nu.size() != 7 || !(s > 0.0)) return;
+    const double c = -nu[6] + 1.0 / s;
+    if (!(c > 0.0) || !std::isfinite(c)) return;
+    r->has_dual = true;
+    r->dual_y = nu.head<6>() / c;
+    r->dual_u = -nu[6] / c;
+    r->dual_kappa = kappa;
   }
 
   double MinEigenvalue(const Eigen::VectorXd& h, double sigma) const {
@@ -708,6 +732,7 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
   Eigen::VectorXd h0;
   double s0 = 0.0;
   std::optional<double> path_best;
+  ProbeTrail trail;  // each probe starts where the last one's stages allow
   if (HomogenisedStart(model, rhs, &h0, &s0)) {
     bool pressing = false;
     const PhaseOne::PathPoint end = PathFromAPressingForce(phase_one, h0, s0, &pressing,
@@ -715,6 +740,10 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
     if (!pressing) {  // no force presses at every contact
       r.margin = -1.0;
       return r;
+    }
+    if (end.ok && end.has_dual) {
+      // The first probe starts from the path's own dual point.
+      trail = TrailFromDualPoint(model, rhs, 1.0 - end.dual_kappa, end.dual_y, end.dual_u);
     }
     if (end.ok) {
       r.witness = end.h / end.s;
@@ -753,7 +782,6 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
   double proved = 1.0, reach = kQualityResolution;
   std::optional<double> retry;  // a margin to probe after an undecided probe
   int undecided = 0;
-  ProbeTrail trail;  // each probe starts where the last one's stages allow
   for (int round = 0; round < 40 && best + kQualityResolution < std::min(proved, 1.0); ++round) {
     const double m = std::min(best + reach, 0.5 * (best + proved));
     const double probed = retry ? *retry : std::max(m, best + kQualityResolution);

@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <functional>
 #include <random>
 
 #include "grasp/core/grasp_model.h"
@@ -89,9 +90,38 @@ TEST(MarginProbe, NeverProvesAReachedMarginUnreachable) {
 // A probe that starts from the last probe's trail (dual_certificate.h)
 // answers as the same probe from its first stage does, wherever both decide,
 // and the probes of a quality's search take fewer steps from their trails.
-TEST(MarginProbe, AProbeFromATrailDecidesAsAColdOne) {
+// Probes at a search's sequence of margins around a quality (below it, then
+// above it, then between), each from its first stage and from trail():
+// wherever both decide, the same outcome, and the right one (above the
+// quality's proof no force exists; below its witness a proof cannot).
+struct ProbePairs {
   int compared = 0, started_deeper = 0, warm_steps = 0, cold_steps = 0;
-  for (const Case& c : testing::RandomCases(150, 23)) {
+};
+void ProbeBothWays(const GraspModel& m, const Vector6d& rhs, double quality,
+                   const std::function<internal::ProbeTrail*()>& trail, ProbePairs* pairs) {
+  using Outcome = internal::MarginProbe::Outcome;
+  for (double offset : {-3e-3, 4e-4, -2e-4, 1.5e-4}) {
+    const double margin = quality + offset;
+    int cold = 0, warm = 0;
+    const internal::MarginProbe a = internal::ProbeMargin(m, rhs, margin, &cold);
+    internal::ProbeTrail* t = trail();
+    const internal::MarginProbe b = internal::ProbeMargin(m, rhs, margin, &warm, t);
+    pairs->started_deeper += t->started_deeper ? 1 : 0;
+    pairs->cold_steps += cold, pairs->warm_steps += warm;
+    if (a.outcome == Outcome::kUndecided || b.outcome == Outcome::kUndecided) continue;
+    ++pairs->compared;
+    EXPECT_EQ(a.outcome, b.outcome) << "margin " << margin << " quality " << quality;
+    EXPECT_EQ(b.outcome, offset > 0.0 ? Outcome::kUnreachable : Outcome::kReached);
+    if (b.outcome == Outcome::kReached) EXPECT_GT(SmallestMargin(m, b.forces), margin);
+  }
+}
+
+// Calls fn(model, rhs, quality) for each case whose quality has a proof and
+// lies inside (-0.9, 0.9).
+void ForEachProvedQuality(const std::vector<Case>& cases,
+                          const std::function<void(const GraspModel&, const Vector6d&,
+                                                   const internal::LargestMarginResult&)>& fn) {
+  for (const Case& c : cases) {
     GraspModel m;
     std::string error;
     if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error) || m.rank() < 6) {
@@ -100,30 +130,43 @@ TEST(MarginProbe, AProbeFromATrailDecidesAsAColdOne) {
     const Vector6d rhs = Rhs(c.wrench);
     const internal::LargestMarginResult q = internal::FindLargestMargin(m, -rhs, 10000);
     if (!q.proof || q.margin <= -0.9 || q.margin >= 0.9) continue;
-    // A search's sequence: below the quality, then above it, then between.
-    internal::ProbeTrail trail;
-    for (double offset : {-3e-3, 4e-4, -2e-4, 1.5e-4}) {
-      const double margin = q.margin + offset;
-      int cold = 0;
-      const internal::MarginProbe a = internal::ProbeMargin(m, rhs, margin, &cold);
-      int warm = 0;
-      const internal::MarginProbe b = internal::ProbeMargin(m, rhs, margin, &warm, &trail);
-      started_deeper += trail.started_deeper ? 1 : 0;
-      cold_steps += cold, warm_steps += warm;
-      using Outcome = internal::MarginProbe::Outcome;
-      if (a.outcome == Outcome::kUndecided || b.outcome == Outcome::kUndecided) continue;
-      ++compared;
-      EXPECT_EQ(a.outcome, b.outcome) << "margin " << margin << " quality " << q.margin;
-      // Above the quality's proof no force exists; below its witness a
-      // proof cannot.
-      EXPECT_EQ(b.outcome, offset > 0.0 ? Outcome::kUnreachable : Outcome::kReached);
-      if (b.outcome == Outcome::kReached) EXPECT_GT(SmallestMargin(m, b.forces), margin);
-    }
+    fn(m, rhs, q);
   }
+}
+
+TEST(MarginProbe, AProbeFromATrailDecidesAsAColdOne) {
+  ProbePairs pairs;
+  ForEachProvedQuality(testing::RandomCases(150, 23), [&](const GraspModel& m, const Vector6d& rhs,
+                                                          const internal::LargestMarginResult& q) {
+    internal::ProbeTrail trail;
+    ProbeBothWays(
+        m, rhs, q.margin, [&] { return &trail; }, &pairs);
+  });
   // (196 compared, 72 started deeper, 2 478 steps against 3 673 when written.)
-  EXPECT_GE(compared, 150);
-  EXPECT_GE(started_deeper, compared / 4);
-  EXPECT_LT(warm_steps, cold_steps);
+  EXPECT_GE(pairs.compared, 150);
+  EXPECT_GE(pairs.started_deeper, pairs.compared / 4);
+  EXPECT_LT(pairs.warm_steps, pairs.cold_steps);
+}
+
+// A probe that starts from a dual point known elsewhere (the quality's own
+// proof here, as the largest-margin path hands its multipliers to the first
+// probe) answers as the same probe from its first stage does, wherever both
+// decide; a point whose shift is not below the slacks gives no trail.
+TEST(MarginProbe, AProbeFromADualPointDecidesAsAColdOne) {
+  ProbePairs pairs;
+  ForEachProvedQuality(testing::RandomCases(150, 29), [&](const GraspModel& m, const Vector6d& rhs,
+                                                          const internal::LargestMarginResult& q) {
+    const double at = q.margin + internal::kQualityResolution;  // the proof's margin
+    EXPECT_TRUE(internal::TrailFromDualPoint(m, rhs, at, *q.proof, 1e6).points.empty());
+    const internal::ProbeTrail seed = internal::TrailFromDualPoint(m, rhs, at, *q.proof, 0.0);
+    EXPECT_EQ(seed.points.size(), 5u);
+    internal::ProbeTrail trail;  // the seed anew for each probe
+    ProbeBothWays(
+        m, rhs, q.margin, [&] { return &(trail = seed); }, &pairs);
+  });
+  // (220 compared, 219 started past their first stage, when written.)
+  EXPECT_GE(pairs.compared, 150);
+  EXPECT_GE(pairs.started_deeper, pairs.compared / 2);
 }
 
 // A probe that returns before its first stage (a margin outside (-1, 1))

@@ -266,11 +266,25 @@ TEST(RobotAnswers, ACertifiedQualityHasNoForceAboveIt) {
 }
 
 // Three soft fingers around a cylinder, normals horizontal, the load
-// vertical: no force inside the cones holds it (the quality is about -0.83),
-// and the probes at the path's best are undecided, so the primal search
-// ends the quality. It read 0 (a failed search's placeholder taken for a
-// margin), and the refusal then stated 0 as the largest margin.
+// vertical: no force inside the cones holds it (the quality is about -0.83).
+// Where the probes at the path's best were undecided, the primal search
+// ended the quality; it read 0 (a failed search's placeholder taken for a
+// margin), and the refusal then stated 0 as the largest margin. Since the
+// first probe starts from the path's dual point it decides here; the
+// random case below still ends in the primal search.
 TEST(RobotAnswers, ANegativeQualityStaysNegativeWhereTheProbesAreUndecided) {
+  {
+    const Case c = RandomCases(400, 7)[148];
+    SolverOptions o;
+    o.report_quality = true;
+    const SolveSummary s = Solve(c.grasp, c.wrench, o);
+    ASSERT_TRUE(s.max_margin.has_value());
+    EXPECT_LT(*s.max_margin, -0.5);
+    EXPECT_GT(*s.max_margin, -0.53);
+    EXPECT_FALSE(s.max_margin_certified);  // the primal search's, without a proof
+    EXPECT_EQ(s.status, Status::kMarginUnreachable);
+    EXPECT_EQ(s.message, "no force balancing the wrench lies inside every friction cone");
+  }
   Grasp grasp;
   const double positions[3][3] = {{-20.478481014199524, -14.339868038133046, -19.004121771958708},
                                   {12.77975613971809, -21.486689670801727, -10.582179543326752},
@@ -294,7 +308,7 @@ TEST(RobotAnswers, ANegativeQualityStaysNegativeWhereTheProbesAreUndecided) {
   ASSERT_TRUE(s.max_margin.has_value());
   EXPECT_LT(*s.max_margin, -0.8);
   EXPECT_GT(*s.max_margin, -0.84);
-  EXPECT_FALSE(s.max_margin_certified);  // the primal search's, without a proof
+  EXPECT_TRUE(s.max_margin_certified);
   EXPECT_EQ(s.status, Status::kMarginUnreachable);
   EXPECT_EQ(s.message, "no force balancing the wrench lies inside every friction cone");
 }
