@@ -231,6 +231,7 @@ ProbeTrail TrailFromDualPoint(const GraspModel& model, const Vector6d& rhs, doub
                               const Vector6d& y, double u) {
   ProbeTrail trail;
   trail.margin = margin;
+  trail.seed = true;
   if (!(margin < 1.0 && margin > -1.0) || !y.allFinite()) return trail;
   const DualPhaseOne phase(model, rhs, 1.0 - margin);
   const Vector5d v = phase.V(y);
@@ -283,7 +284,8 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
       u = slack - phase.degree() / p.weight;
       passed.push_back(p);
     }
-    trail->started_deeper = passed.size() > 1;
+    // (A probe's own trail starts with its first stage; a seed does not.)
+    trail->started_deeper = passed.size() > (last.seed ? 0u : 1u);
     if (!passed.empty()) passed.pop_back();  // recorded again as its stage starts
   }
   // Every return below leaves this probe's trail behind.

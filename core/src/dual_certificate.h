@@ -40,7 +40,8 @@ struct MarginProbe {
 // at a nearby margin starts from the deepest of them whose stage is still
 // coarse against the margins' difference (its barrier gap is wider), instead
 // of from the first stage: successive probes of one quality retrace the
-// same coarse stages otherwise.
+// same coarse stages otherwise. A seed (TrailFromDualPoint) holds one point
+// at several weights instead.
 struct ProbeTrail {
   struct Point {
     Eigen::Matrix<double, 5, 1> v;
@@ -48,12 +49,14 @@ struct ProbeTrail {
   };
   double margin = 0.0;
   std::vector<Point> points;
-  bool started_deeper = false;  // the last probe started past its first stage
+  bool seed = false;            // made by TrailFromDualPoint, not by a probe
+  bool started_deeper = false;  // the last probe did not start cold
 };
 
 // A trail for a first probe, from a dual point known elsewhere (the
-// largest-margin path's multipliers): y with r . y = -1 and a shift u such
-// that G_i^T y - u e3 lies inside the dual cones of `margin` at every contact.
+// largest-margin path's multipliers): y on the plane r . y = -1 (projected
+// onto it) and a shift u such that G_i^T y - u e3 lies inside the dual cones
+// of `margin` at every contact.
 // Its points are y at barrier weights from the one that puts u as far below
 // the smallest slack as the barrier's gap, down by 10x four times (the probe
 // starts from the deepest its margin's difference allows). Empty where u is

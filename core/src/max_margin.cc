@@ -266,9 +266,10 @@ class PhaseOne {
     double s = 0.0, kappa = 0.0;
     int steps = 0;
     bool ok = false;
-    // The dual point of the last centred stage (its multipliers): y with
-    // r . y = -1 and u such that G_i^T y - u e3 lies inside the dual cones
-    // of the margin 1 - dual_kappa (has_dual false: no stage centred).
+    // The dual point of the last centred stage whose multipliers give one
+    // (KeepDualPoint): y with r . y = -1 and u such that G_i^T y - u e3
+    // lies inside the dual cones of the margin 1 - dual_kappa, up to the
+    // stage's remaining step (has_dual false: none did).
     bool has_dual = false;
     Vector6d dual_y = Vector6d::Zero();
     double dual_u = 0.0, dual_kappa = 0.0;
@@ -311,7 +312,7 @@ class PhaseOne {
         }
         ++r.steps;
         if (step.decrement_squared < 1e-3) {
-          KeepDualPoint(step.nu, s, kappa, &r);
+          KeepDualPoint(step.nu, kappa, &r);
           break;
         }
         if (!value) value = ValueK(h, s, kappa, t_weight);
@@ -337,13 +338,15 @@ class PhaseOne {
   }
 
   // At a centred point the multipliers nu of the rows [G; e3^T] (the
-  // normalisation) have G_i^T nu_G + nu_6 e3 = -g_i, the barrier's -gradient,
-  // inside the dual cone of K_kappa, and -r . nu_G + nu_6 = 1 / s: with
-  // y' = nu_G and u' = -nu_6 scaled by 1 / (u' + 1 / s), a dual point on the
-  // probes' plane r . y = -1. (No limits here: the probes take none.)
-  void KeepDualPoint(const Eigen::VectorXd& nu, double s, double kappa, PathPoint* r) const {
-    if (nu.size() != 7 || !(s > 0.0)) return;
-    const double c = -nu[6] + 1.0 / s;
+  // normalisation) have G_i^T nu_G + nu_6 e3 = -g_i (less the remaining
+  // step's H dh + C dg), the barrier's -gradient, inside the dual cone of
+  // K_kappa, and -r . nu_G + nu_6 = 1 / s (less ds / s^2): y' = nu_G and
+  // u' = -nu_6 scaled by 1 / (-r . nu_G), a dual point on the probes' plane
+  // r . y = -1. (Limits would add their own terms; the probes take none.)
+  void KeepDualPoint(const Eigen::VectorXd& nu, double kappa, PathPoint* r) const {
+    if (nu.size() != 7) return;
+    // global_rows_' s column is (-r, 1): its head . nu_G is -r . nu_G.
+    const double c = global_rows_.col(kS).head<6>().dot(nu.head<6>());
     if (!(c > 0.0) || !std::isfinite(c)) return;
     r->has_dual = true;
     r->dual_y = nu.head<6>() / c;
@@ -613,11 +616,17 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
   };
 
   // The largest margin by the barrier path; its end becomes *last.
+  // The path's dual point, for a probe at the target after the path (see
+  // FindLargestMargin's first probe).
+  ProbeTrail path_dual;
   const auto path_to_the_best = [&](PhaseOneResult* last) -> std::optional<double> {
     bool pressing = false;
     PhaseOne::PathPoint end =
         PathFromAPressingForce(phase_one, h0, s0, &pressing, &result.iterations);
     if (!end.ok) return std::nullopt;
+    if (end.has_dual) {
+      path_dual = TrailFromDualPoint(model, rhs, 1.0 - end.dual_kappa, end.dual_y, end.dual_u);
+    }
     last->h = std::move(end.h);
     last->s = end.s;
     return margin_of(*last);
@@ -643,14 +652,24 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     }
   }
   if (!best && feasibility_only) return result;
-  // One probe at the target (six variables), run at most once: a force
-  // becomes the start (into `last`), a proof stands behind a refusal.
+  // One probe at the target (six variables): a force becomes the start
+  // (into `last`), a proof stands behind a refusal. Run once, and once more
+  // from the path's dual point where it was undecided and the path has run
+  // since: where contacts squeeze the object a cold probe stays undecided.
   std::optional<MarginProbe::Outcome> target_probe;
   double target_reached = 0.0;
   Vector6d target_proof = Vector6d::Zero();
+  bool dual_start_tried = false;
   const auto probe_target = [&]() {
-    if (!target_probe) {
-      MarginProbe probe = ProbeMargin(model, rhs, target, &result.iterations);
+    const bool from_the_path = !dual_start_tried && !path_dual.points.empty();
+    if (!target_probe || (*target_probe == MarginProbe::Outcome::kUndecided && from_the_path)) {
+      ProbeTrail* trail = nullptr;
+      if (from_the_path) dual_start_tried = true, trail = &path_dual;
+      MarginProbe probe = ProbeMargin(model, rhs, target, &result.iterations, trail);
+      if (trail != nullptr && trail->started_deeper && !target_probe &&
+          probe.outcome == MarginProbe::Outcome::kUndecided) {
+        probe = ProbeMargin(model, rhs, target, &result.iterations);  // from its first stage
+      }
       target_probe = probe.outcome;
       if (probe.outcome == MarginProbe::Outcome::kUnreachable) target_proof = probe.y;
       if (probe.outcome == MarginProbe::Outcome::kReached) {
@@ -702,8 +721,10 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     // Within a few 1e-4 of the largest margin the barrier path started at
     // the target can stop short; the climb from 0 then ends above the
     // target, and its force is a start. Where the path also stops short, a
-    // probe at the target decides: a proof stands behind the refusal, a
-    // force is the start. A reachable target is never refused.
+    // probe at the target decides (from the path's dual point where a cold
+    // one was undecided): a proof stands behind the refusal, a force is the
+    // start. A refusal without a proof (refusal_proved false) is one where
+    // the probe stayed undecided.
     if (!(*from_zero > target) || !(Margins(model, last.h / last.s).minCoeff() > target)) {
       const bool reached = probe_target() == MarginProbe::Outcome::kReached;
       result.refusal_proved = proved();
@@ -718,6 +739,20 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
   PlaceTheStart(model, rhs, target, last.h / last.s, &result);
   result.limit_reached = result.iterations > max_steps;
   return result;
+}
+
+std::optional<PathDualPoint> LargestMarginPathDualPoint(const GraspModel& model,
+                                                        const Vector6d& external_wrench) {
+  const Vector6d rhs = -external_wrench;
+  PhaseOne phase_one(model, rhs);
+  Eigen::VectorXd h0;
+  double s0 = 0.0;
+  if (!HomogenisedStart(model, rhs, &h0, &s0)) return std::nullopt;
+  bool pressing = false;
+  int steps = 0;
+  const PhaseOne::PathPoint end = PathFromAPressingForce(phase_one, h0, s0, &pressing, &steps);
+  if (!end.ok || !end.has_dual) return std::nullopt;
+  return PathDualPoint{end.dual_y, end.dual_u, 1.0 - end.dual_kappa};
 }
 
 // The barrier path's best (Dinkelbach climbs where the path fails), then

@@ -67,6 +67,19 @@ struct LargestMarginResult {
 LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& external_wrench,
                                       int max_steps);
 
+// The largest-margin path's dual point, from which FindLargestMargin's first
+// probe starts: y on the probes' plane r . y = -1 (r = the balanced rows of
+// -external_wrench) and a shift u such that G_i^T y - u e3 lies inside the
+// dual cones of `margin` at every contact, up to the path's last step.
+// nullopt where the path gives none. For tests.
+struct PathDualPoint {
+  Vector6d y = Vector6d::Zero();
+  double u = 0.0;
+  double margin = 0.0;
+};
+std::optional<PathDualPoint> LargestMarginPathDualPoint(const GraspModel& model,
+                                                        const Vector6d& external_wrench);
+
 // feasibility_only: answer only whether a force above the target exists
 // (found), without the searches that say how far one can get.
 // The start's forces are the least-force point, along the segment from

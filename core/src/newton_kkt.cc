@@ -140,6 +140,7 @@ bool NewtonKkt::Run(const BlockKktProblem& p, BlockKktStep* step) {
   }
   step->dh = dh_;
   step->dg.resize(0);
+  step->nu.resize(0);  // (only the phase-I shape reports its multipliers)
   step->decrement_squared = dec;
   return step->dh.allFinite();
 }

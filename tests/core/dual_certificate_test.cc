@@ -87,9 +87,6 @@ TEST(MarginProbe, NeverProvesAReachedMarginUnreachable) {
   EXPECT_GE(checked, 40);
 }
 
-// A probe that starts from the last probe's trail (dual_certificate.h)
-// answers as the same probe from its first stage does, wherever both decide,
-// and the probes of a quality's search take fewer steps from their trails.
 // Probes at a search's sequence of margins around a quality (below it, then
 // above it, then between), each from its first stage and from trail():
 // wherever both decide, the same outcome, and the right one (above the
@@ -134,6 +131,9 @@ void ForEachProvedQuality(const std::vector<Case>& cases,
   }
 }
 
+// A probe that starts from the last probe's trail (dual_certificate.h)
+// answers as the same probe from its first stage does, wherever both decide,
+// and the probes of a quality's search take fewer steps from their trails.
 TEST(MarginProbe, AProbeFromATrailDecidesAsAColdOne) {
   ProbePairs pairs;
   ForEachProvedQuality(testing::RandomCases(150, 23), [&](const GraspModel& m, const Vector6d& rhs,
@@ -167,6 +167,47 @@ TEST(MarginProbe, AProbeFromADualPointDecidesAsAColdOne) {
   // (220 compared, 219 started past their first stage, when written.)
   EXPECT_GE(pairs.compared, 150);
   EXPECT_GE(pairs.started_deeper, pairs.compared / 2);
+}
+
+// The largest-margin path's dual point lies on the probes' plane and, for
+// nearly every grasp, inside the dual cones of its margin (where the path's
+// last step is not yet negligible it may not: that point gives no trail).
+TEST(MarginProbe, ThePathsDualPointIsOnThePlaneAndInsideTheCones) {
+  int points = 0, inside = 0;
+  for (const Case& c : testing::RandomCases(300, 31)) {
+    GraspModel m;
+    std::string error;
+    if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error) || m.rank() < 6) {
+      continue;
+    }
+    const Vector6d rhs = Rhs(c.wrench);
+    const std::optional<internal::PathDualPoint> d = internal::LargestMarginPathDualPoint(m, -rhs);
+    if (!d) continue;
+    ++points;
+    const Vector6d r = m.ScaleRows(rhs);
+    EXPECT_NEAR(r.dot(d->y), -1.0, 1e-12 * (1.0 + r.norm() * d->y.norm()));
+    const internal::ProbeTrail seed = internal::TrailFromDualPoint(m, rhs, d->margin, d->y, d->u);
+    if (seed.points.empty()) continue;
+    ++inside;
+    // Inside: every contact's G_i^T y - u e3 is strictly in the dual cone.
+    const auto& g = m.scaled_matrix();
+    for (int i = 0; i < m.contact_count(); ++i) {
+      Eigen::Vector4d z = g.middleCols<4>(4 * i).transpose() * d->y;
+      z[2] -= d->u;
+      const ContactFrame& f = m.frame(i);
+      if (f.model == ContactModel::kFrictionless) {
+        EXPECT_GT(z[2], 0.0);
+        continue;
+      }
+      const double kappa = 1.0 - d->margin;
+      double tangential = f.active[0] ? (z[0] * z[0] + z[1] * z[1]) / (f.alpha * f.alpha) : 0.0;
+      if (f.active[3]) tangential += z[3] * z[3] / (f.beta * f.beta);
+      EXPECT_GT(z[2], kappa * std::sqrt(tangential)) << "contact " << i;
+    }
+  }
+  // (173 points, all inside, when written.)
+  EXPECT_GE(points, 150);
+  EXPECT_GE(inside, points * 9 / 10) << inside << " of " << points;
 }
 
 // A probe that returns before its first stage (a margin outside (-1, 1))

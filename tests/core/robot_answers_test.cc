@@ -265,6 +265,27 @@ TEST(RobotAnswers, ACertifiedQualityHasNoForceAboveIt) {
   EXPECT_GE(certified, with_quality * 95 / 100) << certified << " of " << with_quality;
 }
 
+// Soft fingers (mu 0.5, gamma 1 mm) at the given points and inward normals.
+Grasp SoftFingers(const std::vector<Eigen::Vector3d>& positions,
+                  const std::vector<Eigen::Vector3d>& normals) {
+  Grasp grasp;
+  for (size_t i = 0; i < positions.size(); ++i) {
+    Contact c;
+    c.position = positions[i];
+    c.normal = normals[i];
+    c.friction = 0.5;
+    c.torsional_friction = 1.0;
+    grasp.contacts.push_back(c);
+  }
+  return grasp;
+}
+
+Wrench FiveNewtonsDown() {
+  Wrench load;
+  load.force = Eigen::Vector3d(0.0, 0.0, -5.0);
+  return load;
+}
+
 // Three soft fingers around a cylinder, normals horizontal, the load
 // vertical: no force inside the cones holds it (the quality is about -0.83).
 // Where the probes at the path's best were undecided, the primal search
@@ -285,32 +306,52 @@ TEST(RobotAnswers, ANegativeQualityStaysNegativeWhereTheProbesAreUndecided) {
     EXPECT_EQ(s.status, Status::kMarginUnreachable);
     EXPECT_EQ(s.message, "no force balancing the wrench lies inside every friction cone");
   }
-  Grasp grasp;
-  const double positions[3][3] = {{-20.478481014199524, -14.339868038133046, -19.004121771958708},
-                                  {12.77975613971809, -21.486689670801727, -10.582179543326752},
-                                  {-24.994537661774178, 0.522577337962977, -38.395690210984064}};
-  const double normals[3][2] = {{0.8191392405679809, 0.5735947215253219},
-                                {-0.5111902455887236, 0.8594675868320691},
-                                {0.9997815064709671, -0.02090309351851908}};
-  for (int i = 0; i < 3; ++i) {
-    Contact c;
-    c.position = Eigen::Vector3d(positions[i][0], positions[i][1], positions[i][2]);
-    c.normal = Eigen::Vector3d(normals[i][0], normals[i][1], 0.0);
-    c.friction = 0.5;
-    c.torsional_friction = 1.0;
-    grasp.contacts.push_back(c);
-  }
-  Wrench load;
-  load.force = Eigen::Vector3d(0.0, 0.0, -5.0);
+  const Grasp grasp = SoftFingers({{-20.478481014199524, -14.339868038133046, -19.004121771958708},
+                                   {12.77975613971809, -21.486689670801727, -10.582179543326752},
+                                   {-24.994537661774178, 0.522577337962977, -38.395690210984064}},
+                                  {{0.8191392405679809, 0.5735947215253219, 0.0},
+                                   {-0.5111902455887236, 0.8594675868320691, 0.0},
+                                   {0.9997815064709671, -0.02090309351851908, 0.0}});
   SolverOptions o;
   o.report_quality = true;
-  const SolveSummary s = Solve(grasp, load, o);
+  const SolveSummary s = Solve(grasp, FiveNewtonsDown(), o);
   ASSERT_TRUE(s.max_margin.has_value());
   EXPECT_LT(*s.max_margin, -0.8);
   EXPECT_GT(*s.max_margin, -0.84);
   EXPECT_TRUE(s.max_margin_certified);
   EXPECT_EQ(s.status, Status::kMarginUnreachable);
   EXPECT_EQ(s.message, "no force balancing the wrench lies inside every friction cone");
+}
+
+// Four soft fingers on a box, three on one face and one on the opposite
+// face: they squeeze the object. A floor 2e-4 below the grasp's certified
+// quality is reachable (the quality's witness reaches it), but the start's
+// own search stopped short of it and its cold probe at the floor was
+// undecided: the solve refused it, stating a largest margin below the
+// quality of the same grasp. From the path's dual point the probe finds the
+// force (rank_candidates.py's candidate 70; 12 such floors of 400).
+TEST(RobotAnswers, AFloorJustBelowASqueezingGraspsQualityIsReachable) {
+  const Grasp grasp =
+      SoftFingers({{-23.983948522352037, 30.0, 15.369462735363236},
+                   {34.5055852574461, 30.0, -2.3459509429592202},
+                   {-6.412287316654869, 30.0, 6.416557969919051},
+                   {-7.356665948818694, -30.0, 4.206039553341125}},
+                  {{0.0, -1.0, 0.0}, {0.0, -1.0, 0.0}, {0.0, -1.0, 0.0}, {0.0, 1.0, 0.0}});
+  const Wrench load = FiveNewtonsDown();
+  SolverOptions o;
+  o.report_quality = true;
+  const SolveSummary ranked = Solve(grasp, load, o);
+  ASSERT_TRUE(ranked.max_margin.has_value());
+  ASSERT_TRUE(ranked.max_margin_certified);
+  EXPECT_NEAR(*ranked.max_margin, 0.9198, 1e-4);
+  for (const bool with_quality : {false, true}) {
+    SolverOptions floor;
+    floor.margin_floor = *ranked.max_margin - 2e-4;
+    floor.report_quality = with_quality;
+    const SolveSummary s = Solve(grasp, load, floor);
+    EXPECT_EQ(s.status, Status::kOptimal) << s.message;
+    EXPECT_GE(s.min_margin, *floor.margin_floor - 1e-9);
+  }
 }
 
 TEST(RobotAnswers, TheMaxMarginStartIsSizedToTheLoad) {
