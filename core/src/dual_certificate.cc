@@ -231,7 +231,6 @@ ProbeTrail TrailFromDualPoint(const GraspModel& model, const Vector6d& rhs, doub
                               const Vector6d& y, double u) {
   ProbeTrail trail;
   trail.margin = margin;
-  trail.seed = true;
   if (!(margin < 1.0 && margin > -1.0) || !y.allFinite()) return trail;
   const DualPhaseOne phase(model, rhs, 1.0 - margin);
   const Vector5d v = phase.V(y);
@@ -284,8 +283,11 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
       u = slack - phase.degree() / p.weight;
       passed.push_back(p);
     }
-    // (A probe's own trail starts with its first stage; a seed does not.)
-    trail->started_deeper = passed.size() > (last.seed ? 0u : 1u);
+    // Only a trail's cold first point is no deeper than a cold start. This
+    // probe's trail begins with the first point taken, or with its own cold
+    // start where it took none.
+    trail->started_deeper = passed.size() > (last.starts_cold ? 1u : 0u);
+    trail->starts_cold = passed.empty() || last.starts_cold;
     if (!passed.empty()) passed.pop_back();  // recorded again as its stage starts
   }
   // Every return below leaves this probe's trail behind.

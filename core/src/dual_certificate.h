@@ -49,7 +49,9 @@ struct ProbeTrail {
   };
   double margin = 0.0;
   std::vector<Point> points;
-  bool seed = false;            // made by TrailFromDualPoint, not by a probe
+  // points[0] is a cold start (a first stage from v = 0), as in the trail of
+  // a probe that started cold; false for a seed and the trails it leads to.
+  bool starts_cold = false;
   bool started_deeper = false;  // the last probe did not start cold
 };
 

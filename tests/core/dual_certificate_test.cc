@@ -163,6 +163,9 @@ TEST(MarginProbe, AProbeFromADualPointDecidesAsAColdOne) {
     internal::ProbeTrail trail;  // the seed anew for each probe
     ProbeBothWays(
         m, rhs, q.margin, [&] { return &(trail = seed); }, &pairs);
+    // A probe that took a seed's point leaves a trail that does not start
+    // cold (a later probe from it is a deeper start, retried cold).
+    EXPECT_EQ(trail.starts_cold, !trail.started_deeper);
   });
   // (220 compared, 219 started past their first stage, when written.)
   EXPECT_GE(pairs.compared, 150);
