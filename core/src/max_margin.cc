@@ -681,6 +681,17 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     return *target_probe;
   };
   const auto proved = [&] { return target_probe == MarginProbe::Outcome::kUnreachable; };
+  // The quality's witness (report_quality), where the search's own force and
+  // probe fall short of the target: a force known to reach it.
+  const auto take_known_witness = [&] {
+    if (known == nullptr || known->witness.size() != model.size()) return false;
+    const double reached = MinMargin(model, known->witness);
+    if (!(reached > target)) return false;
+    last.h = known->witness;
+    last.s = 1.0;
+    target_reached = reached;
+    return true;
+  };
   // Before the full phase-I maximisation (30-50 steps of the 4k-variable
   // system): a proof sends the search straight to the largest margin.
   if (!best && !exact_best && probe_target() == MarginProbe::Outcome::kReached) {
@@ -723,10 +734,12 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     // target, and its force is a start. Where the path also stops short, a
     // probe at the target decides (from the path's dual point where a cold
     // one was undecided): a proof stands behind the refusal, a force is the
-    // start. A refusal without a proof (refusal_proved false) is one where
-    // the probe stayed undecided.
+    // start; where it stays undecided, the quality's witness when known. A
+    // refusal without a proof (refusal_proved false) is one where neither
+    // reached the target.
     if (!(*from_zero > target) || !(Margins(model, last.h / last.s).minCoeff() > target)) {
-      const bool reached = probe_target() == MarginProbe::Outcome::kReached;
+      const bool reached =
+          probe_target() == MarginProbe::Outcome::kReached || (!proved() && take_known_witness());
       result.refusal_proved = proved();
       if (!reached) return result;
       result.best_margin = target_reached;
@@ -737,6 +750,14 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
   result.best_margin = *best;
   if (!(result.best_margin > target)) return result;
   PlaceTheStart(model, rhs, target, last.h / last.s, &result);
+  // Within ~1e-4 of the largest margin the search's force can lose its
+  // margin to the projection onto the equilibrium; a probe's force at the
+  // target is projected and measured already.
+  if (!result.found && (probe_target() == MarginProbe::Outcome::kReached ||
+                        (!proved() && take_known_witness()))) {
+    result.message.clear();
+    PlaceTheStart(model, rhs, target, last.h / last.s, &result);
+  }
   result.limit_reached = result.iterations > max_steps;
   return result;
 }

@@ -354,6 +354,37 @@ TEST(RobotAnswers, AFloorJustBelowASqueezingGraspsQualityIsReachable) {
   }
 }
 
+// Floors 5e-5 below a certified quality near 1 (random grasps of 8 and 9
+// contacts). In the first the start's force lost its margin to the
+// projection onto the equilibrium ("max-margin start lost its margin"): a
+// probe's force at the floor is the start now. In the second the start's
+// own search stays short of the floor; with report_quality the quality's
+// witness is the start (without it the floor is still refused, unproved).
+TEST(RobotAnswers, AFloorJustBelowAQualityNearOneIsReachable) {
+  struct Floor {
+    Case c;
+    bool with_quality_only;
+  };
+  for (const Floor& f :
+       {Floor{RandomCases(1500, 23)[1136], false}, Floor{RandomCases(1500, 5)[1048], true}}) {
+    SolverOptions o;
+    o.report_quality = true;
+    const SolveSummary ranked = Solve(f.c.grasp, f.c.wrench, o);
+    ASSERT_TRUE(ranked.max_margin.has_value());
+    ASSERT_TRUE(ranked.max_margin_certified);
+    EXPECT_GT(*ranked.max_margin, 0.999);
+    for (const bool with_quality : {false, true}) {
+      if (f.with_quality_only && !with_quality) continue;
+      SolverOptions floor;
+      floor.margin_floor = *ranked.max_margin - 5e-5;
+      floor.report_quality = with_quality;
+      const SolveSummary s = Solve(f.c.grasp, f.c.wrench, floor);
+      EXPECT_EQ(s.status, Status::kOptimal) << s.message;
+      EXPECT_GE(s.min_margin, *floor.margin_floor - 1e-9);
+    }
+  }
+}
+
 TEST(RobotAnswers, TheMaxMarginStartIsSizedToTheLoad) {
   int started = 0;
   for (const Case& c : RandomCases(300, 31)) {
