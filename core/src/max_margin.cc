@@ -22,7 +22,7 @@ constexpr int kU = 1;
 constexpr double kCentred = 1e-10;
 
 struct PhaseOneResult {
-  bool feasible = false;  // found u > 0
+  bool feasible = false;           // found u > 0
   bool proved_infeasible = false;  // a centred point's gap shows u* < 0
   double u = -std::numeric_limits<double>::infinity();
   double u_upper = std::numeric_limits<double>::infinity();
@@ -267,12 +267,8 @@ class PhaseOne {
     int steps = 0;
     bool ok = false;
     // The dual point of the last centred stage whose multipliers give one
-    // (KeepDualPoint): y with r . y = -1 and u such that G_i^T y - u e3
-    // lies inside the dual cones of the margin 1 - dual_kappa, up to the
-    // stage's remaining step (has_dual false: none did).
-    bool has_dual = false;
-    Vector6d dual_y = Vector6d::Zero();
-    double dual_u = 0.0, dual_kappa = 0.0;
+    // (KeepDualPoint; nullopt: none did).
+    std::optional<PathDualPoint> dual;
   };
   PathPoint LargestMarginPath(Eigen::VectorXd h, double s) const {
     PathPoint r;
@@ -348,10 +344,7 @@ class PhaseOne {
     // global_rows_' s column is (-r, 1): its head . nu_G is -r . nu_G.
     const double c = global_rows_.col(kS).head<6>().dot(nu.head<6>());
     if (!(c > 0.0) || !std::isfinite(c)) return;
-    r->has_dual = true;
-    r->dual_y = nu.head<6>() / c;
-    r->dual_u = -nu[6] / c;
-    r->dual_kappa = kappa;
+    r->dual = PathDualPoint{nu.head<6>() / c, -nu[6] / c, 1.0 - kappa};
   }
 
   double MinEigenvalue(const Eigen::VectorXd& h, double sigma) const {
@@ -515,6 +508,14 @@ PhaseOne::PathPoint PathFromAPressingForce(const PhaseOne& phase_one, const Eige
   return end;
 }
 
+// A trail for a probe after the path, from the path's dual point (empty
+// where the path has none).
+ProbeTrail TrailFromThePath(const GraspModel& model, const Vector6d& rhs,
+                            const PhaseOne::PathPoint& end) {
+  if (!end.dual) return {};
+  return TrailFromDualPoint(model, rhs, end.dual->margin, end.dual->y, end.dual->u);
+}
+
 }  // namespace
 
 namespace {
@@ -624,9 +625,7 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     PhaseOne::PathPoint end =
         PathFromAPressingForce(phase_one, h0, s0, &pressing, &result.iterations);
     if (!end.ok) return std::nullopt;
-    if (end.has_dual) {
-      path_dual = TrailFromDualPoint(model, rhs, 1.0 - end.dual_kappa, end.dual_y, end.dual_u);
-    }
+    path_dual = TrailFromThePath(model, rhs, end);
     last->h = std::move(end.h);
     last->s = end.s;
     return margin_of(*last);
@@ -681,10 +680,12 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     return *target_probe;
   };
   const auto proved = [&] { return target_probe == MarginProbe::Outcome::kUnreachable; };
-  // The quality's witness (report_quality), where the search's own force and
-  // probe fall short of the target: a force known to reach it.
-  const auto take_known_witness = [&] {
-    if (known == nullptr || known->witness.size() != model.size()) return false;
+  // A force above the target into `last` (its margin into target_reached):
+  // the probe's, or where it is undecided the quality's witness
+  // (report_quality), a force known to reach it.
+  const auto reach_the_target = [&] {
+    if (probe_target() == MarginProbe::Outcome::kReached) return true;
+    if (proved() || known == nullptr || known->witness.size() != model.size()) return false;
     const double reached = MinMargin(model, known->witness);
     if (!(reached > target)) return false;
     last.h = known->witness;
@@ -738,8 +739,7 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     // refusal without a proof (refusal_proved false) is one where neither
     // reached the target.
     if (!(*from_zero > target) || !(Margins(model, last.h / last.s).minCoeff() > target)) {
-      const bool reached =
-          probe_target() == MarginProbe::Outcome::kReached || (!proved() && take_known_witness());
+      const bool reached = reach_the_target();
       result.refusal_proved = proved();
       if (!reached) return result;
       result.best_margin = target_reached;
@@ -753,8 +753,7 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
   // Within ~1e-4 of the largest margin the search's force can lose its
   // margin to the projection onto the equilibrium; a probe's force at the
   // target is projected and measured already.
-  if (!result.found && (probe_target() == MarginProbe::Outcome::kReached ||
-                        (!proved() && take_known_witness()))) {
+  if (!result.found && reach_the_target()) {
     result.message.clear();
     PlaceTheStart(model, rhs, target, last.h / last.s, &result);
   }
@@ -771,9 +770,7 @@ std::optional<PathDualPoint> LargestMarginPathDualPoint(const GraspModel& model,
   if (!HomogenisedStart(model, rhs, &h0, &s0)) return std::nullopt;
   bool pressing = false;
   int steps = 0;
-  const PhaseOne::PathPoint end = PathFromAPressingForce(phase_one, h0, s0, &pressing, &steps);
-  if (!end.ok || !end.has_dual) return std::nullopt;
-  return PathDualPoint{end.dual_y, end.dual_u, 1.0 - end.dual_kappa};
+  return PathFromAPressingForce(phase_one, h0, s0, &pressing, &steps).dual;
 }
 
 // The barrier path's best (Dinkelbach climbs where the path fails), then
@@ -797,10 +794,7 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
       r.margin = -1.0;
       return r;
     }
-    if (end.ok && end.has_dual) {
-      // The first probe starts from the path's own dual point.
-      trail = TrailFromDualPoint(model, rhs, 1.0 - end.dual_kappa, end.dual_y, end.dual_u);
-    }
+    trail = TrailFromThePath(model, rhs, end);  // the first probe starts there
     if (end.ok) {
       r.witness = end.h / end.s;
       r.witness -= model.PseudoInverseApply(model.Apply(r.witness) - rhs);

@@ -71,12 +71,12 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
 // probe starts: y on the probes' plane r . y = -1 (r = the balanced rows of
 // -external_wrench) and a shift u such that G_i^T y - u e3 lies inside the
 // dual cones of `margin` at every contact, up to the path's last step.
-// nullopt where the path gives none. For tests.
 struct PathDualPoint {
   Vector6d y = Vector6d::Zero();
   double u = 0.0;
   double margin = 0.0;
 };
+// That point for a grasp and load, nullopt where the path gives none. For tests.
 std::optional<PathDualPoint> LargestMarginPathDualPoint(const GraspModel& model,
                                                         const Vector6d& external_wrench);
 
