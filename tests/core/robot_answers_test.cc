@@ -222,20 +222,32 @@ TEST(RobotAnswers, RefusalsAndLoweredFloorsStateTheQuality) {
   EXPECT_GE(lowered_exact, lowered / 2);
 }
 
+SolveSummary SolveWithQuality(const Grasp& grasp, const Wrench& wrench) {
+  SolverOptions o;
+  o.report_quality = true;
+  return Solve(grasp, wrench, o);
+}
+
+// A solve at `floor` (with or without report_quality) reaches it.
+void ExpectTheFloorReached(const Grasp& grasp, const Wrench& wrench, double floor,
+                           bool with_quality) {
+  SolverOptions o;
+  o.margin_floor = floor;
+  o.report_quality = with_quality;
+  const SolveSummary s = Solve(grasp, wrench, o);
+  EXPECT_EQ(s.status, Status::kOptimal) << "floor " << floor << ": " << s.message;
+  EXPECT_GE(s.min_margin, floor - 1e-9);
+}
+
 // A quality the primal search ended (no proof) sits more than 1e-4 low
 // here: a floor 2e-4 above it is reachable, and must not be refused on the
 // quality's word (it was, until refusals took the quality only with its
 // proof).
 TEST(RobotAnswers, AQualityWithoutItsProofRefusesNothing) {
   const Case c = RandomCases(400, 5)[221];
-  SolverOptions o;
-  o.report_quality = true;
-  const SolveSummary s = Solve(c.grasp, c.wrench, o);
+  const SolveSummary s = SolveWithQuality(c.grasp, c.wrench);
   ASSERT_TRUE(s.max_margin.has_value());
-  o.margin_floor = *s.max_margin + 2e-4;
-  const SolveSummary above = Solve(c.grasp, c.wrench, o);
-  EXPECT_EQ(above.status, Status::kOptimal) << above.message;
-  EXPECT_GE(above.min_margin, *o.margin_floor - 1e-9);
+  ExpectTheFloorReached(c.grasp, c.wrench, *s.max_margin + 2e-4, /*with_quality=*/true);
   // So that quality cannot say it is certain to 1e-4.
   EXPECT_FALSE(s.max_margin_certified);
 }
@@ -246,9 +258,7 @@ TEST(RobotAnswers, AQualityWithoutItsProofRefusesNothing) {
 TEST(RobotAnswers, ACertifiedQualityHasNoForceAboveIt) {
   int certified = 0, checked = 0, with_quality = 0;
   for (const Case& c : RandomCases(400, 5)) {
-    SolverOptions o;
-    o.report_quality = true;
-    const SolveSummary s = Solve(c.grasp, c.wrench, o);
+    const SolveSummary s = SolveWithQuality(c.grasp, c.wrench);
     if (!s.max_margin) continue;
     ++with_quality;
     if (!s.max_margin_certified) continue;
@@ -296,9 +306,7 @@ Wrench FiveNewtonsDown() {
 TEST(RobotAnswers, ANegativeQualityStaysNegativeWhereTheProbesAreUndecided) {
   {
     const Case c = RandomCases(400, 7)[148];
-    SolverOptions o;
-    o.report_quality = true;
-    const SolveSummary s = Solve(c.grasp, c.wrench, o);
+    const SolveSummary s = SolveWithQuality(c.grasp, c.wrench);
     ASSERT_TRUE(s.max_margin.has_value());
     EXPECT_LT(*s.max_margin, -0.5);
     EXPECT_GT(*s.max_margin, -0.53);
@@ -312,9 +320,7 @@ TEST(RobotAnswers, ANegativeQualityStaysNegativeWhereTheProbesAreUndecided) {
                                   {{0.8191392405679809, 0.5735947215253219, 0.0},
                                    {-0.5111902455887236, 0.8594675868320691, 0.0},
                                    {0.9997815064709671, -0.02090309351851908, 0.0}});
-  SolverOptions o;
-  o.report_quality = true;
-  const SolveSummary s = Solve(grasp, FiveNewtonsDown(), o);
+  const SolveSummary s = SolveWithQuality(grasp, FiveNewtonsDown());
   ASSERT_TRUE(s.max_margin.has_value());
   EXPECT_LT(*s.max_margin, -0.8);
   EXPECT_GT(*s.max_margin, -0.84);
@@ -337,20 +343,12 @@ TEST(RobotAnswers, AFloorJustBelowASqueezingGraspsQualityIsReachable) {
                    {-6.412287316654869, 30.0, 6.416557969919051},
                    {-7.356665948818694, -30.0, 4.206039553341125}},
                   {{0.0, -1.0, 0.0}, {0.0, -1.0, 0.0}, {0.0, -1.0, 0.0}, {0.0, 1.0, 0.0}});
-  const Wrench load = FiveNewtonsDown();
-  SolverOptions o;
-  o.report_quality = true;
-  const SolveSummary ranked = Solve(grasp, load, o);
+  const SolveSummary ranked = SolveWithQuality(grasp, FiveNewtonsDown());
   ASSERT_TRUE(ranked.max_margin.has_value());
   ASSERT_TRUE(ranked.max_margin_certified);
   EXPECT_NEAR(*ranked.max_margin, 0.9198, 1e-4);
   for (const bool with_quality : {false, true}) {
-    SolverOptions floor;
-    floor.margin_floor = *ranked.max_margin - 2e-4;
-    floor.report_quality = with_quality;
-    const SolveSummary s = Solve(grasp, load, floor);
-    EXPECT_EQ(s.status, Status::kOptimal) << s.message;
-    EXPECT_GE(s.min_margin, *floor.margin_floor - 1e-9);
+    ExpectTheFloorReached(grasp, FiveNewtonsDown(), *ranked.max_margin - 2e-4, with_quality);
   }
 }
 
@@ -367,20 +365,13 @@ TEST(RobotAnswers, AFloorJustBelowAQualityNearOneIsReachable) {
   };
   for (const Floor& f :
        {Floor{RandomCases(1500, 23)[1136], false}, Floor{RandomCases(1500, 5)[1048], true}}) {
-    SolverOptions o;
-    o.report_quality = true;
-    const SolveSummary ranked = Solve(f.c.grasp, f.c.wrench, o);
+    const SolveSummary ranked = SolveWithQuality(f.c.grasp, f.c.wrench);
     ASSERT_TRUE(ranked.max_margin.has_value());
     ASSERT_TRUE(ranked.max_margin_certified);
     EXPECT_GT(*ranked.max_margin, 0.999);
     for (const bool with_quality : {false, true}) {
       if (f.with_quality_only && !with_quality) continue;
-      SolverOptions floor;
-      floor.margin_floor = *ranked.max_margin - 5e-5;
-      floor.report_quality = with_quality;
-      const SolveSummary s = Solve(f.c.grasp, f.c.wrench, floor);
-      EXPECT_EQ(s.status, Status::kOptimal) << s.message;
-      EXPECT_GE(s.min_margin, *floor.margin_floor - 1e-9);
+      ExpectTheFloorReached(f.c.grasp, f.c.wrench, *ranked.max_margin - 5e-5, with_quality);
     }
   }
 }
