@@ -405,4 +405,14 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
   return probe;
 }
 
+MarginProbe ProbeMarginFromTrail(const GraspModel& model, const Vector6d& rhs, double margin,
+                                 int* steps, ProbeTrail* trail, bool retry_cold) {
+  MarginProbe probe = ProbeMargin(model, rhs, margin, steps, trail);
+  if (retry_cold && trail->started_deeper && probe.outcome == MarginProbe::Outcome::kUndecided) {
+    trail->points.clear();  // the same probe from its first stage
+    probe = ProbeMargin(model, rhs, margin, steps, trail);
+  }
+  return probe;
+}
+
 }  // namespace grasp::internal

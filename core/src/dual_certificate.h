@@ -75,6 +75,12 @@ ProbeTrail TrailFromDualPoint(const GraspModel& model, const Vector6d& rhs, doub
 MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double margin, int* steps,
                         ProbeTrail* trail = nullptr);
 
+// ProbeMargin from `trail`, and once more from its first stage where a
+// deeper start ended undecided (retry_cold false: the caller already has
+// that cold probe's answer).
+MarginProbe ProbeMarginFromTrail(const GraspModel& model, const Vector6d& rhs, double margin,
+                                 int* steps, ProbeTrail* trail, bool retry_cold = true);
+
 // The lowest margin y proves out of reach (>= every contact's
 // 1 - z3 / |D^-1 z_t|); 1 or more when y proves nothing.
 double ProvedMargin(const GraspModel& model, const Vector6d& rhs, const Vector6d& y);

@@ -662,13 +662,11 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
   const auto probe_target = [&]() {
     const bool from_the_path = !dual_start_tried && !path_dual.points.empty();
     if (!target_probe || (*target_probe == MarginProbe::Outcome::kUndecided && from_the_path)) {
-      ProbeTrail* trail = nullptr;
-      if (from_the_path) dual_start_tried = true, trail = &path_dual;
-      MarginProbe probe = ProbeMargin(model, rhs, target, &result.iterations, trail);
-      if (trail != nullptr && trail->started_deeper && !target_probe &&
-          probe.outcome == MarginProbe::Outcome::kUndecided) {
-        probe = ProbeMargin(model, rhs, target, &result.iterations);  // from its first stage
-      }
+      dual_start_tried = dual_start_tried || from_the_path;
+      MarginProbe probe =
+          from_the_path ? ProbeMarginFromTrail(model, rhs, target, &result.iterations, &path_dual,
+                                               /*retry_cold=*/!target_probe)
+                        : ProbeMargin(model, rhs, target, &result.iterations);
       target_probe = probe.outcome;
       if (probe.outcome == MarginProbe::Outcome::kUnreachable) target_proof = probe.y;
       if (probe.outcome == MarginProbe::Outcome::kReached) {
@@ -836,11 +834,7 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
     const double m = std::min(best + reach, 0.5 * (best + proved));
     const double probed = retry ? *retry : std::max(m, best + kQualityResolution);
     retry.reset();
-    MarginProbe probe = ProbeMargin(model, rhs, probed, &r.iterations, &trail);
-    if (trail.started_deeper && probe.outcome == MarginProbe::Outcome::kUndecided) {
-      trail.points.clear();  // the same probe from its first stage
-      probe = ProbeMargin(model, rhs, probed, &r.iterations, &trail);
-    }
+    MarginProbe probe = ProbeMarginFromTrail(model, rhs, probed, &r.iterations, &trail);
     if (probe.outcome == MarginProbe::Outcome::kUnreachable) {
       proved = std::min({proved, probed, ProvedMargin(model, rhs, probe.y)});
       r.proof = probe.y;
