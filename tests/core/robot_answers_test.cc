@@ -376,6 +376,34 @@ TEST(RobotAnswers, AFloorJustBelowAQualityNearOneIsReachable) {
   }
 }
 
+// A planner that asks for the quality it was told, less its resolution:
+// floors 1e-4 below certified qualities (the tightened cones a sliver that
+// thin) reach the certificate. Before Newton's far steps were taken back
+// onto G d = 0 (newton.cc), 48 of these 447 ended at ITERATION_LIMIT ("line
+// search stalled", "steps stay tiny"): the iterates drifted off the
+// equilibrium, and its projection left the cones. Those left keep the floor.
+TEST(RobotAnswers, AFloorWithinTheQualitysResolutionIsSolved) {
+  int floors = 0, optimal = 0;
+  for (const unsigned seed : {5u, 23u}) {
+    for (const Case& c : RandomCases(400, seed)) {
+      const SolveSummary ranked = SolveWithQuality(c.grasp, c.wrench);
+      if (!ranked.max_margin_certified || !(*ranked.max_margin > 1e-3) ||
+          *ranked.max_margin >= 1.0) {
+        continue;
+      }
+      SolverOptions o;
+      o.margin_floor = *ranked.max_margin - 1e-4;
+      const SolveSummary s = Solve(c.grasp, c.wrench, o);
+      ++floors;
+      if (s.status == Status::kOptimal) ++optimal;
+      ASSERT_TRUE(s.ok()) << "floor " << *o.margin_floor << ": " << s.message;
+      EXPECT_GE(s.min_margin, *o.margin_floor - 1e-9);
+    }
+  }
+  EXPECT_GE(floors, 400);                 // 447 when written
+  EXPECT_GE(optimal, floors * 99 / 100);  // 445 when written
+}
+
 TEST(RobotAnswers, TheMaxMarginStartIsSizedToTheLoad) {
   int started = 0;
   for (const Case& c : RandomCases(300, 31)) {
