@@ -544,9 +544,15 @@ bool FindStart(SolveWorkspace* run, Eigen::VectorXd* x, SolveSummary* s) {
       out << "no start with every safety margin above " << Format(target_of())
           << " balances the wrench (are the contacts' max_normal_force limits too "
              "small for it?)";
-    } else {
+    } else if (mm.refusal_proved) {
       out << "no equilibrium force has every safety margin above " << Format(target_of())
           << ": the largest reachable smallest margin is " << Format(mm.best_margin);
+    } else {
+      // The searches fell short and no dual point proves the rest out of
+      // reach: the best is a lower bound, and the message must not say more.
+      out << "no equilibrium force with every safety margin above " << Format(target_of())
+          << " was found: the largest smallest margin found is " << Format(mm.best_margin)
+          << " (not proved to be the largest)";
     }
     if (!mm.message.empty()) out << " (" << mm.message << ")";
     Fail(Status::kMarginUnreachable, out.str(), s);

@@ -404,6 +404,25 @@ TEST(RobotAnswers, AFloorWithinTheQualitysResolutionIsSolved) {
   EXPECT_GE(optimal, floors * 99 / 100);  // 445 when written
 }
 
+// A refusal states the largest reachable margin only with a proof behind
+// it. Here the searches end 1e-4 short without one (the quality is not
+// certified): the refusal says it found no force, not that none exists.
+// (3 of 567 refusals 2e-4 above RandomCases(1500, 23)'s qualities are such;
+// should a later search prove this one, pick another.)
+TEST(RobotAnswers, ARefusalWithoutAProofSaysSo) {
+  const Case c = RandomCases(1500, 23)[50];
+  const SolveSummary ranked = SolveWithQuality(c.grasp, c.wrench);
+  ASSERT_TRUE(ranked.max_margin.has_value());
+  ASSERT_FALSE(ranked.max_margin_certified);
+  SolverOptions o;
+  o.margin_floor = *ranked.max_margin + 0.05;
+  const SolveSummary s = Solve(c.grasp, c.wrench, o);
+  EXPECT_EQ(s.status, Status::kMarginUnreachable);
+  EXPECT_EQ(s.message.find("largest reachable"), std::string::npos) << s.message;
+  EXPECT_NE(s.message.find("not proved to be the largest"), std::string::npos) << s.message;
+  EXPECT_NEAR(s.min_margin, *ranked.max_margin, 1e-3);
+}
+
 TEST(RobotAnswers, TheMaxMarginStartIsSizedToTheLoad) {
   int started = 0;
   for (const Case& c : RandomCases(300, 31)) {
