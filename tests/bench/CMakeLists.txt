@@ -13,3 +13,7 @@ target_link_libraries(plain_solve PRIVATE grasp_test_support)
 # Answers of a fixed set of solves, to compare two builds (compare_answers.py).
 add_executable(answer_dump answer_dump.cc)
 target_link_libraries(answer_dump PRIVATE grasp_test_support)
+
+# Outcomes of solves at floors just below each grasp's quality.
+add_executable(near_floors near_floors.cc)
+target_link_libraries(near_floors PRIVATE grasp_test_support)
