@@ -633,6 +633,30 @@ int FirstOutsideCone(const GraspModel& model, const Eigen::VectorXd& x,
   return -1;
 }
 
+// An answer whose largest normal force is this many times the load squeezes
+// the object far harder than it weighs: answers stay below ~15x as a rule
+// (the 99th percentile of RandomCases(1500, 23)'s default solves), while
+// floors near the grasp's largest margin need hundreds (median 524x at
+// 1e-4 below it), which no hand may be able to apply.
+constexpr double kSqueezeWarningRatio = 100.0;
+
+void AddSqueezeWarning(const Problem& p, const Eigen::VectorXd& x,
+                       std::vector<std::string>* warnings) {
+  if (p.fe.isZero(0.0)) return;  // no load to compare with
+  int largest = 0;
+  for (int i = 1; i < p.model.contact_count(); ++i) {
+    if (x[4 * i + internal::kNormalSlot] > x[4 * largest + internal::kNormalSlot]) largest = i;
+  }
+  const double ratio = x[4 * largest + internal::kNormalSlot];  // x is in units of the load
+  if (!(ratio > kSqueezeWarningRatio)) return;
+  std::ostringstream out;
+  out << "contact " << largest << "'s normal force " << Format(ratio * p.force_scale) << " is "
+      << Format(ratio) << " times the load (" << Format(p.force_scale)
+      << "): the grasp keeps these margins only by squeezing that hard (a lower margin floor, "
+         "or max_normal_force on the contacts, bounds it)";
+  warnings->push_back(out.str());
+}
+
 // Step 4: the answer in the caller's units, with object-frame forces and
 // frames; a force outside a cone is never reported as an answer.
 void Summarize(const SolveWorkspace& run, const Eigen::VectorXd& x, SolveSummary* s) {
@@ -670,6 +694,7 @@ void Summarize(const SolveWorkspace& run, const Eigen::VectorXd& x, SolveSummary
       s->message = out.str();
     }
   }
+  if (s->ok()) AddSqueezeWarning(p, x, &s->warnings);
 }
 
 void SolveProblem(SolveWorkspace* run, const SolverOptions& options, const ForceMatrix* warm_start,

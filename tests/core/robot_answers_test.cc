@@ -423,6 +423,46 @@ TEST(RobotAnswers, ARefusalWithoutAProofSaysSo) {
   EXPECT_NEAR(s.min_margin, *ranked.max_margin, 1e-3);
 }
 
+// An answer that squeezes the object hundreds of times harder than the load
+// is warned about (it is the optimum at its floor, but no hand may apply
+// it); ordinary answers are not.
+TEST(RobotAnswers, AnAnswerThatSqueezesHardIsWarned) {
+  const auto squeeze_warning = [](const SolveSummary& s) -> const std::string* {
+    for (const std::string& w : s.warnings) {
+      if (w.find("times the load") != std::string::npos) return &w;
+    }
+    return nullptr;
+  };
+  // The default floor 0.1 needs 750 times the load on this grasp.
+  const Case hard = RandomCases(1500, 23)[1042];
+  const SolveSummary s = Solve(hard.grasp, hard.wrench, SolverOptions());
+  ASSERT_EQ(s.status, Status::kOptimal) << s.message;
+  ASSERT_NE(squeeze_warning(s), nullptr);
+  EXPECT_GT(s.forces.col(2).maxCoeff(), 100.0 * hard.wrench.force.norm());
+  EXPECT_NE(squeeze_warning(s)->find("max_normal_force"), std::string::npos);
+  const SolveSummary paper = Solve(testing::PaperGrasp(), testing::PaperGravity(), SolverOptions());
+  EXPECT_TRUE(paper.warnings.empty());
+  // Floors 1e-4 below the quality mostly need such forces; every warning
+  // names a force over 100 times the load (the load scale is at least
+  // |force|).
+  int warned = 0, answers = 0;
+  for (const Case& c : RandomCases(200, 23)) {
+    const SolveSummary ranked = SolveWithQuality(c.grasp, c.wrench);
+    if (!ranked.max_margin_certified || !(*ranked.max_margin > 1e-3) || *ranked.max_margin >= 1.0) {
+      continue;
+    }
+    SolverOptions o;
+    o.margin_floor = *ranked.max_margin - 1e-4;
+    const SolveSummary near = Solve(c.grasp, c.wrench, o);
+    if (!near.ok()) continue;
+    ++answers;
+    if (squeeze_warning(near) == nullptr) continue;
+    ++warned;
+    EXPECT_GT(near.forces.col(2).maxCoeff(), 100.0 * c.wrench.force.norm());
+  }
+  EXPECT_GE(warned, answers / 3) << warned << " of " << answers;
+}
+
 TEST(RobotAnswers, TheMaxMarginStartIsSizedToTheLoad) {
   int started = 0;
   for (const Case& c : RandomCases(300, 31)) {

@@ -196,9 +196,10 @@ class Solution:
     and ITERATION_LIMIT (CONE_VIOLATED returns forces that must not be
     applied); refusals (INVALID_INPUT, INFEASIBLE_WRENCH, MARGIN_UNREACHABLE,
     ...) from solve_many carry no forces: empty arrays. warnings: likely
-    mistakes in the request (outward normals) or a lowered default margin
-    floor. quality: a Quality when the options asked for report_quality
-    (MARGIN_UNREACHABLE items too), else None.
+    mistakes in the request (outward normals), a lowered default margin
+    floor, or a normal force over 100 times the load. quality: a Quality
+    when the options asked for report_quality (MARGIN_UNREACHABLE items
+    too), else None.
     """
 
     status: str

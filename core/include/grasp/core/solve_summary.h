@@ -91,8 +91,9 @@ struct FrameAxes {
 struct SolveSummary {
   Status status = Status::kInvalidInput;
   std::string message;
-  // Valid input that is probably wrong (outward normals), or a default the
-  // solve had to change (a lowered default margin floor).
+  // Valid input that is probably wrong (outward normals), a default the
+  // solve had to change (a lowered default margin floor), or an answer whose
+  // largest normal force is over 100 times the load.
   std::vector<std::string> warnings;
   FrictionConvention friction_convention = FrictionConvention::kCoulomb;
 
