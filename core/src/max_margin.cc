@@ -566,6 +566,7 @@ bool RefuseByTheQuality(double target, const LargestMarginResult& known, MaxMarg
     result->best_is_negative = true;
   } else if (known.margin >= 0.0) {
     result->best_margin = known.margin;
+    result->best_is_the_quality = true;
   } else {
     return false;  // within 1e-4 of 0: whether a force is inside every cone is open
   }

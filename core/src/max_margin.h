@@ -33,7 +33,12 @@ struct MaxMarginResult {
   double start_margin = 0.0;
   bool best_is_negative = false;  // no force is inside every cone
   // Not found, and a y (dual_certificate.h) proves the target out of reach.
+  // best_margin is still the search's best, a lower bound of the largest
+  // margin, unless best_is_the_quality.
   bool refusal_proved = false;
+  // best_margin is the caller's quality (its proof refused the target):
+  // the largest margin to 1e-4.
+  bool best_is_the_quality = false;
   Eigen::VectorXd forces;
   int iterations = 0;  // Newton steps in all
   std::string message;

@@ -266,10 +266,11 @@ void PlainNewton(const OptimizeContext& c, NewtonWorkspace& w, int max_iteration
     const bool near_optimum = step.decrement_squared <= 1e-6 * std::max(1.0, std::abs(cost));
     // Far from the optimum the trial points are not projected (below), so
     // the step itself is taken back onto G d = 0: where psi is nearly flat
-    // and the step long, the eliminated system leaves |G d| up to 2e-4 |d|,
+    // and the step long, the eliminated system leaves |G d| up to ~2e-3 |d|,
     // and within 1e-4 of the largest margin, where the tightened cones are
     // a sliver that thin, the iterates drifted off the equilibrium and then
-    // out of the cones (g is projected already, so -g . d is kept).
+    // out of the cones. The step was solved for the projected gradient,
+    // which is orthogonal to what this removes: its slope is kept.
     if (!near_optimum) c.model->ProjectToNullSpace(&step.dh);
     for (int ls = 0; ls < 80; ++ls, alpha *= 0.5) {
       trial = x + alpha * step.dh;

@@ -526,9 +526,14 @@ bool FindStart(SolveWorkspace* run, Eigen::VectorXd* x, SolveSummary* s) {
       p.target < 0.5 * mm.best_margin) {
     const double lowered = 0.5 * mm.best_margin;
     std::ostringstream w;
-    w << "the default margin floor " << Format(run->floor)
-      << " is above this grasp's largest reachable margin " << Format(mm.best_margin)
-      << "; solved with the floor at half of it, " << Format(lowered);
+    w << "the default margin floor " << Format(run->floor);
+    if (mm.best_is_the_quality) {
+      w << " is above this grasp's largest reachable margin " << Format(mm.best_margin);
+    } else {
+      w << " was not reached (the largest smallest margin found is " << Format(mm.best_margin)
+        << ")";
+    }
+    w << "; solved with the floor at half of it, " << Format(lowered);
     s->warnings.push_back(w.str());
     run->SetFloor(lowered);
     mm = internal::FindMaxMarginStart(p.model, p.fe, target_of(), cap, false, false, known);
@@ -544,15 +549,21 @@ bool FindStart(SolveWorkspace* run, Eigen::VectorXd* x, SolveSummary* s) {
       out << "no start with every safety margin above " << Format(target_of())
           << " balances the wrench (are the contacts' max_normal_force limits too "
              "small for it?)";
-    } else if (mm.refusal_proved) {
+    } else if (mm.best_is_the_quality) {
       out << "no equilibrium force has every safety margin above " << Format(target_of())
-          << ": the largest reachable smallest margin is " << Format(mm.best_margin);
+          << ": the largest reachable smallest margin is " << Format(mm.best_margin)
+          << " (the grasp's quality)";
+    } else if (mm.refusal_proved) {
+      // A dual point proves the target out of reach; the searches' best is
+      // a lower bound of the largest margin (at times 1e-3 short of it).
+      out << "no equilibrium force has every safety margin above " << Format(target_of())
+          << ": the largest smallest margin found is " << Format(mm.best_margin);
     } else {
       // The searches fell short and no dual point proves the rest out of
-      // reach: the best is a lower bound, and the message must not say more.
+      // reach: the message must not say more than that.
       out << "no equilibrium force with every safety margin above " << Format(target_of())
-          << " was found: the largest smallest margin found is " << Format(mm.best_margin)
-          << " (not proved to be the largest)";
+          << " was found (nor proved not to exist): the largest smallest margin found is "
+          << Format(mm.best_margin);
     }
     if (!mm.message.empty()) out << " (" << mm.message << ")";
     Fail(Status::kMarginUnreachable, out.str(), s);
@@ -634,14 +645,12 @@ int FirstOutsideCone(const GraspModel& model, const Eigen::VectorXd& x,
 }
 
 // An answer whose largest normal force is this many times the load squeezes
-// the object far harder than it weighs: answers stay below ~15x as a rule
-// (the 99th percentile of RandomCases(1500, 23)'s default solves), while
-// floors near the grasp's largest margin need hundreds (median 524x at
-// 1e-4 below it), which no hand may be able to apply.
+// the object far harder than it weighs. Default solves stay below ~20x as a
+// rule, while optima at floors near the grasp's largest margin need
+// hundreds (tests/bench/near_floors prints both), which no hand may apply.
 constexpr double kSqueezeWarningRatio = 100.0;
 
-void AddSqueezeWarning(const Problem& p, const Eigen::VectorXd& x,
-                       std::vector<std::string>* warnings) {
+void AddSqueezeWarning(const Problem& p, const Eigen::VectorXd& x, SolveSummary* s) {
   if (p.fe.isZero(0.0)) return;  // no load to compare with
   int largest = 0;
   for (int i = 1; i < p.model.contact_count(); ++i) {
@@ -652,9 +661,16 @@ void AddSqueezeWarning(const Problem& p, const Eigen::VectorXd& x,
   std::ostringstream out;
   out << "contact " << largest << "'s normal force " << Format(ratio * p.force_scale) << " is "
       << Format(ratio) << " times the load (" << Format(p.force_scale)
-      << "): the grasp keeps these margins only by squeezing that hard (a lower margin floor, "
-         "or max_normal_force on the contacts, bounds it)";
-  warnings->push_back(out.str());
+      << ", the larger of |force| and |torque| / the grasp's size): ";
+  if (p.options.method == Method::kInitialOnly) {
+    out << "the initial values squeeze that hard; optimising may lower them";
+  } else if (s->status != Status::kOptimal) {
+    out << "the solve stopped before its optimum, which may squeeze less";
+  } else {
+    out << "the optimum at this margin floor squeezes that hard (a lower floor, or "
+           "max_normal_force on the contacts, bounds it)";
+  }
+  s->warnings.push_back(out.str());
 }
 
 // Step 4: the answer in the caller's units, with object-frame forces and
@@ -694,7 +710,7 @@ void Summarize(const SolveWorkspace& run, const Eigen::VectorXd& x, SolveSummary
       s->message = out.str();
     }
   }
-  if (s->ok()) AddSqueezeWarning(p, x, &s->warnings);
+  if (s->ok()) AddSqueezeWarning(p, x, s);
 }
 
 void SolveProblem(SolveWorkspace* run, const SolverOptions& options, const ForceMatrix* warm_start,

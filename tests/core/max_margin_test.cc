@@ -80,7 +80,10 @@ TEST(MaxMarginStart, ReportsTheLargestReachableMargin) {
   o.initial_margin = 0.95;
   const SolveSummary s = Solve(FiveFingerBox(), Gravity(), o);
   ASSERT_EQ(s.status, Status::kMarginUnreachable);
-  EXPECT_NE(s.message.find("largest reachable smallest margin is"), std::string::npos) << s.message;
+  // Refused with a proof; the searches' best is stated as found (a lower
+  // bound of the largest margin), here within 1e-3 of it.
+  EXPECT_NE(s.message.find("0.95: the largest smallest margin found is"), std::string::npos)
+      << s.message;
   // The reported best is itself reachable, and a bit more is not.
   EXPECT_GT(s.min_margin, 0.18);
   o.initial_margin = s.min_margin - 1e-3;

@@ -20,6 +20,14 @@ namespace {
 using testing::Case;
 using testing::RandomCases;
 
+// The first warning that contains `what`, or nullptr.
+const std::string* WarningWith(const SolveSummary& s, const char* what) {
+  for (const std::string& w : s.warnings) {
+    if (w.find(what) != std::string::npos) return &w;
+  }
+  return nullptr;
+}
+
 // The largest reachable smallest margin: what a refusal reports.
 double LargestMargin(const Case& c, SolverOptions o) {
   o.margin_floor = 0.999;
@@ -53,11 +61,10 @@ TEST(RobotAnswers, EveryDefaultAnswerKeepsCoulombsInequalityWithClearance) {
       }
     }
     // Off the cones' edges: the default floor, or half the best with a warning.
-    if (s.warnings.empty()) {
+    if (WarningWith(s, "default margin floor") == nullptr) {
       EXPECT_GE(s.min_margin, kDefaultMarginFloor - 1e-9);
     } else {
       ++lowered;
-      EXPECT_NE(s.warnings[0].find("default margin floor"), std::string::npos) << s.warnings[0];
       EXPECT_GT(s.min_margin, 0.0);
       EXPECT_NEAR(*s.margin_floor, 0.5 * LargestMargin(c, SolverOptions()), 1e-3);
     }
@@ -201,11 +208,11 @@ TEST(RobotAnswers, RefusalsAndLoweredFloorsStateTheQuality) {
     o.report_quality = true;
     const SolveSummary s = Solve(c.grasp, c.wrench, o);
     if (!s.max_margin || *s.max_margin < 1e-3) continue;
-    if (s.margin_floor && !s.warnings.empty() &&
-        s.warnings.back().find("default margin floor") != std::string::npos) {
+    if (s.margin_floor && WarningWith(s, "default margin floor") != nullptr) {
       ++lowered;
       if (*s.margin_floor == 0.5 * *s.max_margin) ++lowered_exact;
-      EXPECT_NEAR(*s.margin_floor, 0.5 * *s.max_margin, 1e-3) << s.warnings.back();
+      EXPECT_NEAR(*s.margin_floor, 0.5 * *s.max_margin, 1e-3)
+          << *WarningWith(s, "default margin floor");
       EXPECT_GE(s.min_margin, *s.margin_floor - 1e-9);
     }
     o.margin_floor = 0.3;
@@ -214,6 +221,11 @@ TEST(RobotAnswers, RefusalsAndLoweredFloorsStateTheQuality) {
       ++refused;
       if (floored.min_margin == *floored.max_margin) ++refused_exact;
       EXPECT_NEAR(floored.min_margin, *floored.max_margin, 1e-3) << floored.message;
+      // Stated as the largest reachable margin only where it is the quality.
+      if (floored.message.find("largest reachable") != std::string::npos) {
+        EXPECT_NE(floored.message.find("(the grasp's quality)"), std::string::npos);
+        EXPECT_EQ(floored.min_margin, *floored.max_margin);
+      }
     }
   }
   EXPECT_GE(refused, 20);
@@ -419,7 +431,7 @@ TEST(RobotAnswers, ARefusalWithoutAProofSaysSo) {
   const SolveSummary s = Solve(c.grasp, c.wrench, o);
   EXPECT_EQ(s.status, Status::kMarginUnreachable);
   EXPECT_EQ(s.message.find("largest reachable"), std::string::npos) << s.message;
-  EXPECT_NE(s.message.find("not proved to be the largest"), std::string::npos) << s.message;
+  EXPECT_NE(s.message.find("was found (nor proved not to exist)"), std::string::npos) << s.message;
   EXPECT_NEAR(s.min_margin, *ranked.max_margin, 1e-3);
 }
 
@@ -427,11 +439,8 @@ TEST(RobotAnswers, ARefusalWithoutAProofSaysSo) {
 // is warned about (it is the optimum at its floor, but no hand may apply
 // it); ordinary answers are not.
 TEST(RobotAnswers, AnAnswerThatSqueezesHardIsWarned) {
-  const auto squeeze_warning = [](const SolveSummary& s) -> const std::string* {
-    for (const std::string& w : s.warnings) {
-      if (w.find("times the load") != std::string::npos) return &w;
-    }
-    return nullptr;
+  const auto squeeze_warning = [](const SolveSummary& s) {
+    return WarningWith(s, "times the load");
   };
   // The default floor 0.1 needs 750 times the load on this grasp.
   const Case hard = RandomCases(1500, 23)[1042];
@@ -439,9 +448,26 @@ TEST(RobotAnswers, AnAnswerThatSqueezesHardIsWarned) {
   ASSERT_EQ(s.status, Status::kOptimal) << s.message;
   ASSERT_NE(squeeze_warning(s), nullptr);
   EXPECT_GT(s.forces.col(2).maxCoeff(), 100.0 * hard.wrench.force.norm());
+  EXPECT_NE(squeeze_warning(s)->find("the optimum at this margin floor"), std::string::npos);
   EXPECT_NE(squeeze_warning(s)->find("max_normal_force"), std::string::npos);
   const SolveSummary paper = Solve(testing::PaperGrasp(), testing::PaperGravity(), SolverOptions());
   EXPECT_TRUE(paper.warnings.empty());
+  // An answer short of the optimum says so: here the initial values and one
+  // Newton step squeeze 400 and 270 times the load, the optimum 2.4 times.
+  const Case start = RandomCases(1500, 23)[85];
+  SolverOptions o;
+  o.margin_floor = 0.1;
+  EXPECT_EQ(squeeze_warning(Solve(start.grasp, start.wrench, o)), nullptr);
+  o.max_iterations = 1;
+  const SolveSummary stopped = Solve(start.grasp, start.wrench, o);
+  ASSERT_EQ(stopped.status, Status::kIterationLimit);
+  ASSERT_NE(squeeze_warning(stopped), nullptr);
+  EXPECT_NE(squeeze_warning(stopped)->find("stopped before its optimum"), std::string::npos);
+  o.max_iterations = 0;
+  o.method = Method::kInitialOnly;
+  const SolveSummary initial = Solve(start.grasp, start.wrench, o);
+  ASSERT_NE(squeeze_warning(initial), nullptr);
+  EXPECT_NE(squeeze_warning(initial)->find("the initial values squeeze"), std::string::npos);
   // Floors 1e-4 below the quality mostly need such forces; every warning
   // names a force over 100 times the load (the load scale is at least
   // |force|).
@@ -534,13 +560,14 @@ TEST(RobotAnswers, AnExplicitFloorIsNeverLowered) {
     o.margin_floor = kDefaultMarginFloor;
     const SolveSummary asked = Solve(c.grasp, c.wrench, o);
     EXPECT_EQ(asked.status, Status::kMarginUnreachable);
-    EXPECT_NE(asked.message.find("largest reachable smallest margin"), std::string::npos);
+    EXPECT_NE(asked.message.find("largest smallest margin found is"), std::string::npos)
+        << asked.message;
     SolverOptions rho_d;
     rho_d.initial_margin = kDefaultMarginFloor;
     EXPECT_EQ(Solve(c.grasp, c.wrench, rho_d).status, Status::kMarginUnreachable);
     const SolveSummary lowered = Solve(c.grasp, c.wrench, SolverOptions());
     ASSERT_EQ(lowered.status, Status::kOptimal) << lowered.message;
-    ASSERT_EQ(lowered.warnings.size(), 1u);
+    ASSERT_NE(WarningWith(lowered, "default margin floor"), nullptr);
     EXPECT_GE(lowered.min_margin, 0.5 * best - 1e-9);
     return;
   }
