@@ -28,8 +28,9 @@ struct ContactWeights {
 };
 
 // The default margin floor of a Newton solve that sets neither margin_floor
-// nor initial_margin (lowered to half the largest reachable margin, with a
-// warning, where the grasp cannot reach it).
+// nor initial_margin (lowered to half the largest margin found, or of the
+// quality with report_quality, with a warning, where the grasp does not
+// reach it).
 constexpr double kDefaultMarginFloor = 0.1;
 // Default barrier weight per squared unit of the load scale F (see
 // SolverOptions): W_i = 4e-5 F^2 I, i.e. the paper's 1e-3 for its 5 N load.
