@@ -25,9 +25,9 @@ struct MaxMarginResult {
   bool found = false;          // forces has every margin > target
   bool limit_reached = false;  // stopped at max_steps Newton steps
   // The largest smallest margin the searches reached: a lower bound of the
-  // largest reachable one (the barrier path can stop ~1e-3 short), and when
-  // not best_is_exact (a start was found without the full search) only of
-  // the target's neighbourhood; the quality where best_is_the_quality.
+  // largest reachable one (the barrier path can stop ~1e-3 short); when not
+  // best_is_exact (a start was found without the full search), the first
+  // margin found above the target; the quality where best_is_the_quality.
   double best_margin = 0.0;
   bool best_is_exact = true;
   // Every margin of forces is above this (> target), a quarter of the way
