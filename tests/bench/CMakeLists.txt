@@ -17,3 +17,7 @@ target_link_libraries(answer_dump PRIVATE grasp_test_support)
 # Outcomes of solves at floors just below each grasp's quality.
 add_executable(near_floors near_floors.cc)
 target_link_libraries(near_floors PRIVATE grasp_test_support)
+
+# The statuses of many solves, one line per grasp, to diff between builds.
+add_executable(status_sweep status_sweep.cc)
+target_link_libraries(status_sweep PRIVATE grasp_test_support)
