@@ -109,6 +109,13 @@ bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w, const Eigen::Vecto
   for (Eigen::Matrix4d& h : w->blocks)
     h += 1e-9 * h.diagonal().maxCoeff() * Eigen::Matrix4d::Identity();
   w->damped = true;
+  if (w->solver.Solve(p, step)) return true;
+  // Forces far above the load leave some blocks' curvature ~1e-20 of the
+  // largest (W_i / f3^3): no block-relative damping reaches them. Damping
+  // every block by a share of the largest curvature gives a descent step.
+  double largest = 0.0;
+  for (const Eigen::Matrix4d& h : w->blocks) largest = std::max(largest, h.diagonal().maxCoeff());
+  for (Eigen::Matrix4d& h : w->blocks) h += 1e-12 * largest * Eigen::Matrix4d::Identity();
   return w->solver.Solve(p, step);
 }
 

@@ -413,7 +413,19 @@ TEST(RobotAnswers, AFloorWithinTheQualitysResolutionIsSolved) {
     }
   }
   EXPECT_GE(floors, 400);                 // 447 when written
-  EXPECT_GE(optimal, floors * 99 / 100);  // 445 when written
+  EXPECT_GE(optimal, floors * 99 / 100);  // 445 when written, 447 since the global damping
+}
+
+// Where the floor needs forces far above the load (here ~1 100 times, 1e-3
+// below the quality) some Hessian blocks' curvature falls to ~1e-20 of the
+// largest, and every system Newton tried was singular (ITERATION_LIMIT after
+// 33 steps) until the last fallback damped all blocks by a share of the
+// largest curvature (newton.cc).
+TEST(RobotAnswers, AFloorNeedingForcesFarAboveTheLoadIsSolved) {
+  const Case c = RandomCases(1500, 2)[94];
+  const SolveSummary ranked = SolveWithQuality(c.grasp, c.wrench);
+  ASSERT_TRUE(ranked.max_margin_certified);
+  ExpectTheFloorReached(c.grasp, c.wrench, *ranked.max_margin - 1e-3, /*with_quality=*/false);
 }
 
 // A refusal states the largest reachable margin only with a proof behind
