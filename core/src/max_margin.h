@@ -25,7 +25,7 @@ struct MaxMarginResult {
   bool found = false;          // forces has every margin > target
   bool limit_reached = false;  // stopped at max_steps Newton steps
   // The largest smallest margin the searches reached: a lower bound of the
-  // largest reachable one (the barrier path can stop ~1e-3 short); when not
+  // largest reachable one (the search can stop up to ~7e-3 short); when not
   // best_is_exact (a start was found without the full search), the first
   // margin found above the target; the quality where best_is_the_quality.
   double best_margin = 0.0;

@@ -102,9 +102,9 @@ bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w, const Eigen::Vecto
   if (w->solver.Solve(p, step)) return true;
   // A contact whose force tends to zero has a huge Hessian block and takes
   // its columns of G out of the reduced system, which then looks singular.
-  // Damping every block towards its own diagonal scale restores a descent
-  // step (the line search judges it; the certificate is taken only from
-  // undamped systems, see RunNewton).
+  // Damping every block towards its own diagonal scale restores a step (the
+  // line searches judge it; no certificate, decrement comparison or
+  // reported decrement is taken from a damped system: w->damped).
   for (Eigen::Matrix4d& h : w->blocks) h.diagonal() *= 1.0 + 1e-6;
   for (Eigen::Matrix4d& h : w->blocks)
     h += 1e-9 * h.diagonal().maxCoeff() * Eigen::Matrix4d::Identity();
@@ -112,7 +112,7 @@ bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w, const Eigen::Vecto
   if (w->solver.Solve(p, step)) return true;
   // Forces far above the load leave some blocks' curvature ~1e-20 of the
   // largest (W_i / f3^3): no block-relative damping reaches them. Damping
-  // every block by a share of the largest curvature gives a descent step.
+  // every block by a share of the largest curvature gives a step again.
   double largest = 0.0;
   for (const Eigen::Matrix4d& h : w->blocks) largest = std::max(largest, h.diagonal().maxCoeff());
   for (Eigen::Matrix4d& h : w->blocks) h += 1e-12 * largest * Eigen::Matrix4d::Identity();
@@ -135,7 +135,9 @@ bool DecrementStep(const OptimizeContext& c, NewtonWorkspace* w, const Eigen::Ve
     *trial = x + a * dh;
     ProjectOntoEquilibrium(c, trial);
     if (!c.cones->StrictlyInside(*trial)) continue;
-    if (!NewtonStep(c, w, *trial, &cost, &w->trial_gradient, &w->trial_step)) continue;
+    if (!NewtonStep(c, w, *trial, &cost, &w->trial_gradient, &w->trial_step) || w->damped) {
+      continue;
+    }
     if (std::sqrt(std::max(0.0, w->trial_step.decrement_squared)) < decrement) {
       *alpha = a;
       return true;
@@ -182,7 +184,8 @@ double NewtonDecrement(const OptimizeContext& c, const Eigen::VectorXd& x) {
   NewtonWorkspace& w = WorkspaceOf(c);
   ResetWorkspace(c, &w);
   double cost;
-  if (!NewtonStep(c, &w, x, &cost, &w.gradient, &w.step)) {
+  // A damped system's decrement is biased low: no certificate rests on it.
+  if (!NewtonStep(c, &w, x, &cost, &w.gradient, &w.step) || w.damped) {
     return std::numeric_limits<double>::quiet_NaN();
   }
   return std::sqrt(std::max(0.0, w.step.decrement_squared));
@@ -218,7 +221,8 @@ void PlainNewton(const OptimizeContext& c, NewtonWorkspace& w, int max_iteration
       break;
     }
     r.decrement = std::sqrt(std::max(0.0, step.decrement_squared));
-    if (!r.converged && !w.damped && MeetsCertificate(c, r.decrement, cost)) {
+    const bool step_damped = w.damped;  // (trial steps below overwrite w.damped)
+    if (!r.converged && !step_damped && MeetsCertificate(c, r.decrement, cost)) {
       r.converged = true;
     }
     if (r.converged) {
@@ -238,6 +242,7 @@ void PlainNewton(const OptimizeContext& c, NewtonWorkspace& w, int max_iteration
           if (!c.cones->StrictlyInside(trial)) continue;
           double trial_cost;
           if (!NewtonStep(c, &w, trial, &trial_cost, &trial_g, &trial_step)) break;
+          if (w.damped) continue;
           const double trial_decrement = std::sqrt(std::max(0.0, trial_step.decrement_squared));
           if (!(trial_decrement < r.decrement)) continue;
           x.swap(trial);
@@ -300,7 +305,8 @@ void PlainNewton(const OptimizeContext& c, NewtonWorkspace& w, int max_iteration
       if (!r.converged) {
         // No decrease is measurable in floating point: optimal up to
         // round-off when the decrement is that small.
-        r.converged = step.decrement_squared <= 1e-12 * std::max(1.0, std::abs(cost));
+        r.converged =
+            !step_damped && step.decrement_squared <= 1e-12 * std::max(1.0, std::abs(cost));
         if (!r.converged) {
           r.message = "line search stalled";
           r.stalled = true;

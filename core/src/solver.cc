@@ -466,8 +466,8 @@ void ShrinkToTheLoad(SolveWorkspace* run, double start_margin, Eigen::VectorXd* 
 
 // Step 2b: safe initial values: the paper's iteration when it gives a start
 // strictly inside the (tightened) cones, else the max-margin start. A default
-// floor the grasp cannot reach is lowered to half the largest reachable
-// margin; a floor or rho_d the caller asked for never is. Returns false with
+// floor the grasp does not reach is lowered to half the largest margin found
+// (the quality's, when known); a floor or rho_d the caller asked for never is. Returns false with
 // the failure in *s.
 bool FindStart(SolveWorkspace* run, Eigen::VectorXd* x, SolveSummary* s) {
   const Problem& p = run->problem;
@@ -555,7 +555,8 @@ bool FindStart(SolveWorkspace* run, Eigen::VectorXd* x, SolveSummary* s) {
           << " (the grasp's quality)";
     } else if (mm.refusal_proved) {
       // A dual point proves the target out of reach; the searches' best is
-      // a lower bound of the largest margin (at times 1e-3 short of it).
+      // a lower bound of the largest margin (up to ~7e-3 short of it on
+      // RandomCases(1500, 23)).
       out << "no equilibrium force has every safety margin above " << Format(target_of())
           << ": the largest smallest margin found is " << Format(mm.best_margin);
     } else {
@@ -650,7 +651,8 @@ int FirstOutsideCone(const GraspModel& model, const Eigen::VectorXd& x,
 // hundreds (tests/bench/near_floors prints both), which no hand may apply.
 constexpr double kSqueezeWarningRatio = 100.0;
 
-void AddSqueezeWarning(const Problem& p, const Eigen::VectorXd& x, SolveSummary* s) {
+void AddSqueezeWarning(const SolveWorkspace& run, const Eigen::VectorXd& x, SolveSummary* s) {
+  const Problem& p = run.problem;
   if (p.fe.isZero(0.0)) return;  // no load to compare with
   int largest = 0;
   for (int i = 1; i < p.model.contact_count(); ++i) {
@@ -666,9 +668,11 @@ void AddSqueezeWarning(const Problem& p, const Eigen::VectorXd& x, SolveSummary*
     out << "the initial values squeeze that hard; optimising may lower them";
   } else if (s->status != Status::kOptimal) {
     out << "the solve stopped before its optimum, which may squeeze less";
-  } else {
+  } else if (run.guarded && run.floor > 0.0) {
     out << "the optimum at this margin floor squeezes that hard (a lower floor, or "
            "max_normal_force on the contacts, bounds it)";
+  } else {
+    out << "the optimum squeezes that hard (max_normal_force on the contacts bounds it)";
   }
   s->warnings.push_back(out.str());
 }
@@ -710,7 +714,7 @@ void Summarize(const SolveWorkspace& run, const Eigen::VectorXd& x, SolveSummary
       s->message = out.str();
     }
   }
-  if (s->ok()) AddSqueezeWarning(p, x, s);
+  if (s->ok()) AddSqueezeWarning(run, x, s);
 }
 
 void SolveProblem(SolveWorkspace* run, const SolverOptions& options, const ForceMatrix* warm_start,
