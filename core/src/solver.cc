@@ -467,8 +467,8 @@ void ShrinkToTheLoad(SolveWorkspace* run, double start_margin, Eigen::VectorXd* 
 // Step 2b: safe initial values: the paper's iteration when it gives a start
 // strictly inside the (tightened) cones, else the max-margin start. A default
 // floor the grasp does not reach is lowered to half the largest margin found
-// (the quality's, when known); a floor or rho_d the caller asked for never is. Returns false with
-// the failure in *s.
+// (the quality's, when known); a floor or rho_d the caller asked for never
+// is. Returns false with the failure in *s.
 bool FindStart(SolveWorkspace* run, Eigen::VectorXd* x, SolveSummary* s) {
   const Problem& p = run->problem;
   const int cap = p.options.ResolvedMaxInitialIterations();
@@ -549,16 +549,17 @@ bool FindStart(SolveWorkspace* run, Eigen::VectorXd* x, SolveSummary* s) {
       out << "no start with every safety margin above " << Format(target_of())
           << " balances the wrench (are the contacts' max_normal_force limits too "
              "small for it?)";
-    } else if (mm.best_is_the_quality) {
-      out << "no equilibrium force has every safety margin above " << Format(target_of())
-          << ": the largest reachable smallest margin is " << Format(mm.best_margin)
-          << " (the grasp's quality)";
     } else if (mm.refusal_proved) {
-      // A dual point proves the target out of reach; the searches' best is
+      out << "no equilibrium force has every safety margin above " << Format(target_of()) << ": ";
+      // A dual point proves the target out of reach. The searches' best is
       // a lower bound of the largest margin (up to ~7e-3 short of it on
-      // RandomCases(1500, 23)).
-      out << "no equilibrium force has every safety margin above " << Format(target_of())
-          << ": the largest smallest margin found is " << Format(mm.best_margin);
+      // RandomCases(1500, 23)); the quality is the largest to 1e-4.
+      if (mm.best_is_the_quality) {
+        out << "the largest reachable smallest margin is " << Format(mm.best_margin)
+            << " (the grasp's quality)";
+      } else {
+        out << "the largest smallest margin found is " << Format(mm.best_margin);
+      }
     } else {
       // The searches fell short and no dual point proves the rest out of
       // reach: the message must not say more than that.
@@ -654,11 +655,9 @@ constexpr double kSqueezeWarningRatio = 100.0;
 void AddSqueezeWarning(const SolveWorkspace& run, const Eigen::VectorXd& x, SolveSummary* s) {
   const Problem& p = run.problem;
   if (p.fe.isZero(0.0)) return;  // no load to compare with
-  int largest = 0;
-  for (int i = 1; i < p.model.contact_count(); ++i) {
-    if (x[4 * i + internal::kNormalSlot] > x[4 * largest + internal::kNormalSlot]) largest = i;
-  }
-  const double ratio = x[4 * largest + internal::kNormalSlot];  // x is in units of the load
+  Eigen::Index largest = 0;
+  // x is in units of the load.
+  const double ratio = internal::ForceRows(x).col(internal::kNormalSlot).maxCoeff(&largest);
   if (!(ratio > kSqueezeWarningRatio)) return;
   std::ostringstream out;
   out << "contact " << largest << "'s normal force " << Format(ratio * p.force_scale) << " is "
