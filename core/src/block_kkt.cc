@@ -119,7 +119,8 @@ class Eliminated {
         const Eigen::Matrix<double, 4, M> ci = p.coupling->template middleRows<4>(4 * i);
         dec += 2.0 * dh.template segment<4>(4 * i).dot(ci * dg);
       }
-      dec += dg.dot(*p.global_hessian * dg);
+      const Eigen::Matrix<double, M, M> e = *p.global_hessian;  // fixed size: no allocation
+      dec += dg.dot(e * dg);
     }
     return dec;
   }
@@ -172,7 +173,8 @@ class Eliminated {
         r1->template segment<4>(4 * i).noalias() -= ci * dg;
         r2->noalias() -= ci.transpose() * dh.template segment<4>(4 * i);
       }
-      r2->noalias() -= *p.global_hessian * dg;
+      const Eigen::Matrix<double, M, M> e = *p.global_hessian;
+      r2->noalias() -= e * dg;
       if (p.global_rows) {
         r2->noalias() -= p.global_rows->transpose() * nu;
         r3->noalias() -= *p.global_rows * dg;

@@ -193,8 +193,8 @@ class PhaseOne {
       t_start = degree_ / scale;
     }
     double u = MinEigenvalue(h, sigma) - scale;
-    BarrierSystem sys;
-    Eigen::VectorXd hn;
+    BarrierSystem& sys = system_;
+    Eigen::VectorXd& hn = trial_;
     bool singular = false;
     for (double t_weight = t_start; t_weight < 1e13 && !singular; t_weight *= 10.0) {
       bool centred = false;  // the gap below bounds u* only on the central path
@@ -279,9 +279,9 @@ class PhaseOne {
       kappa = std::max(kappa, std::sqrt(TangentialSq(model_.frame(i), x)) / x[kNormalSlot]);
     }
     kappa = 1.05 * kappa + 1e-3;
-    BarrierSystem sys;
+    BarrierSystem& sys = system_;
     const BlockKktStep& step = sys.step;
-    Eigen::VectorXd hn;
+    Eigen::VectorXd& hn = trial_;
     bool stop = false;
     // From a gap of a tenth of kappa, 100x per stage: ~30 % fewer steps
     // than from the full gap by 10x (the stages' Newton steps adapt).
@@ -453,6 +453,11 @@ class PhaseOne {
   int k_;
   Eigen::MatrixXd rows_, global_rows_;
   double degree_ = 0.0;
+  // The Newton system and the line search's trial point, kept from one
+  // search to the next (Run and LargestMarginPath never nest), so that the
+  // searches of one PhaseOne allocate them once.
+  mutable BarrierSystem system_;
+  mutable Eigen::VectorXd trial_;
 };
 
 double Sigma(double t) { return 1.0 / (1.0 - t); }
