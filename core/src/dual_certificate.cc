@@ -1,6 +1,5 @@
 #include "dual_certificate.h"
 
-#include <Eigen/Cholesky>
 #include <Eigen/Householder>
 #include <Eigen/QR>
 #include <cmath>
@@ -9,6 +8,7 @@
 
 #include "friction_cone.h"
 #include "log_sum.h"
+#include "small_ldlt.h"
 
 namespace grasp::internal {
 namespace {
@@ -325,14 +325,14 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
 
   Vector6d grad, dx;
   Matrix6d hess;
+  SmallLdlt<6> ldlt;  // the barrier's Hessian is positive definite
   double value = 0.0, value_weight = -1.0;  // Value at (v, u) and its weight
   // One damped Newton step on the barrier at `weight`; false when none
   // can be taken. *decrement_sq is the step's lambda^2 (0: at the centre).
   const auto newton_step = [&](double weight, double* decrement_sq) {
     phase.Derivatives(v, u, weight, &grad, &hess);
-    const Eigen::LDLT<Matrix6d> ldlt(hess);
-    if (ldlt.info() != Eigen::Success) return false;
-    dx = -ldlt.solve(grad);
+    if (!ldlt.Compute(hess)) return false;
+    dx = -ldlt.Solve(grad);
     if (!dx.allFinite()) return false;
     ++*steps;
     *decrement_sq = -grad.dot(dx);

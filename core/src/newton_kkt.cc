@@ -40,22 +40,7 @@ bool NewtonKkt::Factor() {
   // S = L D L^T (no square roots on the pivots' dependency chain); a pivot
   // that is not positive, or tiny against the largest, is a (near) singular
   // system.
-  double smallest = 0.0, largest = 0.0;
-  for (int j = 0; j < 6; ++j) {
-    double d = s(j, j);
-    for (int q = 0; q < j; ++q) d -= l_(j, q) * ld_(j, q);
-    if (!(d > 0.0) || !std::isfinite(d)) return false;
-    smallest = j == 0 ? d : std::min(smallest, d);
-    largest = std::max(largest, d);
-    inv_d_[j] = 1.0 / d;
-    for (int r = j + 1; r < 6; ++r) {
-      double v = s(r, j);
-      for (int q = 0; q < j; ++q) v -= l_(r, q) * ld_(j, q);
-      ld_(r, j) = v;  // L(r, j) d_j
-      l_(r, j) = v * inv_d_[j];
-    }
-  }
-  return smallest > 1e-14 * largest;
+  return s_ldlt_.Compute(s);
 }
 
 void NewtonKkt::Solve(const Eigen::VectorXd& b1, const Vector6& b3, Eigen::VectorXd* dh,
@@ -66,18 +51,7 @@ void NewtonKkt::Solve(const Eigen::VectorXd& b1, const Vector6& b3, Eigen::Vecto
     y_[i].noalias() = inverse_[i] * b1.segment<4>(4 * i);
     rhs.noalias() -= A(i) * y_[i];
   }
-  // nu = -S^-1 rhs, by L, D and L^T.
-  Vector6 v;
-  for (int j = 0; j < 6; ++j) {
-    double t = -rhs[j];
-    for (int q = 0; q < j; ++q) t -= l_(j, q) * v[q];
-    v[j] = t;
-  }
-  for (int j = 5; j >= 0; --j) {
-    double t = v[j] * inv_d_[j];
-    for (int q = j + 1; q < 6; ++q) t -= l_(q, j) * (*nu)[q];
-    (*nu)[j] = t;
-  }
+  *nu = s_ldlt_.Solve(-rhs);
   dh->resize(4 * k_);
   for (int i = 0; i < k_; ++i) {
     dh->segment<4>(4 * i) = y_[i];

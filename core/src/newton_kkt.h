@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "block_kkt.h"
+#include "small_ldlt.h"
 
 namespace grasp::internal {
 
@@ -39,9 +40,7 @@ class NewtonKkt {
   std::vector<Columns> at_;               // A_i^T
   std::vector<Columns> z_;                // H_i^-1 A_i^T
   std::vector<Eigen::Vector4d> y_;
-  // S = L D L^T: L unit lower, its entries times the pivots, 1 / D.
-  Matrix6 l_ = Matrix6::Zero(), ld_ = Matrix6::Zero();
-  Vector6 inv_d_ = Vector6::Zero();
+  SmallLdlt<6> s_ldlt_;  // S = A H^-1 A^T
   Eigen::VectorXd b1_, dh_, r1_, ddh_;
 };
 
