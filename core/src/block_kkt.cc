@@ -56,6 +56,7 @@ class Eliminated {
       // The upper triangle only (s is symmetric), coefficient-wise: at
       // 9 x 4 x 9 (phase-I) Eigen's operator* would take its general matrix
       // product, packing and all, for every block.
+#pragma GCC unroll 16
       for (int l = 0; l < C; ++l) {
         for (int j = 0; j <= l; ++j) s(j, l) += b.col(j).dot(z_[i].col(l));
       }

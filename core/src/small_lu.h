@@ -23,6 +23,9 @@ class SmallLu {
   void Compute(const Matrix& a) {
     lu_ = a;
     for (int i = 0; i < N; ++i) row_[i] = i;
+    // Unrolled, so that every inner loop has a compile-time trip count and
+    // vectorises (the same operations, element by element).
+#pragma GCC unroll 16
     for (int k = 0; k < N; ++k) {
       int p = k;
       double biggest = std::abs(lu_(k, k));
@@ -49,11 +52,13 @@ class SmallLu {
   Vector Solve(const Vector& b) const {
     Vector x;
     for (int i = 0; i < N; ++i) x[i] = b[row_[i]];
+#pragma GCC unroll 16
     for (int i = 1; i < N; ++i) {
       double t = x[i];
       for (int j = 0; j < i; ++j) t -= lu_(i, j) * x[j];
       x[i] = t;
     }
+#pragma GCC unroll 16
     for (int i = N - 1; i >= 0; --i) {
       double t = x[i];
       for (int j = i + 1; j < N; ++j) t -= lu_(i, j) * x[j];
