@@ -27,6 +27,27 @@ class Eliminated {
   using Rows = Eigen::Matrix<double, R, 1>;
   using Both = Eigen::Matrix<double, C, 1>;
 
+  // z_i = H_i^-1 b_i and block i's share of s_, for b_i whose columns
+  // before First are zero (their z and s entries are exactly zero).
+  template <int First>
+  void AddBlock(int i) {
+    const Columns& b = columns_[i];
+    Columns& z = z_[i];
+    if constexpr (First > 0) {
+      z.template leftCols<First>().setZero();
+      z.template rightCols<C - First>().noalias() = inverse_[i] * b.template rightCols<C - First>();
+    } else {
+      z.noalias() = inverse_[i] * b;
+    }
+    // The upper triangle only (s is symmetric), coefficient-wise: at
+    // 9 x 4 x 9 (phase-I) Eigen's operator* would take its general matrix
+    // product, packing and all, for every block.
+#pragma GCC unroll 16
+    for (int l = First; l < C; ++l) {
+      for (int j = First; j <= l; ++j) s_(j, l) += b.col(j).dot(z.col(l));
+    }
+  }
+
   // s_ = [C, A_h^T]^T H^-1 [C, A_h^T], with H^-1 and H^-1 [C, A_h^T] per
   // block for the solves.
   bool EliminateBlocks(const BlockKktProblem& p) {
@@ -35,8 +56,7 @@ class Eliminated {
     columns_.resize(k_);
     z_.resize(k_);
     y_.resize(k_);
-    Reduced& s = s_;
-    s.setZero();
+    s_.setZero();
     for (int i = 0; i < k_; ++i) {
       // The blocks are Hessians of strictly convex barriers at interior
       // points, positive definite by construction: the closed-form 4x4
@@ -51,17 +71,16 @@ class Eliminated {
         inverse_[i] = llt.solve(Eigen::Matrix4d::Identity());
       }
       columns_[i] = BlockColumns(p, i);
-      const Columns& b = columns_[i];
-      z_[i].noalias() = inverse_[i] * b;
-      // The upper triangle only (s is symmetric), coefficient-wise: at
-      // 9 x 4 x 9 (phase-I) Eigen's operator* would take its general matrix
-      // product, packing and all, for every block.
-#pragma GCC unroll 16
-      for (int l = 0; l < C; ++l) {
-        for (int j = 0; j <= l; ++j) s(j, l) += b.col(j).dot(z_[i].col(l));
+      // The first global's coupling is zero at most contacts (the phase-I's
+      // s couples only through normal-force limits): its products are
+      // skipped, which changes no sum.
+      if (M > 0 && columns_[i].col(0).isZero(0.0)) {
+        AddBlock<M == 0 ? 0 : 1>(i);
+      } else {
+        AddBlock<0>(i);
       }
     }
-    s.template triangularView<Eigen::StrictlyLower>() = s.transpose();
+    s_.template triangularView<Eigen::StrictlyLower>() = s_.transpose();
     return true;
   }
 
