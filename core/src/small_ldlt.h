@@ -22,9 +22,8 @@ class SmallLdlt {
   // singular or indefinite matrix.
   bool Compute(const Matrix& a) {
     double smallest = 0.0, largest = 0.0;
-    // Unrolled, so that every inner loop has a compile-time trip count (the
-    // same operations in the same order).
-#pragma GCC unroll 8
+    // Not unrolled: with its loops unrolled (fewer instructions) Newton's
+    // paper case ran 3-5 % slower.
     for (int j = 0; j < N; ++j) {
       double d = a(j, j);
       for (int q = 0; q < j; ++q) d -= l_(j, q) * ld_(j, q);
@@ -45,14 +44,12 @@ class SmallLdlt {
   // a^-1 b, by L, D and L^T.
   Vector Solve(const Vector& b) const {
     Vector v;
-#pragma GCC unroll 8
     for (int j = 0; j < N; ++j) {
       double t = b[j];
       for (int q = 0; q < j; ++q) t -= l_(j, q) * v[q];
       v[j] = t;
     }
     Vector x;
-#pragma GCC unroll 8
     for (int j = N - 1; j >= 0; --j) {
       double t = v[j] * inv_d_[j];
       for (int q = j + 1; q < N; ++q) t -= l_(q, j) * x[q];
