@@ -1,5 +1,6 @@
 #include "dual_certificate.h"
 
+#include <Eigen/Cholesky>
 #include <Eigen/Householder>
 #include <Eigen/QR>
 #include <cmath>
@@ -325,14 +326,22 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
 
   Vector6d grad, dx;
   Matrix6d hess;
-  SmallLdlt<6> ldlt;  // the barrier's Hessian is positive definite
+  SmallLdlt<6> ldlt;  // unpivoted: the cheap factorisation, nearly always enough
   double value = 0.0, value_weight = -1.0;  // Value at (v, u) and its weight
   // One damped Newton step on the barrier at `weight`; false when none
   // can be taken. *decrement_sq is the step's lambda^2 (0: at the centre).
   const auto newton_step = [&](double weight, double* decrement_sq) {
     phase.Derivatives(v, u, weight, &grad, &hess);
-    if (!ldlt.Compute(hess)) return false;
-    dx = -ldlt.Solve(grad);
+    if (ldlt.Compute(hess)) {
+      dx = -ldlt.Solve(grad);
+    } else {
+      // Positive definite in exact arithmetic, but not always to working
+      // precision (pivots 1e-16..1e-19 of the largest, at weights ~30-4e3):
+      // Eigen's pivoting LDLT still gives a usable step there.
+      const Eigen::LDLT<Matrix6d> pivoted(hess);
+      if (pivoted.info() != Eigen::Success) return false;
+      dx = -pivoted.solve(grad);
+    }
     if (!dx.allFinite()) return false;
     ++*steps;
     *decrement_sq = -grad.dot(dx);

@@ -1,8 +1,10 @@
 // L D L^T of a small symmetric positive definite matrix, written out with
-// compile-time bounds and no pivoting (none is needed for a positive
-// definite matrix): the reduced systems of Newton's steps (6 x 6, S = A
-// H^-1 A^T) and of the dual probes' barrier (6 x 6 Hessians), where Eigen's
-// pivoting LDLT cost more than the arithmetic.
+// compile-time bounds and no pivoting: the reduced systems of Newton's
+// steps (6 x 6, S = A H^-1 A^T) and of the dual probes' barrier (6 x 6
+// Hessians), where Eigen's pivoting LDLT cost more than the arithmetic.
+// Positive definite in exact arithmetic is not always so to working
+// precision: Compute refuses a pivot below 1e-14 of the largest (a test
+// Eigen's LDLT does not make), and the probes then fall back to Eigen's.
 #pragma once
 
 #include <Eigen/Core>

@@ -371,5 +371,32 @@ TEST(LargestMargin, SomeForceReachesEveryQuality) {
   EXPECT_GE(checked, 200);
 }
 
+// The probes' barrier Hessian is positive definite in exact arithmetic but
+// not always to working precision (pivots 1e-16..1e-19 of the largest): the
+// unpivoted factorisation refuses it there, and the probe must go on with a
+// pivoting one. These random grasps' qualities were certified before the
+// unpivoted factorisation and lost their proofs without the fallback.
+TEST(LargestMargin, ProbesGoOnWhereTheirHessianIsSingularToWorkingPrecision) {
+  const ContactModel models[] = {ContactModel::kSoftFinger, ContactModel::kHardFinger};
+  const std::vector<std::pair<unsigned, std::vector<int>>> lost = {
+      {11u, {322, 1094, 1753, 2284, 2419, 3589, 3913}}, {12u, {140, 2507, 2958, 3400, 4885}}};
+  for (const auto& [seed, indices] : lost) {
+    std::mt19937 rng(seed);
+    for (int i = 0, next = 0; next < static_cast<int>(indices.size()); ++i) {
+      const Grasp g = testing::SurfaceGrasp(static_cast<testing::Shape>(i % 3), 3 + i % 9,
+                                            models[i % 2], 1.0, &rng);
+      const Wrench w = testing::RandomWrench(2.0, 0.5, &rng);
+      if (i != indices[next]) continue;
+      ++next;
+      SolverOptions o;
+      o.report_quality = true;
+      const SolveSummary s = Solve(g, w, o);
+      ASSERT_TRUE(s.max_margin.has_value()) << "seed " << seed << " grasp " << i;
+      EXPECT_TRUE(s.max_margin_certified) << "seed " << seed << " grasp " << i << ": quality "
+                                          << *s.max_margin;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace grasp
