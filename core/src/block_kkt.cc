@@ -74,11 +74,13 @@ class Eliminated {
       // The first global's coupling is zero at most contacts (the phase-I's
       // s couples only through normal-force limits): its products are
       // skipped, which changes no sum.
-      if (M > 0 && columns_[i].col(0).isZero(0.0)) {
-        AddBlock<M == 0 ? 0 : 1>(i);
-      } else {
-        AddBlock<0>(i);
+      if constexpr (M > 0) {
+        if (columns_[i].col(0).isZero(0.0)) {
+          AddBlock<1>(i);
+          continue;
+        }
       }
+      AddBlock<0>(i);
     }
     s_.template triangularView<Eigen::StrictlyLower>() = s_.transpose();
     return true;

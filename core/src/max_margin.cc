@@ -33,7 +33,7 @@ struct PhaseOneResult {
 
 // One barrier Newton system of the phase-I shape (4x4 blocks in h, two
 // globals, G's rows and the normalisation), with its buffers kept from one
-// iteration to the next.
+// Newton step to the next (and, in PhaseOne, from one search to the next).
 struct BarrierSystem {
   Eigen::VectorXd g;  // gradient in h
   std::vector<Eigen::Matrix4d> blocks;
@@ -177,7 +177,7 @@ class PhaseOne {
   // it returns as soon as an iterate has u > 0. A stage's gap certifies
   // u* < 0 only from a centred point.
   PhaseOneResult Run(Eigen::VectorXd h, double s, double sigma, bool stop_on_positive,
-                     bool quick = false) const {
+                     bool quick = false) {
     PhaseOneResult r;
     // quick: a search for any u > 0 that starts on the slacks' scale (the
     // mean normal force of the normalised h): u that far below the smallest
@@ -270,7 +270,7 @@ class PhaseOne {
     // (KeepDualPoint; nullopt: none did).
     std::optional<PathDualPoint> dual;
   };
-  PathPoint LargestMarginPath(Eigen::VectorXd h, double s) const {
+  PathPoint LargestMarginPath(Eigen::VectorXd h, double s) {
     PathPoint r;
     double kappa = 0.0;
     for (int i = 0; i < k_; ++i) {
@@ -455,9 +455,10 @@ class PhaseOne {
   double degree_ = 0.0;
   // The Newton system and the line search's trial point, kept from one
   // search to the next (Run and LargestMarginPath never nest), so that the
-  // searches of one PhaseOne allocate them once.
-  mutable BarrierSystem system_;
-  mutable Eigen::VectorXd trial_;
+  // searches of one PhaseOne allocate them once. Hence the searches are not
+  // const: a PhaseOne serves one search at a time, on one thread.
+  BarrierSystem system_;
+  Eigen::VectorXd trial_;
 };
 
 double Sigma(double t) { return 1.0 / (1.0 - t); }
@@ -496,7 +497,7 @@ bool HomogenisedStart(const GraspModel& model, const Vector6d& rhs, Eigen::Vecto
 // force pressing at every contact: margins above -1, by the quick search
 // and then the full one. *pressing is false where no such force was found,
 // and *none_proved (optional) then says whether the search proved none exists.
-PhaseOne::PathPoint PathFromAPressingForce(const PhaseOne& phase_one, const Eigen::VectorXd& h0,
+PhaseOne::PathPoint PathFromAPressingForce(PhaseOne& phase_one, const Eigen::VectorXd& h0,
                                            double s0, bool* pressing, int* steps,
                                            bool* none_proved = nullptr) {
   PhaseOneResult any = phase_one.Run(h0, s0, Sigma(-1.0), true, true);
