@@ -21,3 +21,11 @@ target_link_libraries(near_floors PRIVATE grasp_test_support)
 # The statuses of many solves, one line per grasp, to diff between builds.
 add_executable(status_sweep status_sweep.cc)
 target_link_libraries(status_sweep PRIVATE grasp_test_support)
+
+# A fixed quality (or solve) loop for callgrind's instruction counts.
+add_executable(quality_loop quality_loop.cc)
+target_link_libraries(quality_loop PRIVATE grasp_test_support)
+
+# How many random qualities are certified, to compare builds.
+add_executable(certified_qualities certified_qualities.cc)
+target_link_libraries(certified_qualities PRIVATE grasp_test_support)
