@@ -316,7 +316,7 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
     const Vector6d residual = model.ScaleRows(model.Apply(f) - rhs);
     const double terms = g_norm * f.norm();
     if (!(residual.norm() <= std::max(1e-9 * r.norm(), 1e-14 * terms))) return false;
-    const double reached = Margins(model, f).minCoeff();
+    const double reached = MinMargin(model, f);
     if (!(reached > margin)) return false;
     probe.outcome = MarginProbe::Outcome::kReached;
     probe.forces = f;

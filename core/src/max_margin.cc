@@ -69,6 +69,22 @@ struct BarrierSystem {
   BlockKktSolver solver_;
 };
 
+// The phase-I's Newton system and line-search trial point, kept per thread
+// from one search to the next, so that repeated qualities and max-margin
+// starts allocate them once per grasp size. Searches never nest or
+// interleave on a thread (each Run and LargestMarginPath ends before
+// another begins, and each starts from a full solve), so the PhaseOnes of
+// one thread share them.
+struct PhaseOneBuffers {
+  BarrierSystem system;
+  Eigen::VectorXd trial;
+};
+
+PhaseOneBuffers& ThreadPhaseOneBuffers() {
+  thread_local PhaseOneBuffers buffers;
+  return buffers;
+}
+
 class PhaseOne {
  public:
   PhaseOne(const GraspModel& model, const Vector6d& rhs)
@@ -193,8 +209,8 @@ class PhaseOne {
       t_start = degree_ / scale;
     }
     double u = MinEigenvalue(h, sigma) - scale;
-    BarrierSystem& sys = system_;
-    Eigen::VectorXd& hn = trial_;
+    BarrierSystem& sys = buffers_.system;
+    Eigen::VectorXd& hn = buffers_.trial;
     bool singular = false;
     for (double t_weight = t_start; t_weight < 1e13 && !singular; t_weight *= 10.0) {
       bool centred = false;  // the gap below bounds u* only on the central path
@@ -279,9 +295,9 @@ class PhaseOne {
       kappa = std::max(kappa, std::sqrt(TangentialSq(model_.frame(i), x)) / x[kNormalSlot]);
     }
     kappa = 1.05 * kappa + 1e-3;
-    BarrierSystem& sys = system_;
+    BarrierSystem& sys = buffers_.system;
     const BlockKktStep& step = sys.step;
-    Eigen::VectorXd& hn = trial_;
+    Eigen::VectorXd& hn = buffers_.trial;
     bool stop = false;
     // From a gap of a tenth of kappa, 100x per stage: ~30 % fewer steps
     // than from the full gap by 10x (the stages' Newton steps adapt).
@@ -453,12 +469,9 @@ class PhaseOne {
   int k_;
   Eigen::MatrixXd rows_, global_rows_;
   double degree_ = 0.0;
-  // The Newton system and the line search's trial point, kept from one
-  // search to the next (Run and LargestMarginPath never nest), so that the
-  // searches of one PhaseOne allocate them once. Hence the searches are not
-  // const: a PhaseOne serves one search at a time, on one thread.
-  BarrierSystem system_;
-  Eigen::VectorXd trial_;
+  // The thread's Newton system and trial point. Hence the searches are not
+  // const: a PhaseOne serves one search at a time, on its own thread.
+  PhaseOneBuffers& buffers_ = ThreadPhaseOneBuffers();
 };
 
 double Sigma(double t) { return 1.0 / (1.0 - t); }
@@ -547,10 +560,10 @@ void PlaceTheStart(const GraspModel& model, const Vector6d& rhs, double target,
     lambda = push >= 0.0 ? ray.lo : (std::isfinite(ray.hi) ? ray.hi : 1.0);
   }
   result->forces = fp + lambda * d;
-  if (!(Margins(model, result->forces).minCoeff() > target)) result->forces = fp + d;
+  if (!(MinMargin(model, result->forces) > target)) result->forces = fp + d;
   // Put the force back exactly onto the equilibrium.
   result->forces -= model.PseudoInverseApply(model.Apply(result->forces) - rhs);
-  result->found = Margins(model, result->forces).minCoeff() > target;
+  result->found = MinMargin(model, result->forces) > target;
   if (!result->found) result->message = "max-margin start lost its margin";
 }
 
@@ -803,7 +816,7 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
     if (end.ok) {
       r.witness = end.h / end.s;
       r.witness -= model.PseudoInverseApply(model.Apply(r.witness) - rhs);
-      path_best = Margins(model, r.witness).minCoeff();
+      path_best = MinMargin(model, r.witness);
     }
   }
   double best = -1.0;

@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cstdio>
 #include <cstdlib>
 #include <string>
 
@@ -153,6 +154,29 @@ TEST(Allocations, ASolverAlternatingGraspsOfOneSizeAllocatesNothing) {
     ASSERT_EQ(s.status, Status::kOptimal);
     EXPECT_EQ(s.forces, fresh.forces);
     EXPECT_EQ(s.iterations, fresh.iterations);
+  }
+}
+
+// report_quality still allocates (the probes' trails and forces, the
+// searches' iterates), but its phase-I Newton system is kept per thread: a
+// repeated quality allocates at most 50 blocks, where each of its searches
+// once allocated its own system (and every phase-I step a 2 x 2 product).
+TEST(Allocations, ARepeatedQualityKeepsItsPhaseOneSystem) {
+  const Wrench w = testing::PaperGravity();
+  for (int k : {4, 16}) {
+    const Grasp g = GraspFor(k);
+    SolverOptions o = testing::PaperOptions();
+    o.report_quality = true;
+    Solver solver;
+    SolveSummary s;
+    for (int r = 0; r < 3; ++r) solver.Solve(g, w, o, nullptr, {}, &s);
+    const long before = g_allocations.load();
+    solver.Solve(g, w, o, nullptr, {}, &s);
+    const long allocations = g_allocations.load() - before;
+    ASSERT_EQ(s.status, Status::kOptimal) << "k " << k;
+    ASSERT_TRUE(s.max_margin_certified) << "k " << k;
+    std::printf("k %d: %ld allocations\n", k, allocations);
+    EXPECT_LE(allocations, 50) << "k " << k;  // 44 and 17 now; 100 and 70 before
   }
 }
 
