@@ -5,8 +5,9 @@
 // thread, so it allocates only the summary it returns.
 //
 // Paths that still allocate, not measured here: the max-margin start (where
-// the paper's iteration cannot reach the floor), report_quality, tracing,
-// error and warning messages, an abandoned warm start, the gradient flow.
+// the paper's iteration cannot reach the floor), tracing, error and warning
+// messages, an abandoned warm start, the gradient flow; report_quality is
+// bounded (ARepeatedQualityKeepsItsPhaseOneSystem).
 // malloc is counted in this binary alone (Eigen allocates through it).
 #include <gtest/gtest.h>
 
