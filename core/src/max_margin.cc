@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <optional>
 #include <sstream>
 #include <vector>
@@ -80,9 +81,11 @@ struct PhaseOneBuffers {
   Eigen::VectorXd trial;
 };
 
+thread_local std::unique_ptr<PhaseOneBuffers> thread_buffers;
+
 PhaseOneBuffers& ThreadPhaseOneBuffers() {
-  thread_local PhaseOneBuffers buffers;
-  return buffers;
+  if (!thread_buffers) thread_buffers = std::make_unique<PhaseOneBuffers>();
+  return *thread_buffers;
 }
 
 class PhaseOne {
@@ -469,8 +472,9 @@ class PhaseOne {
   int k_;
   Eigen::MatrixXd rows_, global_rows_;
   double degree_ = 0.0;
-  // The thread's Newton system and trial point. Hence the searches are not
-  // const: a PhaseOne serves one search at a time, on its own thread.
+  // The constructing thread's Newton system and trial point, shared with
+  // its other PhaseOnes. Hence the searches are not const: a PhaseOne
+  // serves one search at a time, on the thread that made it.
   PhaseOneBuffers& buffers_ = ThreadPhaseOneBuffers();
 };
 
@@ -888,6 +892,10 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
     r.witness.resize(0);  // the climbs keep their force to themselves
   }
   return done(best);
+}
+
+void DropThreadPhaseOneBuffers() {
+  (void)thread_buffers.release();  // leaked on purpose: destroying them could free twice
 }
 
 }  // namespace grasp::internal

@@ -102,4 +102,10 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
                                    bool feasibility_only = false,
                                    const LargestMarginResult* known = nullptr);
 
+// After an allocation failure the thread's phase-I buffers (kept from one
+// search to the next) may hold a freed buffer: Eigen frees the old storage
+// before it allocates the new size. Dropping them (leaked, not destroyed)
+// lets the thread's next search start with new ones.
+void DropThreadPhaseOneBuffers();
+
 }  // namespace grasp::internal

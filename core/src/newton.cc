@@ -6,6 +6,7 @@
 #include <Eigen/QR>
 #include <cmath>
 #include <limits>
+#include <memory>
 
 #include "block_kkt.h"
 #include "newton_workspace.h"
@@ -14,11 +15,13 @@
 namespace grasp::internal {
 namespace {
 
+thread_local std::unique_ptr<NewtonWorkspace> thread_workspace;
+
 // The caller's workspace, or one per thread for callers without one.
 NewtonWorkspace& WorkspaceOf(const OptimizeContext& c) {
   if (c.newton != nullptr) return *c.newton;
-  thread_local NewtonWorkspace workspace;
-  return workspace;
+  if (!thread_workspace) thread_workspace = std::make_unique<NewtonWorkspace>();
+  return *thread_workspace;
 }
 
 void ResetWorkspace(const OptimizeContext& c, NewtonWorkspace* w) {
@@ -446,6 +449,10 @@ void RunNewton(const OptimizeContext& c, OptimizeResult* result) {
       !Emit(c, Phase::kOptimize, r.iterations, r.x, 0.0, true)) {
     r.cancelled = true;
   }
+}
+
+void DropThreadNewtonWorkspace() {
+  (void)thread_workspace.release();  // leaked on purpose: destroying it could free twice
 }
 
 }  // namespace grasp::internal

@@ -48,6 +48,10 @@ struct OptimizeResult {
 // nothing once its buffers have their size (the flow allocates its
 // projector and the decrement's buffers each run).
 void RunNewton(const OptimizeContext& context, OptimizeResult* result);
+// After an allocation failure the per-thread Newton workspace (for callers
+// without one) may hold a freed buffer, as in DropThreadPhaseOneBuffers:
+// dropped (leaked, not destroyed), the thread's next Newton gets a new one.
+void DropThreadNewtonWorkspace();
 void RunGradientFlow(const OptimizeContext& context, OptimizeResult* result);
 // Clears a result for a new run, keeping x and the storage of the others.
 void ResetResult(OptimizeResult* result);

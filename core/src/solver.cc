@@ -9,6 +9,7 @@
 #include <exception>
 #include <limits>
 #include <memory>
+#include <new>
 #include <sstream>
 
 #include "friction_cone.h"
@@ -508,7 +509,7 @@ bool FindStart(SolveWorkspace* run, Eigen::VectorXd* x, SolveSummary* s) {
   }
 
   // The max-margin start: margins above max(rho_d, floor). It allocates (its
-  // own buffers, and the shrink's options).
+  // searches' iterates and probes, and the shrink's options).
   const auto target_of = [&] { return std::max(p.target, run->guarded ? run->floor : 0.0); };
   const internal::LargestMarginResult* known = run->quality ? &*run->quality : nullptr;
   internal::MaxMarginResult mm =
@@ -783,7 +784,8 @@ void SolveInto(SolveWorkspace* run, const Grasp& grasp, const Wrench& wrench,
   }
   run->quality.reset();
   if (options.report_quality) {
-    // The quality's search allocates (max_margin.cc keeps no workspace).
+    // The quality's search allocates (its probes and iterates; the phase-I
+    // system is kept per thread, max_margin.cc).
     run->quality = internal::FindLargestMargin(run->problem.model, run->problem.fe,
                                                run->problem.options.ResolvedMaxInitialIterations());
   }
@@ -814,6 +816,15 @@ void Solver::Solve(const Grasp& grasp, const Wrench& wrench, const SolverOptions
     // A moved-from solver gets a new workspace.
     if (!workspace_) workspace_ = std::make_unique<internal::SolveWorkspace>();
     SolveInto(workspace_.get(), grasp, wrench, options, warm_start, hooks, summary);
+  } catch (const std::bad_alloc& e) {
+    // Eigen frees a buffer before it allocates its new size, so a failed
+    // resize leaves the workspaces kept between solves holding freed
+    // storage: they are dropped (leaked, not destroyed, which could free
+    // twice) and the next solve builds new ones.
+    (void)workspace_.release();
+    internal::DropThreadPhaseOneBuffers();
+    internal::DropThreadNewtonWorkspace();
+    InternalError(e.what(), summary);
   } catch (const std::exception& e) {
     InternalError(e.what(), summary);
   } catch (...) {
@@ -823,18 +834,28 @@ void Solver::Solve(const Grasp& grasp, const Wrench& wrench, const SolverOptions
 
 double MaxMargin(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
                  std::string* error) {
-  Problem p;
-  std::string message;
-  if (!Prepare(grasp, wrench, options, &p, &message)) {
-    if (error) *error = message;
+  try {
+    Problem p;
+    std::string message;
+    if (!Prepare(grasp, wrench, options, &p, &message)) {
+      if (error) *error = message;
+      return std::numeric_limits<double>::quiet_NaN();
+    }
+    if (p.model.rank() < 6) {
+      if (error) *error = RankMessage(p);
+      return std::numeric_limits<double>::quiet_NaN();
+    }
+    return internal::FindLargestMargin(p.model, p.fe, p.options.ResolvedMaxInitialIterations())
+        .margin;
+  } catch (const std::bad_alloc&) {
+    // As in Solver::Solve: the thread's kept buffers may hold freed storage.
+    internal::DropThreadPhaseOneBuffers();
+    try {
+      if (error) *error = "internal error: out of memory";
+    } catch (...) {  // the message's own allocation failed: NaN says enough
+    }
     return std::numeric_limits<double>::quiet_NaN();
   }
-  if (p.model.rank() < 6) {
-    if (error) *error = RankMessage(p);
-    return std::numeric_limits<double>::quiet_NaN();
-  }
-  return internal::FindLargestMargin(p.model, p.fe, p.options.ResolvedMaxInitialIterations())
-      .margin;
 }
 
 double Cost(const Grasp& grasp, const Wrench& wrench, const ForceMatrix& forces,

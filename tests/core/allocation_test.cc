@@ -12,22 +12,26 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <string>
+#include <thread>
 
 #include "grasp/core/solver.h"
 #include "support/grasps.h"
 
 namespace {
 std::atomic<long> g_allocations{0};
+// malloc fails (returns null) when the count reaches this (-1: never).
+std::atomic<long> g_fail_at{-1};
 }  // namespace
 
 extern "C" void* __libc_malloc(size_t);
 extern "C" void* __libc_calloc(size_t, size_t);
 extern "C" void* __libc_realloc(void*, size_t);
 extern "C" void* malloc(size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (g_allocations.fetch_add(1, std::memory_order_relaxed) == g_fail_at.load()) return nullptr;
   return __libc_malloc(n);
 }
 extern "C" void* calloc(size_t a, size_t b) {
@@ -179,6 +183,53 @@ TEST(Allocations, ARepeatedQualityKeepsItsPhaseOneSystem) {
     std::printf("k %d: %ld allocations\n", k, allocations);
     EXPECT_LE(allocations, 50) << "k " << k;  // 44 and 17 now; 100 and 70 before
   }
+}
+
+// An allocation that fails anywhere in a solve (here each one in turn of a
+// solve with report_quality, after a solve of another size, so that the
+// kept workspaces resize) is an INTERNAL_ERROR, and the thread solves
+// again as before: a failed Eigen resize leaves its old buffer freed, so
+// the workspaces kept between solves (the solver's, the thread's phase-I
+// and Newton buffers) are dropped, not reused or destroyed (which would
+// free twice: glibc aborts).
+TEST(Allocations, AFailedAllocationLeavesTheThreadSolvingAsBefore) {
+  const Wrench w = testing::PaperGravity();
+  SolverOptions o = testing::PaperOptions();
+  o.report_quality = true;
+  const Grasp small = GraspFor(4), large = GraspFor(16);
+  std::thread([&] {
+    const SolveSummary reference = Solve(large, w, o);
+    ASSERT_EQ(reference.status, Status::kOptimal);
+    const long before = g_allocations.load();
+    Solve(small, w, o);
+    Solve(large, w, o);
+    const long per_pair = g_allocations.load() - before;
+    int failed = 0;
+    for (long n = 0; n < per_pair; ++n) {
+      Solve(small, w, o);  // the kept buffers take the small size
+      g_fail_at = g_allocations.load() + n;
+      const SolveSummary s = Solve(large, w, o);
+      g_fail_at = -1;
+      if (s.status == Status::kInternalError) ++failed;
+      const SolveSummary again = Solve(large, w, o);
+      ASSERT_EQ(again.status, Status::kOptimal) << "allocation " << n;
+      ASSERT_EQ(again.forces, reference.forces) << "allocation " << n;
+      ASSERT_EQ(again.max_margin, reference.max_margin) << "allocation " << n;
+    }
+    EXPECT_GT(failed, 10);
+    // MaxMargin alone (no Solver around it) likewise.
+    const double quality = MaxMargin(large, w, o);
+    for (long n = 0; n < 60; ++n) {
+      MaxMargin(small, w, o);
+      std::string error;
+      g_fail_at = g_allocations.load() + n;
+      const double q = MaxMargin(large, w, o, &error);
+      g_fail_at = -1;
+      if (std::isnan(q)) EXPECT_EQ(error.rfind("internal error", 0), 0u) << error;
+      ASSERT_EQ(MaxMargin(large, w, o), quality) << "allocation " << n;
+    }
+    std::printf("%ld allocations per pair of solves, %d failed solves\n", per_pair, failed);
+  }).join();
 }
 
 }  // namespace

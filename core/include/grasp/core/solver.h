@@ -64,8 +64,8 @@ SolveSummary Solve(const Grasp& grasp, const Wrench& wrench, const SolverOptions
 
 // The grasp's quality for a wrench: max over equilibrium forces of min_i
 // rho_i, in options.friction_convention, to 1e-4 (see
-// SolveSummary::max_margin). NaN with *error set on invalid input or a
-// rank-deficient grasp.
+// SolveSummary::max_margin). NaN with *error set on invalid input, a
+// rank-deficient grasp, or an allocation failure ("internal error: ...").
 double MaxMargin(const Grasp& grasp, const Wrench& wrench, const SolverOptions& options,
                  std::string* error = nullptr);
 
