@@ -449,7 +449,9 @@ void Margins(const GraspModel& model, const Eigen::VectorXd& x, Eigen::VectorXd*
 double MinMargin(const GraspModel& model, const Eigen::VectorXd& x) {
   double m = std::numeric_limits<double>::infinity();
   for (int i = 0; i < model.contact_count(); ++i) {
-    m = std::min(m, ContactMargin(model.frame(i), x.data() + 4 * i));
+    const double rho = ContactMargin(model.frame(i), x.data() + 4 * i);
+    if (std::isnan(rho)) return rho;  // fails every "above the floor" test
+    m = std::min(m, rho);
   }
   return m;
 }

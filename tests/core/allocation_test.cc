@@ -17,6 +17,7 @@
 #include <cstdlib>
 #include <string>
 #include <thread>
+#include <utility>
 
 #include "grasp/core/solver.h"
 #include "support/grasps.h"
@@ -164,11 +165,14 @@ TEST(Allocations, ASolverAlternatingGraspsOfOneSizeAllocatesNothing) {
 
 // report_quality still allocates (the probes' trails and forces, the
 // searches' iterates), but its phase-I Newton system is kept per thread: a
-// repeated quality allocates at most 50 blocks, where each of its searches
-// once allocated its own system (and every phase-I step a 2 x 2 product).
+// repeated quality allocates at most 50 blocks (k = 4) and 25 (k = 16),
+// where each of its searches once allocated its own system (and every
+// phase-I step a 2 x 2 product).
 TEST(Allocations, ARepeatedQualityKeepsItsPhaseOneSystem) {
   const Wrench w = testing::PaperGravity();
-  for (int k : {4, 16}) {
+  // Measured 44 and 17; 100 and 70 at the start of session 10, ~60 and ~35
+  // with the phase-I system made per search.
+  for (const auto& [k, bound] : {std::pair{4, 50L}, std::pair{16, 25L}}) {
     const Grasp g = GraspFor(k);
     SolverOptions o = testing::PaperOptions();
     o.report_quality = true;
@@ -181,7 +185,7 @@ TEST(Allocations, ARepeatedQualityKeepsItsPhaseOneSystem) {
     ASSERT_EQ(s.status, Status::kOptimal) << "k " << k;
     ASSERT_TRUE(s.max_margin_certified) << "k " << k;
     std::printf("k %d: %ld allocations\n", k, allocations);
-    EXPECT_LE(allocations, 50) << "k " << k;  // 44 and 17 now; 100 and 70 before
+    EXPECT_LE(allocations, bound) << "k " << k;
   }
 }
 

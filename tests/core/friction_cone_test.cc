@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
+#include <string>
 
 #include "grasp/core/grasp_model.h"
 #include "support/grasps.h"
@@ -109,6 +111,23 @@ TEST(FrictionCone, LogBarrierDerivativesMatchFiniteDifferences) {
     cones.Gradient(x, &g3);
     EXPECT_LT((g1 - g3).norm(), 1e-12 * g1.norm());
     ExpectFiniteDifferences(cones, m, x, g1, h1);
+  }
+}
+
+// MinMargin is min_i rho_i, and NaN where any contact's margin is NaN (a
+// force with a NaN slot), so that no "above the floor" test passes it.
+TEST(MinMargin, IsTheSmallestMarginAndNaNWhereAnyIsNaN) {
+  GraspModel m;
+  std::string error;
+  ASSERT_TRUE(GraspModel::Build(testing::PaperGrasp(), FrictionConvention::kPaper, &m, &error));
+  Eigen::VectorXd f(16);
+  for (int i = 0; i < 4; ++i) f.segment<4>(4 * i) << 0.1 * i, -0.05, 1.0 + i, 0.01;
+  EXPECT_EQ(MinMargin(m, f), Margins(m, f).minCoeff());
+  for (int i = 0; i < 4; ++i) {
+    Eigen::VectorXd g = f;
+    g[4 * i] = std::numeric_limits<double>::quiet_NaN();
+    EXPECT_TRUE(std::isnan(MinMargin(m, g))) << "contact " << i;
+    EXPECT_FALSE(MinMargin(m, g) > -1.0) << "contact " << i;
   }
 }
 
