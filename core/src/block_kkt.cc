@@ -89,7 +89,6 @@ class Eliminated {
   // same_blocks: H, C and A as in the last Factor (only E changed), whose
   // elimination (the O(k) part) is kept.
   bool Factor(const BlockKktProblem& p, bool same_blocks) {
-    p_ = &p;
     if (!same_blocks || !eliminated_) {
       eliminated_ = false;
       if (!EliminateBlocks(p)) return false;
@@ -174,10 +173,9 @@ class Eliminated {
   }
 
   // Residuals of the full system at (dh, dg, nu).
-  void Residual(const Eigen::VectorXd& b1, const Globals& b2, const Rows& b3,
-                const Eigen::VectorXd& dh, const Globals& dg, const Rows& nu, Eigen::VectorXd* r1,
-                Globals* r2, Rows* r3) const {
-    const BlockKktProblem& p = *p_;
+  void Residual(const BlockKktProblem& p, const Eigen::VectorXd& b1, const Globals& b2,
+                const Rows& b3, const Eigen::VectorXd& dh, const Globals& dg, const Rows& nu,
+                Eigen::VectorXd* r1, Globals* r2, Rows* r3) const {
     *r1 = b1;
     *r2 = b2;
     *r3 = b3;
@@ -224,7 +222,7 @@ class Eliminated {
     for (int round = 0; round < (consistent ? 0 : 2); ++round) {
       Globals r2, ddg = Globals::Zero();
       Rows r3, dnu;
-      Residual(b1_, b2, b3, dh_, dg, nu, &r1_, &r2, &r3);
+      Residual(p, b1_, b2, b3, dh_, dg, nu, &r1_, &r2, &r3);
       Solve(r1_, r2, r3, &ddh_, &ddg, &dnu);
       dh_ += ddh_;
       dg += ddg;
@@ -247,7 +245,6 @@ class Eliminated {
     return b;
   }
 
-  const BlockKktProblem* p_ = nullptr;
   int k_ = 0;
   std::vector<Eigen::Matrix4d> inverse_;
   // [C, A_h^T] per block, and H^-1 times it.

@@ -21,10 +21,11 @@ class SmallLu {
   using Vector = Eigen::Matrix<double, N, 1>;
 
   void Compute(const Matrix& a) {
+    // The loops below are unrolled, so that every inner loop has a
+    // compile-time trip count and vectorises (the same operations, element
+    // by element).
     lu_ = a;
     for (int i = 0; i < N; ++i) row_[i] = i;
-    // Unrolled, so that every inner loop has a compile-time trip count and
-    // vectorises (the same operations, element by element).
 #pragma GCC unroll 16
     for (int k = 0; k < N; ++k) {
       int p = k;

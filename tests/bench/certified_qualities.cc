@@ -21,8 +21,8 @@ int main(int argc, char** argv) {
                                         grasp::ContactModel::kHardFinger};
   int certified = 0, qualities = 0;
   for (int i = 0; i < count; ++i) {
-    const grasp::Grasp g = grasp::testing::SurfaceGrasp(
-        static_cast<grasp::testing::Shape>(i % 3), 3 + i % 9, models[i % 2], 1.0, &rng);
+    const grasp::Grasp g = grasp::testing::SurfaceGrasp(static_cast<grasp::testing::Shape>(i % 3),
+                                                        3 + i % 9, models[i % 2], 1.0, &rng);
     const grasp::Wrench w = grasp::testing::RandomWrench(2.0, 0.5, &rng);
     grasp::SolverOptions o;
     o.report_quality = true;

@@ -392,8 +392,8 @@ TEST(LargestMargin, ProbesGoOnWhereTheirHessianIsSingularToWorkingPrecision) {
       o.report_quality = true;
       const SolveSummary s = Solve(g, w, o);
       ASSERT_TRUE(s.max_margin.has_value()) << "seed " << seed << " grasp " << i;
-      EXPECT_TRUE(s.max_margin_certified) << "seed " << seed << " grasp " << i << ": quality "
-                                          << *s.max_margin;
+      EXPECT_TRUE(s.max_margin_certified)
+          << "seed " << seed << " grasp " << i << ": quality " << *s.max_margin;
     }
   }
 }
