@@ -26,9 +26,11 @@ struct SolveWorkspace;
 // factorisation) is kept too.
 //
 // What still allocates: the max-margin start (taken where the paper's
-// iteration cannot reach the margin floor) and report_quality's search,
-// tracing (each IterationEvent), error and warning messages, a warm start
-// that is abandoned, and the gradient flow's projector.
+// iteration cannot reach the margin floor) and report_quality's search
+// (their probes and iterates; their phase-I Newton system is kept per
+// thread), tracing (each IterationEvent), error and warning messages, a
+// warm start that is abandoned, and the gradient flow's projector. After
+// an allocation failure the solver drops its workspace and builds a new one.
 //
 // One solver serves one thread at a time; a callback must not start a solve
 // on the solver that called it (use another, or the free Solve below).
