@@ -616,10 +616,7 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     return result;
   }
 
-  const auto margin_of = [&](const PhaseOneResult& r) {
-    const Eigen::VectorXd rho = Margins(model, r.h / r.s);
-    return rho.minCoeff();
-  };
+  const auto margin_of = [&](const PhaseOneResult& r) { return MinMargin(model, r.h / r.s); };
 
   // Dinkelbach from a margin t: while feasible, t <- min rho(h*).
   const auto climb = [&](double t, PhaseOneResult* last) {
@@ -760,7 +757,7 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
     // start; where it stays undecided, the quality's witness when known. A
     // refusal without a proof (refusal_proved false) is one where neither
     // reached the target.
-    if (!(*from_zero > target) || !(Margins(model, last.h / last.s).minCoeff() > target)) {
+    if (!(*from_zero > target) || !(MinMargin(model, last.h / last.s) > target)) {
       const bool reached = reach_the_target();
       result.refusal_proved = proved();
       if (!reached) return result;

@@ -803,6 +803,15 @@ void InternalError(const char* what, SolveSummary* s) {
   Fail(Status::kInternalError, what ? std::string("internal error: ") + what : "internal error", s);
 }
 
+// Eigen frees a buffer before it allocates its new size, so after a failed
+// resize the workspaces kept between solves can hold freed storage: the
+// thread's are dropped (leaked, not destroyed, which could free twice), and
+// its next solve builds new ones.
+void DropThreadWorkspaces() {
+  internal::DropThreadPhaseOneBuffers();
+  internal::DropThreadNewtonWorkspace();
+}
+
 }  // namespace
 
 Solver::Solver() : workspace_(std::make_unique<internal::SolveWorkspace>()) {}
@@ -817,13 +826,8 @@ void Solver::Solve(const Grasp& grasp, const Wrench& wrench, const SolverOptions
     if (!workspace_) workspace_ = std::make_unique<internal::SolveWorkspace>();
     SolveInto(workspace_.get(), grasp, wrench, options, warm_start, hooks, summary);
   } catch (const std::bad_alloc& e) {
-    // Eigen frees a buffer before it allocates its new size, so a failed
-    // resize leaves the workspaces kept between solves holding freed
-    // storage: they are dropped (leaked, not destroyed, which could free
-    // twice) and the next solve builds new ones.
-    (void)workspace_.release();
-    internal::DropThreadPhaseOneBuffers();
-    internal::DropThreadNewtonWorkspace();
+    (void)workspace_.release();  // as the thread's, below
+    DropThreadWorkspaces();
     InternalError(e.what(), summary);
   } catch (const std::exception& e) {
     InternalError(e.what(), summary);
@@ -848,8 +852,7 @@ double MaxMargin(const Grasp& grasp, const Wrench& wrench, const SolverOptions& 
     return internal::FindLargestMargin(p.model, p.fe, p.options.ResolvedMaxInitialIterations())
         .margin;
   } catch (const std::bad_alloc&) {
-    // As in Solver::Solve: the thread's kept buffers may hold freed storage.
-    internal::DropThreadPhaseOneBuffers();
+    DropThreadWorkspaces();
     try {
       if (error) *error = "internal error: out of memory";
     } catch (...) {  // the message's own allocation failed: NaN says enough
