@@ -68,6 +68,17 @@ long AllocationsOfASolve(const Grasp& g, const SolverOptions& o, const ForceMatr
   return g_allocations.load() - before;
 }
 
+// Allocations of a Solver's fourth solve of one problem (the first three
+// give its buffers their size), and its summary.
+long AllocationsOfARepeatedSolve(const Grasp& g, const Wrench& w, const SolverOptions& o,
+                                 const ForceMatrix* warm, SolveSummary* s) {
+  Solver solver;
+  for (int r = 0; r < 3; ++r) solver.Solve(g, w, o, warm, {}, s);
+  const long before = g_allocations.load();
+  solver.Solve(g, w, o, warm, {}, s);
+  return g_allocations.load() - before;
+}
+
 // What copying the summary allocates: the storage a returned summary owns.
 long AllocationsOfACopy(const SolveSummary& s) {
   const long before = g_allocations.load();
@@ -123,12 +134,8 @@ TEST(Allocations, ARepeatedSolverSolveAllocatesNothing) {
     for (const SolverOptions& o : {testing::PaperOptions(), floored}) {
       const ForceMatrix previous = AnswerToAnotherLoad(g, o);
       for (const ForceMatrix* warm : {static_cast<const ForceMatrix*>(nullptr), &previous}) {
-        Solver solver;
         SolveSummary s;
-        for (int r = 0; r < 3; ++r) solver.Solve(g, w, o, warm, {}, &s);
-        const long before = g_allocations.load();
-        solver.Solve(g, w, o, warm, {}, &s);
-        const long allocations = g_allocations.load() - before;
+        const long allocations = AllocationsOfARepeatedSolve(g, w, o, warm, &s);
         const std::string what = "k " + std::to_string(k) + (warm ? " warm" : " cold") +
                                  (o.margin_floor ? ", floor 0.2" : ", default floor");
         ASSERT_EQ(s.status, Status::kOptimal) << what;
@@ -176,12 +183,8 @@ TEST(Allocations, ARepeatedQualityKeepsItsPhaseOneSystem) {
     const Grasp g = GraspFor(k);
     SolverOptions o = testing::PaperOptions();
     o.report_quality = true;
-    Solver solver;
     SolveSummary s;
-    for (int r = 0; r < 3; ++r) solver.Solve(g, w, o, nullptr, {}, &s);
-    const long before = g_allocations.load();
-    solver.Solve(g, w, o, nullptr, {}, &s);
-    const long allocations = g_allocations.load() - before;
+    const long allocations = AllocationsOfARepeatedSolve(g, w, o, nullptr, &s);
     ASSERT_EQ(s.status, Status::kOptimal) << "k " << k;
     ASSERT_TRUE(s.max_margin_certified) << "k " << k;
     std::printf("k %d: %ld allocations\n", k, allocations);
