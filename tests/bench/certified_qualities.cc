@@ -17,13 +17,9 @@ int main(int argc, char** argv) {
   const unsigned seed = argc > 2 ? static_cast<unsigned>(std::atoi(argv[2])) : 11u;
   const bool list = argc > 3;
   std::mt19937 rng(seed);
-  const grasp::ContactModel models[] = {grasp::ContactModel::kSoftFinger,
-                                        grasp::ContactModel::kHardFinger};
   int certified = 0, qualities = 0;
   for (int i = 0; i < count; ++i) {
-    const grasp::Grasp g = grasp::testing::SurfaceGrasp(static_cast<grasp::testing::Shape>(i % 3),
-                                                        3 + i % 9, models[i % 2], 1.0, &rng);
-    const grasp::Wrench w = grasp::testing::RandomWrench(2.0, 0.5, &rng);
+    const auto [g, w] = grasp::testing::SoftAndHardCase(i, 3 + i % 9, &rng);
     grasp::SolverOptions o;
     o.report_quality = true;
     const grasp::SolveSummary s = grasp::Solve(g, w, o);

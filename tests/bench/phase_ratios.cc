@@ -43,13 +43,9 @@ double TimeSolves(const grasp::Grasp& g, const grasp::Wrench& w, const SolverOpt
 int main(int argc, char** argv) {
   const int k = argc > 1 ? std::atoi(argv[1]) : 0;
   std::mt19937 rng(5);
-  const grasp::ContactModel models[] = {grasp::ContactModel::kSoftFinger,
-                                        grasp::ContactModel::kHardFinger};
   std::vector<double> start_ratio, quality_ratio, quality_seconds, alone_ratio;
   for (int i = 0; i < 300; ++i) {
-    const grasp::Grasp g = grasp::testing::SurfaceGrasp(
-        static_cast<grasp::testing::Shape>(i % 3), k > 0 ? k : 3 + i % 7, models[i % 2], 1.0, &rng);
-    const grasp::Wrench w = grasp::testing::RandomWrench(2.0, 0.5, &rng);
+    const auto [g, w] = grasp::testing::SoftAndHardCase(i, k > 0 ? k : 3 + i % 7, &rng);
     SolverOptions o;
     SolveSummary s;
     const double plain = TimeSolves(g, w, o, 5, &s);

@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <random>
+#include <utility>
 #include <vector>
 
 #include "grasp/core/solver.h"
@@ -22,14 +23,12 @@ int main(int argc, char** argv) {
   const bool solve = std::strcmp(mode, "solve") == 0;
   const bool dump = std::strcmp(mode, "dump") == 0;
   std::mt19937 rng(5);
-  const grasp::ContactModel models[] = {grasp::ContactModel::kSoftFinger,
-                                        grasp::ContactModel::kHardFinger};
   std::vector<grasp::Grasp> grasps;
   std::vector<grasp::Wrench> wrenches;
   for (int i = 0; i < 300; ++i) {
-    grasps.push_back(grasp::testing::SurfaceGrasp(static_cast<grasp::testing::Shape>(i % 3),
-                                                  3 + i % 7, models[i % 2], 1.0, &rng));
-    wrenches.push_back(grasp::testing::RandomWrench(2.0, 0.5, &rng));
+    grasp::testing::Case c = grasp::testing::SoftAndHardCase(i, 3 + i % 7, &rng);
+    grasps.push_back(std::move(c.grasp));
+    wrenches.push_back(c.wrench);
   }
   double sum = 0.0;
   const auto t0 = std::chrono::steady_clock::now();

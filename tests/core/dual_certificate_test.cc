@@ -377,15 +377,12 @@ TEST(LargestMargin, SomeForceReachesEveryQuality) {
 // pivoting one. These random grasps' qualities were certified before the
 // unpivoted factorisation and lost their proofs without the fallback.
 TEST(LargestMargin, ProbesGoOnWhereTheirHessianIsSingularToWorkingPrecision) {
-  const ContactModel models[] = {ContactModel::kSoftFinger, ContactModel::kHardFinger};
   const std::vector<std::pair<unsigned, std::vector<int>>> lost = {
       {11u, {322, 1094, 1753, 2284, 2419, 3589, 3913}}, {12u, {140, 2507, 2958, 3400, 4885}}};
   for (const auto& [seed, indices] : lost) {
     std::mt19937 rng(seed);
     for (int i = 0, next = 0; next < static_cast<int>(indices.size()); ++i) {
-      const Grasp g = testing::SurfaceGrasp(static_cast<testing::Shape>(i % 3), 3 + i % 9,
-                                            models[i % 2], 1.0, &rng);
-      const Wrench w = testing::RandomWrench(2.0, 0.5, &rng);
+      const auto [g, w] = testing::SoftAndHardCase(i, 3 + i % 9, &rng);
       if (i != indices[next]) continue;
       ++next;
       SolverOptions o;

@@ -105,6 +105,14 @@ Wrench RandomWrench(double force_scale, double torque_scale, std::mt19937* rng) 
   return w;
 }
 
+Case SoftAndHardCase(int i, int contacts, std::mt19937* rng) {
+  const ContactModel model = i % 2 == 0 ? ContactModel::kSoftFinger : ContactModel::kHardFinger;
+  Case c;
+  c.grasp = SurfaceGrasp(static_cast<Shape>(i % 3), contacts, model, 1.0, rng);
+  c.wrench = RandomWrench(2.0, 0.5, rng);
+  return c;
+}
+
 SolverOptions PaperOptions() {
   SolverOptions o;
   o.friction_convention = FrictionConvention::kPaper;

@@ -40,5 +40,9 @@ struct Case {
 // count cases, k in 3..9, every shape and contact model in turn; unit-size
 // objects, loads of a few units.
 std::vector<Case> RandomCases(int count, unsigned seed);
+// Case i of the benches' soft-and-hard stream: shape i % 3, `contacts`
+// soft (i even) or hard (i odd) fingers on a unit-size object, then a
+// RandomWrench(2, 0.5), drawn from *rng in that order.
+Case SoftAndHardCase(int i, int contacts, std::mt19937* rng);
 
 }  // namespace grasp::testing
