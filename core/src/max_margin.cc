@@ -310,14 +310,15 @@ class PhaseOne {
         DerivativesK(h, s, kappa, t_weight, &sys.g, &sys.blocks, &sys.c, &sys.e, &sys.gg);
         bool solved = false;
         // Where the bilinear coupling makes the system indefinite, more
-        // kappa-kappa curvature restores a descent step.
-        // It takes about kappa-kappa's own size where it is needed at all;
-        // past 1e4 times that no step has helped (each try is a solve).
+        // kappa-kappa curvature restores a descent step: once its own size.
+        // (Tried from 1e-4 of it up by 100x to 1e4 of it, on phase_ratios'
+        // grasps: 1e-4 and 1e-2 gave a step in 61 of 2 452 tries, 1e2 and
+        // 1e4 in none of 476, and each try is a solve.)
         const double curvature = std::abs(sys.e(1, 1)) + 1e-300;
-        for (double damp = 0.0; damp <= 1e4 * curvature && !solved;
-             damp = damp == 0.0 ? 1e-4 * curvature : 100.0 * damp) {
+        for (const double damp : {0.0, curvature}) {
           solved = sys.Solve(rows_, global_rows_, damp) && step.decrement_squared > 0.0 &&
                    sys.Slope() < 0.0;
+          if (solved) break;
         }
         // Deep on the path the system loses its digits: the point so far
         // is the answer (the caller certifies it).
