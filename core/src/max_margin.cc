@@ -22,6 +22,13 @@ constexpr int kU = 1;
 // Centring tolerance (lambda^2) of each barrier stage.
 constexpr double kCentred = 1e-10;
 
+// What the largest-margin path's end is for, which sets how fast its
+// barrier weight grows after the first stage (LargestMarginPath).
+enum class PathEnd {
+  kProbed,  // the quality's: the probes certify from wherever it got
+  kStated,  // the max-margin start's: its margin is the best stated
+};
+
 struct PhaseOneResult {
   bool feasible = false;           // found u > 0
   bool proved_infeasible = false;  // a centred point's gap shows u* < 0
@@ -279,6 +286,7 @@ class PhaseOne {
   // Newton with a line search follows t up to 1e-9 of gap, or until its
   // systems lose their digits (typically at 1e-4..1e-5: the probes of
   // dual_certificate.h finish from there). h must have every h3 > 0.
+  // `use` sets the weight's growth per stage after the first.
   // Returns the final (h, s, kappa).
   struct PathPoint {
     Eigen::VectorXd h;
@@ -289,7 +297,7 @@ class PhaseOne {
     // (KeepDualPoint; nullopt: none did).
     std::optional<PathDualPoint> dual;
   };
-  PathPoint LargestMarginPath(Eigen::VectorXd h, double s) {
+  PathPoint LargestMarginPath(Eigen::VectorXd h, double s, PathEnd use) {
     PathPoint r;
     double kappa = 0.0;
     for (int i = 0; i < k_; ++i) {
@@ -302,9 +310,19 @@ class PhaseOne {
     const BlockKktStep& step = sys.step;
     Eigen::VectorXd& hn = buffers_.trial;
     bool stop = false;
-    // From a gap of a tenth of kappa, 100x per stage: ~30 % fewer steps
-    // than from the full gap by 10x (the stages' Newton steps adapt).
-    for (double t_weight = 10.0 * degree_ / std::max(kappa, 1e-3); !stop; t_weight *= 100.0) {
+    // From a gap of a tenth of kappa (~30 % fewer steps than from the full
+    // gap), then 100x per stage, where the end is the margin stated.
+    // Past the first centring the systems lose their digits within a stage
+    // or two (286 of phase_ratios' 300 paths ended so), so where probes
+    // finish, one long push of 1e4x is the cheapest way: instructions for
+    // those 300 qualities 196 M at 100x, 183 M at 1e3x, 175 M at 1e4x,
+    // 185 M at 1e5x, and 4-5 % fewer than 100x on 6 000 other random
+    // grasps. Its end is further from the largest margin, though: as the
+    // best of the max-margin starts of 2 000 random grasps (RandomCases,
+    // seeds 3 and 4, target 0.999) it is 1.1e-4 lower on average, and 4 %
+    // of them over 1e-3 lower, than at 100x.
+    const double growth = use == PathEnd::kProbed ? 1e4 : 100.0;
+    for (double t_weight = 10.0 * degree_ / std::max(kappa, 1e-3); !stop; t_weight *= growth) {
       std::optional<double> value;  // ValueK at (h, s, kappa), as in Run
       for (int inner = 0; inner < 50; ++inner) {
         DerivativesK(h, s, kappa, t_weight, &sys.g, &sys.blocks, &sys.c, &sys.e, &sys.gg);
@@ -516,7 +534,7 @@ bool HomogenisedStart(const GraspModel& model, const Vector6d& rhs, Eigen::Vecto
 // and then the full one. *pressing is false where no such force was found,
 // and *none_proved (optional) then says whether the search proved none exists.
 PhaseOne::PathPoint PathFromAPressingForce(PhaseOne& phase_one, const Eigen::VectorXd& h0,
-                                           double s0, bool* pressing, int* steps,
+                                           double s0, PathEnd use, bool* pressing, int* steps,
                                            bool* none_proved = nullptr) {
   PhaseOneResult any = phase_one.Run(h0, s0, Sigma(-1.0), true, true);
   *steps += any.steps;
@@ -527,7 +545,7 @@ PhaseOne::PathPoint PathFromAPressingForce(PhaseOne& phase_one, const Eigen::Vec
   *pressing = any.feasible;
   if (none_proved != nullptr) *none_proved = !any.feasible && any.proved_infeasible;
   if (!any.feasible) return {};
-  PhaseOne::PathPoint end = phase_one.LargestMarginPath(any.h, any.s);
+  PhaseOne::PathPoint end = phase_one.LargestMarginPath(any.h, any.s, use);
   *steps += end.steps;
   return end;
 }
@@ -645,7 +663,7 @@ MaxMarginResult FindMaxMarginStart(const GraspModel& model, const Vector6d& exte
   const auto path_to_the_best = [&](PhaseOneResult* last) -> std::optional<double> {
     bool pressing = false;
     PhaseOne::PathPoint end =
-        PathFromAPressingForce(phase_one, h0, s0, &pressing, &result.iterations);
+        PathFromAPressingForce(phase_one, h0, s0, PathEnd::kStated, &pressing, &result.iterations);
     if (!end.ok) return std::nullopt;
     path_dual = TrailFromThePath(model, rhs, end);
     last->h = std::move(end.h);
@@ -790,7 +808,7 @@ std::optional<PathDualPoint> LargestMarginPathDualPoint(const GraspModel& model,
   if (!HomogenisedStart(model, rhs, &h0, &s0)) return std::nullopt;
   bool pressing = false;
   int steps = 0;
-  return PathFromAPressingForce(phase_one, h0, s0, &pressing, &steps).dual;
+  return PathFromAPressingForce(phase_one, h0, s0, PathEnd::kProbed, &pressing, &steps).dual;
 }
 
 // The barrier path's best (Dinkelbach climbs where the path fails), then
@@ -808,8 +826,8 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
   ProbeTrail trail;  // each probe starts where the last one's stages allow
   if (HomogenisedStart(model, rhs, &h0, &s0)) {
     bool pressing = false;
-    const PhaseOne::PathPoint end = PathFromAPressingForce(phase_one, h0, s0, &pressing,
-                                                           &r.iterations, &r.none_pressing_proved);
+    const PhaseOne::PathPoint end = PathFromAPressingForce(
+        phase_one, h0, s0, PathEnd::kProbed, &pressing, &r.iterations, &r.none_pressing_proved);
     if (!pressing) {  // no force presses at every contact
       r.margin = -1.0;
       return r;

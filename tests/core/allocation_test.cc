@@ -177,9 +177,11 @@ TEST(Allocations, ASolverAlternatingGraspsOfOneSizeAllocatesNothing) {
 // phase-I step a 2 x 2 product).
 TEST(Allocations, ARepeatedQualityKeepsItsPhaseOneSystem) {
   const Wrench w = testing::PaperGravity();
-  // Measured 44 and 17; 100 and 70 at the start of session 10, ~60 and ~35
-  // with the phase-I system made per search.
-  for (const auto& [k, bound] : {std::pair{4, 50L}, std::pair{16, 25L}}) {
+  // Measured 59 and 17; 100 and 70 at the start of session 10, ~60 and ~35
+  // with the phase-I system made per search. The rest is mostly the dual
+  // probes' (~7 each): at k = 4 this quality takes six probes, and took four
+  // (44 allocations) before the largest-margin path's 1e4x stages.
+  for (const auto& [k, bound] : {std::pair{4, 65L}, std::pair{16, 25L}}) {
     const Grasp g = GraspFor(k);
     SolverOptions o = testing::PaperOptions();
     o.report_quality = true;
