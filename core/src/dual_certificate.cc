@@ -82,12 +82,19 @@ class DualPhaseOne {
   // v of a y on the plane r . y = -1.
   Vector5d V(const Vector6d& y) const { return n_.transpose() * (y - y0_); }
 
-  // The mean |z3| over the contacts at v: the slacks' scale.
-  double MeanAxis(const Vector5d& v) const {
-    double sum = 0.0;
-    for (const ContactTerm& t : terms_)
-      sum += std::abs(t.a.row(kNormalSlot).dot(v) + t.c[kNormalSlot]);
-    return sum / static_cast<double>(terms_.size());
+  // The mean |z3| over the contacts at v: the slacks' scale. Where every
+  // z3 is (nearly) 0, the mean |z| instead (at v = 0 where no contact's
+  // normal has a component along the load, e.g. a vertical load held by
+  // horizontal normals alone).
+  double SlackScale(const Vector5d& v) const {
+    double axes = 0.0, norms = 0.0;
+    for (const ContactTerm& t : terms_) {
+      const Eigen::Vector4d z = t.a * v + t.c;
+      axes += std::abs(z[kNormalSlot]);
+      norms += z.norm();
+    }
+    const double count = static_cast<double>(terms_.size());
+    return axes > 1e-9 * norms ? axes / count : norms / count;
   }
 
   // The smallest axis slack min_i (z3 - |w .* z_t|) at v (u = 0).
@@ -265,7 +272,7 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
   Vector5d v = Vector5d::Zero();
   // Start on the slacks' scale: u that far below the smallest slack, the
   // barrier weight where its pull on u (degree / scale) balances T.
-  const double scale = std::max(phase.MeanAxis(v), 1e-300);
+  const double scale = std::max(phase.SlackScale(v), 1e-300);
   double u = phase.SmallestSlack(v) - scale;
   double first_weight = phase.degree() / scale;
   std::vector<ProbeTrail::Point> passed;  // this probe's trail
