@@ -29,3 +29,8 @@ target_link_libraries(quality_loop PRIVATE grasp_test_support)
 # How many random qualities are certified, to compare builds.
 add_executable(certified_qualities certified_qualities.cc)
 target_link_libraries(certified_qualities PRIVATE grasp_test_support)
+
+# The best margins max-margin starts state for an unreachable target.
+add_executable(start_bests start_bests.cc)
+target_link_libraries(start_bests PRIVATE grasp_test_support)
+target_include_directories(start_bests PRIVATE ${CMAKE_SOURCE_DIR}/core/src)
