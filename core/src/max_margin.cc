@@ -318,9 +318,9 @@ class PhaseOne {
     // those 300 qualities 196 M at 100x, 183 M at 1e3x, 175 M at 1e4x,
     // 185 M at 1e5x, and 4-5 % fewer than 100x on 6 000 other random
     // grasps. Its end is further from the largest margin, though: as the
-    // best of the max-margin starts of 2 000 random grasps (RandomCases,
-    // seeds 3 and 4, target 0.999) it is 1.1e-4 lower on average, and 4 %
-    // of them over 1e-3 lower, than at 100x.
+    // best stated by the max-margin starts of 2 x 2 000 random grasps
+    // (tests/bench/start_bests, seeds 3 and 4) it is 1.1e-4 lower on
+    // average, and 4 % of them over 1e-3 lower, than at 100x.
     const double growth = use == PathEnd::kProbed ? 1e4 : 100.0;
     for (double t_weight = 10.0 * degree_ / std::max(kappa, 1e-3); !stop; t_weight *= growth) {
       std::optional<double> value;  // ValueK at (h, s, kappa), as in Run
