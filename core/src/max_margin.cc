@@ -316,7 +316,7 @@ class PhaseOne {
     // or two (286 of phase_ratios' 300 paths ended so), so where probes
     // finish, one long push of 1e4x is the cheapest way: instructions for
     // those 300 qualities 196 M at 100x, 183 M at 1e3x, 175 M at 1e4x,
-    // 185 M at 1e5x, and 4-5 % fewer than 100x on 6 000 other random
+    // 185 M at 1e5x, and 4-5 % fewer than 100x on 6 600 other random
     // grasps. Its end is further from the largest margin, though: as the
     // best stated by the max-margin starts of 2 x 2 000 random grasps
     // (tests/bench/start_bests, seeds 3 and 4) it is 1.1e-4 lower on
@@ -330,7 +330,7 @@ class PhaseOne {
         // Where the bilinear coupling makes the system indefinite, more
         // kappa-kappa curvature restores a descent step: once its own size.
         // (Tried from 1e-4 of it up by 100x to 1e4 of it, on phase_ratios'
-        // grasps: 1e-4 and 1e-2 gave a step in 61 of 2 452 tries, 1e2 and
+        // grasps: 1e-4 and 1e-2 gave a step in 61 of 2 513 tries, 1e2 and
         // 1e4 in none of 476, and each try is a solve.)
         const double curvature = std::abs(sys.e(1, 1)) + 1e-300;
         for (const double damp : {0.0, curvature}) {
