@@ -824,14 +824,22 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
   double s0 = 0.0;
   std::optional<double> path_best;
   ProbeTrail trail;  // each probe starts where the last one's stages allow
+  // -1 ("-1 and below"): certified by the phase-I's proof that no force
+  // presses at every contact, or else by a probe's that none has every
+  // margin above -1 + 1e-4.
+  const auto minus_one = [&] {
+    r.margin = -1.0;
+    if (!r.none_pressing_proved) {
+      const MarginProbe probe = ProbeMargin(model, rhs, -1.0 + kQualityResolution, &r.iterations);
+      if (probe.outcome == MarginProbe::Outcome::kUnreachable) r.proof = probe.y;
+    }
+    return r;
+  };
   if (HomogenisedStart(model, rhs, &h0, &s0)) {
     bool pressing = false;
     const PhaseOne::PathPoint end = PathFromAPressingForce(
         phase_one, h0, s0, PathEnd::kProbed, &pressing, &r.iterations, &r.none_pressing_proved);
-    if (!pressing) {  // no force presses at every contact
-      r.margin = -1.0;
-      return r;
-    }
+    if (!pressing) return minus_one();  // no force presses at every contact
     trail = TrailFromThePath(model, rhs, end);  // the first probe starts there
     if (end.ok) {
       r.witness = end.h / end.s;
@@ -852,10 +860,7 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
       // Below zero: the same search over cones widened to a margin of -1.
       climb = FindMaxMarginStart(model, external_wrench, -1.0, max_steps, true);
       r.iterations += climb.iterations;
-      if (climb.best_is_negative || !climb.found) {
-        r.margin = -1.0;
-        return r;
-      }
+      if (climb.best_is_negative || !climb.found) return minus_one();
       best = climb.best_margin;
     }
   }

@@ -64,8 +64,9 @@ struct LargestMarginResult {
   // margin -1: the phase-I search proved that no force presses at every
   // contact (every force has a margin of -1 or below somewhere).
   bool none_pressing_proved = false;
-  // Within 1e-4 for certain: by the proof, by the bound 1 no margin exceeds,
-  // or (at -1, "-1 and below") by the phase-I's proof.
+  // Within 1e-4 for certain: by the proof (at -1 a probe's at -1 + 1e-4),
+  // by the bound 1 no margin exceeds, or (at -1, "-1 and below") by the
+  // phase-I's proof.
   bool certified() const {
     return proof.has_value() || margin + kQualityResolution >= 1.0 ||
            (margin <= -1.0 && none_pressing_proved);

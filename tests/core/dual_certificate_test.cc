@@ -60,6 +60,22 @@ Eigen::Vector4d SampleInCone(const ContactFrame& f, FrictionConvention conventio
   return x;
 }
 
+// y proves `margin` out of reach, checked without the dual-cone formula:
+// sum_i z_i . f_i = y . (G f) for any forces; for forces inside the cones
+// tightened to `margin` every term must be >= 0, while an equilibrium force
+// would make the sum y . rhs < 0.
+void ExpectProofOfUnreachable(const GraspModel& m, const Vector6d& rhs, const Vector6d& y,
+                              double margin, std::mt19937* rng) {
+  EXPECT_LT(y.dot(m.ScaleRows(rhs)), 0.0);
+  for (int i = 0; i < m.contact_count(); ++i) {
+    const Eigen::Vector4d z = m.scaled_matrix().middleCols<4>(4 * i).transpose() * y;
+    for (int sample = 0; sample < 200; ++sample) {
+      const Eigen::Vector4d f = SampleInCone(m.frame(i), m.convention(), margin, rng);
+      ASSERT_GE(z.dot(f), -1e-12 * z.norm() * f.norm()) << "contact " << i;
+    }
+  }
+}
+
 TEST(MarginProbe, NeverProvesAReachedMarginUnreachable) {
   int checked = 0;
   for (const Case& c : testing::RandomCases(120, 5)) {
@@ -311,24 +327,45 @@ TEST(LargestMargin, EveryQualityIsWitnessedByAForceAndMostByAProof) {
     }
     if (!r.proof) continue;
     ++proved;
-    // Sum_i z_i . f_i = y . (G f) for any forces; for forces inside the
-    // cones tightened to margin + 1e-4 every term must be >= 0, while an
-    // equilibrium force would make the sum y . rhs < 0.
-    const Vector6d y = *r.proof;
-    EXPECT_LT(y.dot(m.ScaleRows(rhs)), 0.0);
-    for (int i = 0; i < m.contact_count(); ++i) {
-      const Eigen::Vector4d z = m.scaled_matrix().middleCols<4>(4 * i).transpose() * y;
-      for (int sample = 0; sample < 200; ++sample) {
-        const Eigen::Vector4d f = SampleInCone(m.frame(i), m.convention(), r.margin + 1e-4, &rng);
-        ASSERT_GE(z.dot(f), -1e-12 * z.norm() * f.norm()) << "contact " << i;
-      }
-    }
+    ExpectProofOfUnreachable(m, rhs, *r.proof, r.margin + 1e-4, &rng);
   }
   EXPECT_GE(compared, 120);
   // Every quality here comes from the path or a probe, both with a force.
   EXPECT_GE(witnessed, compared * 9 / 10);
   EXPECT_GE(proved, compared / 2);
   std::printf("%d qualities: %d witnessed, %d proved by a y\n", compared, witnessed, proved);
+}
+
+// A quality of -1 ("-1 and below") is certified by the phase-I's proof that
+// no force presses at every contact, or else by a probe's proof that no
+// force has every margin above -1 + 1e-4, checked here by sampling.
+TEST(LargestMargin, MinusOneIsCertifiedByAProbeWhereThePhaseOneProvesNothing) {
+  std::mt19937 rng(5);
+  int at_minus_one = 0, by_phase_one = 0, by_probe = 0;
+  for (const Case& c : testing::RandomCases(3000, 7)) {
+    GraspModel m;
+    std::string error;
+    if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error) || m.rank() < 6) {
+      continue;
+    }
+    const Vector6d rhs = Rhs(c.wrench);
+    const internal::LargestMarginResult r = internal::FindLargestMargin(m, -rhs, 10000);
+    if (r.margin > -1.0) continue;
+    ++at_minus_one;
+    if (r.none_pressing_proved) {
+      ++by_phase_one;
+      continue;
+    }
+    if (!r.proof) continue;
+    ++by_probe;
+    EXPECT_TRUE(r.certified());
+    ExpectProofOfUnreachable(m, rhs, *r.proof, -1.0 + internal::kQualityResolution, &rng);
+  }
+  std::printf("%d at -1: %d proved by the phase I, %d by a probe, %d not certified\n",
+              at_minus_one, by_phase_one, by_probe, at_minus_one - by_phase_one - by_probe);
+  // (243 at -1: 195 proved by the phase I, 28 by a probe, 20 not certified
+  // when written; none by a probe before.)
+  EXPECT_GE(by_probe, 10);
 }
 
 TEST(MaxMarginStart, RefusesOnlyWithAProofAndStartsBelowTheLargestMargin) {
