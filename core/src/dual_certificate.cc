@@ -82,10 +82,15 @@ class DualPhaseOne {
   // v of a y on the plane r . y = -1.
   Vector5d V(const Vector6d& y) const { return n_.transpose() * (y - y0_); }
 
-  // The mean |z3| over the contacts at v: the slacks' scale. Where every
-  // z3 is (nearly) 0, the mean |z| instead (at v = 0 where no contact's
-  // normal has a component along the load, e.g. a vertical load held by
-  // horizontal normals alone).
+  // The slacks' scale at v: the mean |z3| over the contacts, or the mean
+  // |z| where the z3 are small against the rest. At v = 0 (y along the
+  // load) z3_i = n_i . y_f + (p_i x n_i) . y_t, which vanishes where the
+  // load is a force no normal has a component along: a cylinder held from
+  // its side under its weight. There the mean |z3| (0, or ~1e-8 of |z| for
+  // a load tilted 1e-8) made the start's weight too large for any step.
+  // (Below 0.1: cold probes on such grasps, their load tilted 0..1e-2,
+  // decided 162 of 162 at every tilt; below 1e-9, none from a tilt of
+  // 1e-8, 77 at 1e-2.)
   double SlackScale(const Vector5d& v) const {
     double axes = 0.0, norms = 0.0;
     for (const ContactTerm& t : terms_) {
@@ -94,7 +99,7 @@ class DualPhaseOne {
       norms += z.norm();
     }
     const double count = static_cast<double>(terms_.size());
-    return axes > 1e-9 * norms ? axes / count : norms / count;
+    return axes >= 0.1 * norms ? axes / count : norms / count;
   }
 
   // The smallest axis slack min_i (z3 - |w .* z_t|) at v (u = 0).

@@ -9,6 +9,7 @@
 
 #include <cstdio>
 #include <functional>
+#include <numbers>
 #include <random>
 
 #include "grasp/core/grasp_model.h"
@@ -253,52 +254,58 @@ TEST(MarginProbe, AProbeThatCannotStartLeavesAnEmptyTrail) {
 
 // A cylinder held from its side under its weight: every normal is
 // horizontal and the load vertical, so at a probe's cold start (y along
-// the load) no contact's dual axis z3 has a size to start from (every
-// z3 = 0). Cold probes decide there as elsewhere: a proof above the
-// quality, a force below it. (Before the start took the mean |z| where
-// every z3 is 0, all of them returned undecided before their first step.)
+// the load) every contact's dual axis z3 is 0, and for a load tilted by
+// eps a fraction ~eps of the rest. Cold probes decide there as elsewhere:
+// a proof above the quality, a force below it. (Where the start's scale
+// was the mean |z3|, none decided at eps = 0 before their first step; with
+// the mean |z| below 1e-9 of it, none from eps = 1e-8.)
 TEST(MarginProbe, ColdProbesDecideWhereNoNormalHasAComponentAlongTheLoad) {
-  std::mt19937 rng(3);
-  std::uniform_real_distribution<double> angle(0.0, 2.0 * 3.14159265358979), height(-30.0, 30.0);
-  const Wrench weight{Eigen::Vector3d(0.0, 0.0, -5.0), Eigen::Vector3d::Zero()};
-  int decided = 0, qualities = 0;
-  for (int g = 0; g < 20; ++g) {
-    Grasp grasp;
-    for (int i = 0; i < 3 + g % 4; ++i) {
-      const double a = angle(rng);
-      Contact c;
-      c.position = Eigen::Vector3d(25.0 * std::cos(a), 25.0 * std::sin(a), height(rng));
-      c.normal = Eigen::Vector3d(-std::cos(a), -std::sin(a), 0.0);
-      c.friction = 0.5;
-      c.torsional_friction = 1.0;
-      grasp.contacts.push_back(c);
+  for (const double eps : {0.0, 1e-8, 1e-6, 1e-3}) {
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<double> angle(0.0, 2.0 * std::numbers::pi),
+        height(-30.0, 30.0);
+    const Wrench weight{Eigen::Vector3d(5.0 * eps, 0.0, -5.0), Eigen::Vector3d::Zero()};
+    int decided = 0, qualities = 0;
+    for (int g = 0; g < 20; ++g) {
+      Grasp grasp;
+      for (int i = 0; i < 3 + g % 4; ++i) {
+        const double a = angle(rng);
+        Contact c;
+        c.position = Eigen::Vector3d(25.0 * std::cos(a), 25.0 * std::sin(a), height(rng));
+        c.normal = Eigen::Vector3d(-std::cos(a), -std::sin(a), 0.0);
+        c.friction = 0.5;
+        c.torsional_friction = 1.0;
+        grasp.contacts.push_back(c);
+      }
+      GraspModel m;
+      std::string error;
+      ASSERT_TRUE(GraspModel::Build(grasp, FrictionConvention::kCoulomb, &m, &error)) << error;
+      const Vector6d rhs = Rhs(weight);
+      const internal::LargestMarginResult q = internal::FindLargestMargin(m, -rhs, 10000);
+      if (!(q.margin > -0.99 && q.margin < 0.99)) continue;
+      ++qualities;
+      int steps = 0;
+      const internal::MarginProbe above = internal::ProbeMargin(m, rhs, q.margin + 1e-3, &steps);
+      const internal::MarginProbe below = internal::ProbeMargin(m, rhs, q.margin - 1e-3, &steps);
+      EXPECT_NE(above.outcome, internal::MarginProbe::Outcome::kReached) << "grasp " << g;
+      EXPECT_NE(below.outcome, internal::MarginProbe::Outcome::kUnreachable) << "grasp " << g;
+      if (above.outcome == internal::MarginProbe::Outcome::kUnreachable) {
+        EXPECT_TRUE(internal::CertifiesUnreachable(m, rhs, q.margin + 1e-3, above.y));
+        ++decided;
+      }
+      if (below.outcome == internal::MarginProbe::Outcome::kReached) {
+        EXPECT_GT(SmallestMargin(m, below.forces), q.margin - 1e-3);
+        ++decided;
+      }
     }
-    GraspModel m;
-    std::string error;
-    ASSERT_TRUE(GraspModel::Build(grasp, FrictionConvention::kCoulomb, &m, &error)) << error;
-    const Vector6d rhs = Rhs(weight);
-    const internal::LargestMarginResult q = internal::FindLargestMargin(m, -rhs, 10000);
-    if (!(q.margin > -0.99 && q.margin < 0.99)) continue;
-    ++qualities;
-    int steps = 0;
-    const internal::MarginProbe above = internal::ProbeMargin(m, rhs, q.margin + 1e-3, &steps);
-    const internal::MarginProbe below = internal::ProbeMargin(m, rhs, q.margin - 1e-3, &steps);
-    EXPECT_NE(above.outcome, internal::MarginProbe::Outcome::kReached) << "grasp " << g;
-    EXPECT_NE(below.outcome, internal::MarginProbe::Outcome::kUnreachable) << "grasp " << g;
-    if (above.outcome == internal::MarginProbe::Outcome::kUnreachable) {
-      EXPECT_TRUE(internal::CertifiesUnreachable(m, rhs, q.margin + 1e-3, above.y));
-      ++decided;
-    }
-    if (below.outcome == internal::MarginProbe::Outcome::kReached) {
-      EXPECT_GT(SmallestMargin(m, below.forces), q.margin - 1e-3);
-      ++decided;
-    }
+    std::printf("load tilted %g: %d qualities, %d of their probes decided\n", eps, qualities,
+                decided);
+    // (12 qualities in (-0.99, 0.99) at each tilt, 24 of their 24 probes
+    // decided, when written.)
+    EXPECT_GE(qualities, 10) << "tilt " << eps;
+    EXPECT_GE(decided, 2 * qualities * 9 / 10) << decided << " of " << 2 * qualities << ", tilt "
+                                               << eps;
   }
-  std::printf("%d qualities, %d of their probes decided\n", qualities, decided);
-  // (12 qualities in (-0.99, 0.99), 24 of their 24 probes decided, when
-  // written; 0 before.)
-  EXPECT_GE(qualities, 10);
-  EXPECT_GE(decided, 2 * qualities * 9 / 10) << decided << " of " << 2 * qualities;
 }
 
 TEST(LargestMargin, EveryQualityIsWitnessedByAForceAndMostByAProof) {
