@@ -25,7 +25,13 @@ constexpr double kCentred = 1e-10;
 // What the largest-margin path's end is for, which sets how fast its
 // barrier weight grows after the first stage (LargestMarginPath).
 enum class PathEnd {
-  kProbed,  // the quality's: the probes certify from wherever it got
+  // The quality's: the probes certify from wherever it got. Where none
+  // decides, the quality is the climbs' lower bound, which moves with it:
+  // of the 328 uncertified at both 100x and 1e4x on certified_qualities'
+  // seeds 11-15, 15 came out more than 1e-4 lower at 1e4x (by up to
+  // 1.3e-3) and 8 higher; starting the climbs from the 100x path's end
+  // too changed that to 14 and 9.
+  kProbed,
   kStated,  // the max-margin start's: its margin is the best stated
 };
 
@@ -316,7 +322,7 @@ class PhaseOne {
     // or two (286 of phase_ratios' 300 paths ended so), so where probes
     // finish, one long push of 1e4x is the cheapest way: instructions for
     // those 300 qualities 196 M at 100x, 183 M at 1e3x, 175 M at 1e4x,
-    // 185 M at 1e5x, and 4-5 % fewer than 100x on 6 600 other random
+    // 185 M at 1e5x, and 3.9-4.9 % fewer than 100x on 6 600 other random
     // grasps. Its end is further from the largest margin, though: as the
     // best stated by the max-margin starts of 2 x 2 000 random grasps
     // (tests/bench/start_bests, seeds 3 and 4) it is 1.1e-4 lower on
@@ -330,8 +336,8 @@ class PhaseOne {
         // Where the bilinear coupling makes the system indefinite, more
         // kappa-kappa curvature restores a descent step: once its own size.
         // (Tried from 1e-4 of it up by 100x to 1e4 of it, on phase_ratios'
-        // grasps: 1e-4 and 1e-2 gave a step in 61 of 2 513 tries, 1e2 and
-        // 1e4 in none of 476, and each try is a solve.)
+        // grasps: 1e-4 and 1e-2 gave a step in 61 of 2 513 tries, 1x in 911
+        // of 1 197, 1e2 and 1e4 in none of 476, and each try is a solve.)
         const double curvature = std::abs(sys.e(1, 1)) + 1e-300;
         for (const double damp : {0.0, curvature}) {
           solved = sys.Solve(rows_, global_rows_, damp) && step.decrement_squared > 0.0 &&
@@ -839,7 +845,7 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
     bool pressing = false;
     const PhaseOne::PathPoint end = PathFromAPressingForce(
         phase_one, h0, s0, PathEnd::kProbed, &pressing, &r.iterations, &r.none_pressing_proved);
-    if (!pressing) return minus_one();  // no force presses at every contact
+    if (!pressing) return minus_one();          // no force presses at every contact
     trail = TrailFromThePath(model, rhs, end);  // the first probe starts there
     if (end.ok) {
       r.witness = end.h / end.s;
