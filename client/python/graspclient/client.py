@@ -179,8 +179,8 @@ class Quality:
     largest achievable smallest safety margin for the wrench, in the
     request's friction convention; negative when no force inside the cones
     balances it. certified: max_margin is certain to 1e-4 (a dual proof);
-    False where it is only a force's margin, a lower bound that may be a few
-    1e-4 below the largest margin."""
+    False where it is only a force's margin, a lower bound usually a few
+    1e-4 (at times ~1e-3) below the largest margin."""
 
     max_margin: float
     certified: bool
