@@ -892,15 +892,22 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
       continue;
     }
     if (probe.outcome != MarginProbe::Outcome::kReached) {
-      // Undecided bands are narrow (near the largest margin, a ~1e-7 band
-      // was seen): a proof just below best + 1e-4 still ends the search.
-      if (++undecided > 2) break;
-      retry = best + kQualityResolution * (undecided == 1 ? 0.7 : 0.4);
+      // Undecided bands are mostly narrow (near the largest margin, a ~1e-7
+      // band was seen): a proof just below best + 1e-4 still ends the
+      // search. Where they are not, a cold probe 1e-3 above the best may
+      // still find a force, and the gallop goes on from it (on
+      // certified_qualities' seeds 11-15, 30 uncertified qualities came
+      // out higher by over 1e-4, by up to 1.4e-3, none lower; one of
+      // phase_ratios' by 2.8e-3, and one hard-finger side grasp's by 2.1e-3).
+      if (++undecided > 3) break;
+      retry = best + kQualityResolution * (undecided == 1 ? 0.7 : undecided == 2 ? 0.4 : 10.0);
+      if (undecided == 3) trail = ProbeTrail{};  // cold
       continue;
     }
     best = probe.reached_margin;
     r.witness = std::move(probe.forces);
     reach *= 4.0;
+    undecided = 0;
   }
   if (proved <= best + kQualityResolution) return done(best);
   r.proof.reset();
