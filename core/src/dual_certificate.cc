@@ -83,7 +83,8 @@ class DualPhaseOne {
   Vector5d V(const Vector6d& y) const { return n_.transpose() * (y - y0_); }
 
   // The slacks' scale at v: the mean |z3| over the contacts, or the mean
-  // |z| where the z3 are small against the rest. At v = 0 (y along the
+  // |z| where the sum of the |z3| is below 0.1 of the sum of the |z|. At
+  // v = 0 (y along the
   // load) z3_i = n_i . y_f + (p_i x n_i) . y_t, which vanishes where the
   // load is a force no normal has a component along: a cylinder held from
   // its side under its weight. There the mean |z3| (0, or ~1e-8 of |z| for

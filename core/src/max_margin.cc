@@ -830,22 +830,28 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
   double s0 = 0.0;
   std::optional<double> path_best;
   ProbeTrail trail;  // each probe starts where the last one's stages allow
-  // -1 ("-1 and below"): certified by the phase-I's proof that no force
-  // presses at every contact, or else by a probe's that none has every
-  // margin above -1 + 1e-4.
+  // Where the searches found no force pressing at every contact: -1 ("-1
+  // and below"), certified by the phase-I's proof that none exists, or
+  // else by a probe's that no force has every margin above -1 + 1e-4. A
+  // force that probe finds instead is the quality (a lower bound).
   const auto minus_one = [&] {
     r.margin = -1.0;
     if (!r.none_pressing_proved) {
-      const MarginProbe probe = ProbeMargin(model, rhs, -1.0 + kQualityResolution, &r.iterations);
+      MarginProbe probe = ProbeMargin(model, rhs, -1.0 + kQualityResolution, &r.iterations);
       if (probe.outcome == MarginProbe::Outcome::kUnreachable) r.proof = probe.y;
+      if (probe.outcome == MarginProbe::Outcome::kReached) {
+        r.margin = probe.reached_margin;
+        r.witness = std::move(probe.forces);
+      }
     }
+    r.limit_reached = r.iterations > max_steps;
     return r;
   };
   if (HomogenisedStart(model, rhs, &h0, &s0)) {
     bool pressing = false;
     const PhaseOne::PathPoint end = PathFromAPressingForce(
         phase_one, h0, s0, PathEnd::kProbed, &pressing, &r.iterations, &r.none_pressing_proved);
-    if (!pressing) return minus_one();          // no force presses at every contact
+    if (!pressing) return minus_one();          // none found pressing at every contact
     trail = TrailFromThePath(model, rhs, end);  // the first probe starts there
     if (end.ok) {
       r.witness = end.h / end.s;
@@ -887,20 +893,24 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
     retry.reset();
     MarginProbe probe = ProbeMarginFromTrail(model, rhs, probed, &r.iterations, &trail);
     if (probe.outcome == MarginProbe::Outcome::kUnreachable) {
-      proved = std::min({proved, probed, ProvedMargin(model, rhs, probe.y)});
-      r.proof = probe.y;
+      // The tightest proof is the one the certificate rests on.
+      const double covered = std::min(probed, ProvedMargin(model, rhs, probe.y));
+      if (covered < proved) proved = covered, r.proof = probe.y;
+      undecided = 0;
       continue;
     }
     if (probe.outcome != MarginProbe::Outcome::kReached) {
       // Undecided bands are mostly narrow (near the largest margin, a ~1e-7
       // band was seen): a proof just below best + 1e-4 still ends the
-      // search. Where they are not, a cold probe 1e-3 above the best may
-      // still find a force, and the gallop goes on from it (on
-      // certified_qualities' seeds 11-15, 30 uncertified qualities came
-      // out higher by over 1e-4, by up to 1.4e-3, none lower; one of
-      // phase_ratios' by 2.8e-3, and one hard-finger side grasp's by 2.1e-3).
-      if (++undecided > 3) break;
-      retry = best + kQualityResolution * (undecided == 1 ? 0.7 : undecided == 2 ? 0.4 : 10.0);
+      // search. Where they are not, a cold probe 1e-3 above the best (where
+      // no proof covers it yet) may still find a force, and the search goes
+      // on from it (on certified_qualities' seeds 11-15, 30 uncertified
+      // qualities came out higher by over 1e-4, by up to 1.4e-3, none
+      // lower; one of phase_ratios' by 2.8e-3, and one hard-finger side
+      // grasp's by 2.1e-3). `undecided` counts undecided probes in a row.
+      const double far = best + 10.0 * kQualityResolution;
+      if (++undecided > 3 || (undecided == 3 && !(far < proved))) break;
+      retry = undecided == 3 ? far : best + kQualityResolution * (undecided == 1 ? 0.7 : 0.4);
       if (undecided == 3) trail = ProbeTrail{};  // cold
       continue;
     }

@@ -257,8 +257,8 @@ TEST(MarginProbe, AProbeThatCannotStartLeavesAnEmptyTrail) {
 // the load) every contact's dual axis z3 is 0, and for a load tilted by
 // eps a fraction ~eps of the rest. Cold probes decide there as elsewhere:
 // a proof above the quality, a force below it. (Where the start's scale
-// was the mean |z3|, none decided at eps = 0 before their first step; with
-// the mean |z| below 1e-9 of it, none from eps = 1e-8.)
+// was the mean |z3|, none decided at eps = 0; where it switched to the mean
+// |z| only below 1e-9 of it, none from eps = 1e-8.)
 TEST(MarginProbe, ColdProbesDecideWhereNoNormalHasAComponentAlongTheLoad) {
   for (const double eps : {0.0, 1e-8, 1e-6, 1e-3}) {
     std::mt19937 rng(3);

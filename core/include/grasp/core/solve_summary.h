@@ -113,10 +113,11 @@ struct SolveSummary {
   std::optional<double> max_margin;
   // max_margin is certified to 1e-4: a dual proof shows max_margin + 1e-4
   // out of reach (or max_margin is within 1e-4 of 1, which no margin
-  // exceeds). False for a quality that is only a force's margin (about 2 in
-  // 100 box grasps, 4 in 100 random ones, half of those at -1: the probes
-  // stay undecided): a lower bound, that may be a few 1e-4 below the
-  // largest margin.
+  // exceeds, or it is -1 and no force presses at every contact). False for
+  // a quality that is only a force's margin (about 2.5 in 100 random
+  // grasps, a third of those at -1, none of 1 000 box grasps: the probes
+  // stay undecided): a lower bound, usually a few 1e-4 below the largest
+  // margin, at times ~1e-3.
   bool max_margin_certified = false;
 
   double cost = 0.0;   // psi of the problem solved (cones tightened by the floor)
