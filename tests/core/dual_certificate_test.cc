@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <functional>
 #include <numbers>
@@ -373,6 +374,49 @@ TEST(LargestMargin, MinusOneIsCertifiedByAProbeWhereThePhaseOneProvesNothing) {
   // (243 at -1: 195 proved by the phase I, 28 by a probe, 20 not certified
   // when written; none by a probe before.)
   EXPECT_GE(by_probe, 10);
+}
+
+// The proof a quality keeps covers the quality + 1e-4, however the probes
+// got there: galloping, bisecting, a far cold probe after undecided ones,
+// or a probe at -1 + 1e-4. (Before 3cadddd a far probe's proof could
+// replace a tighter one: found by reading the code, not seen on these
+// grasps.) Random grasps and side grasps with tilted loads.
+TEST(LargestMargin, TheProofKeptCoversTheQualityPlusItsResolution) {
+  std::vector<Case> cases = testing::RandomCases(1500, 41);
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> angle(0.0, 2.0 * std::numbers::pi), height(-30.0, 30.0);
+  for (int g = 0; g < 200; ++g) {
+    Case c;
+    for (int i = 0; i < 3 + g % 4; ++i) {
+      const double a = angle(rng);
+      Contact contact;
+      contact.position = Eigen::Vector3d(25.0 * std::cos(a), 25.0 * std::sin(a), height(rng));
+      contact.normal = Eigen::Vector3d(-std::cos(a), -std::sin(a), 0.0);
+      contact.model = g % 2 == 0 ? ContactModel::kSoftFinger : ContactModel::kHardFinger;
+      contact.friction = 0.5;
+      contact.torsional_friction = g % 2 == 0 ? 1.0 : 0.0;
+      c.grasp.contacts.push_back(contact);
+    }
+    c.wrench = Wrench{Eigen::Vector3d(5.0 * std::pow(10.0, -(g % 9)), 0.0, -5.0),
+                      Eigen::Vector3d::Zero()};
+    cases.push_back(c);
+  }
+  int proofs = 0;
+  for (const Case& c : cases) {
+    GraspModel m;
+    std::string error;
+    if (!GraspModel::Build(c.grasp, FrictionConvention::kCoulomb, &m, &error)) continue;
+    const Vector6d rhs = Rhs(c.wrench);
+    const internal::LargestMarginResult r = internal::FindLargestMargin(m, -rhs, 10000);
+    if (!r.proof || !(r.margin + internal::kQualityResolution < 1.0)) continue;
+    ++proofs;
+    EXPECT_TRUE(
+        internal::CertifiesUnreachable(m, rhs, r.margin + internal::kQualityResolution, *r.proof))
+        << "quality " << r.margin;
+  }
+  std::printf("%d proofs checked\n", proofs);
+  // (977 proofs when written.)
+  EXPECT_GE(proofs, 900);
 }
 
 TEST(MaxMarginStart, RefusesOnlyWithAProofAndStartsBelowTheLargestMargin) {
