@@ -84,11 +84,11 @@ class DualPhaseOne {
 
   // The slacks' scale at v: the mean |z3| over the contacts, or the mean
   // |z| where the sum of the |z3| is below 0.1 of the sum of the |z|. At
-  // v = 0 (y along the
-  // load) z3_i = n_i . y_f + (p_i x n_i) . y_t, which vanishes where the
-  // load is a force no normal has a component along: a cylinder held from
-  // its side under its weight. There the mean |z3| (0, or ~1e-8 of |z| for
-  // a load tilted 1e-8) made the start's weight too large for any step.
+  // v = 0 (y along the load) z3_i = n_i . y_f + (p_i x n_i) . y_t, which
+  // vanishes where the load is a force no normal has a component along: a
+  // cylinder held from its side under its weight. There the mean |z3| (0,
+  // or ~1e-8 of |z| for a load tilted 1e-8) made the start's weight too
+  // large for any step.
   // (Below 0.1: cold probes on such grasps, their load tilted 0..1e-2,
   // decided 162 of 162 at every tilt; below 1e-9, none from a tilt of
   // 1e-8, 77 at 1e-2.)

@@ -253,6 +253,25 @@ TEST(MarginProbe, AProbeThatCannotStartLeavesAnEmptyTrail) {
   EXPECT_EQ(trail.margin, 1.0);
 }
 
+// `contacts` fingers on the side of a 25 mm cylinder (heights within 30 mm
+// of its middle), every normal horizontal and inward; soft fingers with
+// gamma = 1 mm or hard ones, mu = 0.5.
+Grasp SideGrasp(int contacts, ContactModel model, std::mt19937* rng) {
+  std::uniform_real_distribution<double> angle(0.0, 2.0 * std::numbers::pi), height(-30.0, 30.0);
+  Grasp grasp;
+  for (int i = 0; i < contacts; ++i) {
+    const double a = angle(*rng);
+    Contact c;
+    c.position = Eigen::Vector3d(25.0 * std::cos(a), 25.0 * std::sin(a), height(*rng));
+    c.normal = Eigen::Vector3d(-std::cos(a), -std::sin(a), 0.0);
+    c.model = model;
+    c.friction = 0.5;
+    c.torsional_friction = model == ContactModel::kSoftFinger ? 1.0 : 0.0;
+    grasp.contacts.push_back(c);
+  }
+  return grasp;
+}
+
 // A cylinder held from its side under its weight: every normal is
 // horizontal and the load vertical, so at a probe's cold start (y along
 // the load) every contact's dual axis z3 is 0, and for a load tilted by
@@ -263,21 +282,10 @@ TEST(MarginProbe, AProbeThatCannotStartLeavesAnEmptyTrail) {
 TEST(MarginProbe, ColdProbesDecideWhereNoNormalHasAComponentAlongTheLoad) {
   for (const double eps : {0.0, 1e-8, 1e-6, 1e-3}) {
     std::mt19937 rng(3);
-    std::uniform_real_distribution<double> angle(0.0, 2.0 * std::numbers::pi),
-        height(-30.0, 30.0);
     const Wrench weight{Eigen::Vector3d(5.0 * eps, 0.0, -5.0), Eigen::Vector3d::Zero()};
     int decided = 0, qualities = 0;
     for (int g = 0; g < 20; ++g) {
-      Grasp grasp;
-      for (int i = 0; i < 3 + g % 4; ++i) {
-        const double a = angle(rng);
-        Contact c;
-        c.position = Eigen::Vector3d(25.0 * std::cos(a), 25.0 * std::sin(a), height(rng));
-        c.normal = Eigen::Vector3d(-std::cos(a), -std::sin(a), 0.0);
-        c.friction = 0.5;
-        c.torsional_friction = 1.0;
-        grasp.contacts.push_back(c);
-      }
+      const Grasp grasp = SideGrasp(3 + g % 4, ContactModel::kSoftFinger, &rng);
       GraspModel m;
       std::string error;
       ASSERT_TRUE(GraspModel::Build(grasp, FrictionConvention::kCoulomb, &m, &error)) << error;
@@ -304,8 +312,8 @@ TEST(MarginProbe, ColdProbesDecideWhereNoNormalHasAComponentAlongTheLoad) {
     // (12 qualities in (-0.99, 0.99) at each tilt, 24 of their 24 probes
     // decided, when written.)
     EXPECT_GE(qualities, 10) << "tilt " << eps;
-    EXPECT_GE(decided, 2 * qualities * 9 / 10) << decided << " of " << 2 * qualities << ", tilt "
-                                               << eps;
+    EXPECT_GE(decided, 2 * qualities * 9 / 10)
+        << decided << " of " << 2 * qualities << ", tilt " << eps;
   }
 }
 
@@ -369,8 +377,8 @@ TEST(LargestMargin, MinusOneIsCertifiedByAProbeWhereThePhaseOneProvesNothing) {
     EXPECT_TRUE(r.certified());
     ExpectProofOfUnreachable(m, rhs, *r.proof, -1.0 + internal::kQualityResolution, &rng);
   }
-  std::printf("%d at -1: %d proved by the phase I, %d by a probe, %d not certified\n",
-              at_minus_one, by_phase_one, by_probe, at_minus_one - by_phase_one - by_probe);
+  std::printf("%d at -1: %d proved by the phase I, %d by a probe, %d not certified\n", at_minus_one,
+              by_phase_one, by_probe, at_minus_one - by_phase_one - by_probe);
   // (243 at -1: 195 proved by the phase I, 28 by a probe, 20 not certified
   // when written; none by a probe before.)
   EXPECT_GE(by_probe, 10);
@@ -384,21 +392,12 @@ TEST(LargestMargin, MinusOneIsCertifiedByAProbeWhereThePhaseOneProvesNothing) {
 TEST(LargestMargin, TheProofKeptCoversTheQualityPlusItsResolution) {
   std::vector<Case> cases = testing::RandomCases(1500, 41);
   std::mt19937 rng(9);
-  std::uniform_real_distribution<double> angle(0.0, 2.0 * std::numbers::pi), height(-30.0, 30.0);
   for (int g = 0; g < 200; ++g) {
     Case c;
-    for (int i = 0; i < 3 + g % 4; ++i) {
-      const double a = angle(rng);
-      Contact contact;
-      contact.position = Eigen::Vector3d(25.0 * std::cos(a), 25.0 * std::sin(a), height(rng));
-      contact.normal = Eigen::Vector3d(-std::cos(a), -std::sin(a), 0.0);
-      contact.model = g % 2 == 0 ? ContactModel::kSoftFinger : ContactModel::kHardFinger;
-      contact.friction = 0.5;
-      contact.torsional_friction = g % 2 == 0 ? 1.0 : 0.0;
-      c.grasp.contacts.push_back(contact);
-    }
-    c.wrench = Wrench{Eigen::Vector3d(5.0 * std::pow(10.0, -(g % 9)), 0.0, -5.0),
-                      Eigen::Vector3d::Zero()};
+    c.grasp = SideGrasp(3 + g % 4,
+                        g % 2 == 0 ? ContactModel::kSoftFinger : ContactModel::kHardFinger, &rng);
+    c.wrench =
+        Wrench{Eigen::Vector3d(5.0 * std::pow(10.0, -(g % 9)), 0.0, -5.0), Eigen::Vector3d::Zero()};
     cases.push_back(c);
   }
   int proofs = 0;
