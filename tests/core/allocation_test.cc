@@ -172,7 +172,7 @@ TEST(Allocations, ASolverAlternatingGraspsOfOneSizeAllocatesNothing) {
 
 // report_quality still allocates (the probes' trails and forces, the
 // searches' iterates), but its phase-I Newton system is kept per thread: a
-// repeated quality allocates at most 50 blocks (k = 4) and 25 (k = 16),
+// repeated quality allocates at most 65 blocks (k = 4) and 25 (k = 16),
 // where each of its searches once allocated its own system (and every
 // phase-I step a 2 x 2 product).
 TEST(Allocations, ARepeatedQualityKeepsItsPhaseOneSystem) {
