@@ -323,7 +323,7 @@ MarginProbe ProbeMargin(const GraspModel& model, const Vector6d& rhs, double mar
     const double lambda = r.dot(model.scaled_matrix() * f) / r.squaredNorm();
     if (!(lambda > 0.0)) return false;
     f /= lambda;
-    f -= model.PseudoInverseApply(model.Apply(f) - rhs);
+    model.PutOntoEquilibrium(rhs, &f);
     // Forces far above the load balance it only to their own rounding: the
     // imbalance may be 1e-9 of the load, or 1e-14 of G f's terms.
     const Vector6d residual = model.ScaleRows(model.Apply(f) - rhs);

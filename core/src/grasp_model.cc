@@ -272,6 +272,10 @@ void GraspModel::SubtractPseudoInverse(const Vector6d& w, Eigen::VectorXd* x) co
   x->noalias() -= q_ * y;
 }
 
+void GraspModel::PutOntoEquilibrium(const Vector6d& rhs, Eigen::VectorXd* f) const {
+  *f -= PseudoInverseApply(Apply(*f) - rhs);
+}
+
 Eigen::VectorXd GraspModel::ProjectToNullSpace(const Eigen::VectorXd& x) const {
   if (rank_ < 6) {
     Eigen::MatrixXd pinv = g_.completeOrthogonalDecomposition().pseudoInverse();

@@ -590,8 +590,7 @@ void PlaceTheStart(const GraspModel& model, const Vector6d& rhs, double target,
   }
   result->forces = fp + lambda * d;
   if (!(MinMargin(model, result->forces) > target)) result->forces = fp + d;
-  // Put the force back exactly onto the equilibrium.
-  result->forces -= model.PseudoInverseApply(model.Apply(result->forces) - rhs);
+  model.PutOntoEquilibrium(rhs, &result->forces);
   result->found = MinMargin(model, result->forces) > target;
   if (!result->found) result->message = "max-margin start lost its margin";
 }
@@ -855,7 +854,7 @@ LargestMarginResult FindLargestMargin(const GraspModel& model, const Vector6d& e
     trail = TrailFromThePath(model, rhs, end);  // the first probe starts there
     if (end.ok) {
       r.witness = end.h / end.s;
-      r.witness -= model.PseudoInverseApply(model.Apply(r.witness) - rhs);
+      model.PutOntoEquilibrium(rhs, &r.witness);
       path_best = MinMargin(model, r.witness);
     }
   }

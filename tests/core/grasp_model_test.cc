@@ -45,6 +45,28 @@ TEST(GraspModel, PseudoInverseMatchesDenseAndProjectsOntoNullSpace) {
   }
 }
 
+// The least change that balances the load: after it G f = rhs, and the
+// change lies in G's row space (its internal part is zero), so f's own
+// internal forces are kept.
+TEST(GraspModel, PutOntoEquilibriumBalancesTheLoadKeepingTheInternalForces) {
+  std::mt19937 rng(11);
+  for (ContactModel model : {ContactModel::kSoftFinger, ContactModel::kHardFinger}) {
+    const Grasp grasp = testing::SurfaceGrasp(testing::Shape::kCylinder, 6, model, 2.0, &rng);
+    GraspModel m;
+    std::string error;
+    ASSERT_TRUE(GraspModel::Build(grasp, FrictionConvention::kCoulomb, &m, &error)) << error;
+    ASSERT_EQ(m.rank(), 6);
+    const Vector6d rhs = testing::RandomWrench(3.0, 1.0, &rng).AsVector();
+    const Eigen::VectorXd f0 = 5.0 * Eigen::VectorXd::Random(m.size());
+    Eigen::VectorXd f = f0;
+    m.PutOntoEquilibrium(rhs, &f);
+    const double terms = m.matrix().norm() * f.norm();
+    EXPECT_LT((m.Apply(f) - rhs).norm(), 1e-13 * terms);
+    EXPECT_LT(m.ProjectToNullSpace(Eigen::VectorXd(f - f0)).norm(), 1e-12 * f0.norm());
+    EXPECT_GT((f - f0).norm(), 1e-3);  // the random force did not balance it
+  }
+}
+
 TEST(GraspModel, BuildsRightHandedFramesWhenTangentsAreAbsent) {
   std::mt19937 rng(5);
   const Grasp grasp =

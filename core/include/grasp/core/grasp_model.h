@@ -57,6 +57,9 @@ class GraspModel {
   Eigen::VectorXd PseudoInverseApply(const Vector6d& w) const;
   // *x -= G^+ w, without temporaries.
   void SubtractPseudoInverse(const Vector6d& w, Eigen::VectorXd* x) const;
+  // *f -= G^+ (G f - rhs): f put back onto G f = rhs by its least change
+  // (forces built from a search's point balance the load only nearly).
+  void PutOntoEquilibrium(const Vector6d& rhs, Eigen::VectorXd* f) const;
   // (I - G^+ G) x: projection onto the internal forces (null space of G).
   Eigen::VectorXd ProjectToNullSpace(const Eigen::VectorXd& x) const;
   // The same in place (no temporary of size 4k at full rank).
