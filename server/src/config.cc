@@ -88,6 +88,14 @@ void AddFlags(CLI::App* app, grasp::cli::Formatter* f, Config* c) {
           ->option_text("SECONDS")
           ->transform(Number(0.0, 3600.0)),
       "GRASPD_DRAIN_TIMEOUT");
+  env(app->add_option("--max-solve-seconds", c->max_solve_seconds,
+                      "seconds one request's solve may run (each batch item its own; a "
+                      "streamed trace's writes included); a solve still running then is "
+                      "stopped: RESOURCE_EXHAUSTED, or for a batch or SolveStream item the "
+                      "status CANCELLED, with a message naming this flag. 0: no budget")
+          ->option_text("SECONDS")
+          ->transform(Number(0.0, 86400.0)),
+      "GRASPD_MAX_SOLVE_SECONDS");
   env(app->add_option("--stall-timeout", c->stall_timeout_seconds,
                       "seconds a client may leave a stream unread, or an HTTP request "
                       "unsent, before graspd ends it")

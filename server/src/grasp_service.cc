@@ -320,7 +320,8 @@ void GraspService::BatchLane(const std::shared_ptr<BatchCall>& call) {
     // other call.
     Outcome& item = call->outcomes[i];
     item = service_->Answer(call->info, call->batch.requests(i), nullptr);
-    if (item.refusal != Refusal::kNone) {
+    // An item past the solve budget is data (CANCELLED, naming the flag).
+    if (item.refusal != Refusal::kNone && item.refusal != Refusal::kOverBudget) {
       std::lock_guard<std::mutex> lock(call->stop_mutex);
       if (!call->stopped.exchange(true)) call->stop = item;
     }
@@ -428,7 +429,7 @@ grpc::Status GraspService::SolveStream(
       item.response.set_status(grasp::v1::INVALID_INPUT);
       item.response.set_message("message " + std::to_string(index) + ": " + Unparsable(request));
     }
-    if (item.refusal != Refusal::kNone) {
+    if (item.refusal != Refusal::kNone && item.refusal != Refusal::kOverBudget) {
       item.method = "stream";
       return Finish(call, start, item);
     }

@@ -5,6 +5,8 @@
 
 #include <algorithm>
 #include <cctype>
+#include <chrono>
+#include <optional>
 
 #include "convert/conversion.h"
 #include "convert/grpc_status.h"
@@ -55,6 +57,8 @@ const char* RefusalLabel(Refusal r) {
       return "cancelled";
     case Refusal::kStalled:
       return "stalled";
+    case Refusal::kOverBudget:
+      return "over_budget";
   }
   return "error";
 }
@@ -124,6 +128,7 @@ CallEnd SolveService::EndOf(const Outcome& outcome) {
       return {grpc::INVALID_ARGUMENT, outcome.message};
     case Refusal::kAtCapacity:
     case Refusal::kTooLarge:
+    case Refusal::kOverBudget:
       return {grpc::RESOURCE_EXHAUSTED, outcome.message};
     case Refusal::kCancelled:
     case Refusal::kStalled:
@@ -228,12 +233,25 @@ Outcome SolveService::Answer(const CallInfo& call, const grasp::v1::SolveRequest
   Outcome out;
   const std::string& id = request.grasp().id();
   const auto deadline_passed = [&call] { return call.deadline_passed && call.deadline_passed(); };
-  const auto should_stop = [&call, &deadline_passed] {
-    return (call.cancelled && call.cancelled()) || deadline_passed();
+  // The solver-time budget runs from the first solve's start (a warm
+  // start's cold retry spends the same budget).
+  std::optional<std::chrono::steady_clock::time_point> solve_start;
+  const auto over_budget = [this, &solve_start] {
+    return config_.max_solve_seconds > 0.0 && solve_start &&
+           std::chrono::steady_clock::now() - *solve_start >
+               std::chrono::duration<double>(config_.max_solve_seconds);
+  };
+  const auto should_stop = [&call, &deadline_passed, &over_budget] {
+    return (call.cancelled && call.cancelled()) || deadline_passed() || over_budget();
   };
   const auto stopped = [&](const char* when, bool write_failed) {
     Outcome o;
-    if (call.stalled && call.stalled()) {
+    if (over_budget()) {
+      o = Refuse(Refusal::kOverBudget,
+                 "solve stopped after " + fmt::format("{:g}", config_.max_solve_seconds) +
+                     " s, this server's budget per request (--max-solve-seconds); ask for "
+                     "fewer iterations or contacts");
+    } else if (call.stalled && call.stalled()) {
       o = Refuse(Refusal::kStalled, StalledMessage());
     } else if (deadline_passed() || (call.deadline_near && call.deadline_near())) {
       o = Refuse(Refusal::kDeadline, std::string("deadline passed ") + when);
@@ -309,6 +327,7 @@ Outcome SolveService::Answer(const CallInfo& call, const grasp::v1::SolveRequest
     };
   }
   if (!slot.Acquire(should_stop)) return stopped("while queued", false);
+  solve_start = std::chrono::steady_clock::now();
   grasp::SolveSummary summary =
       grasp::Solve(core.grasp, core.wrench, core.options, have_warm ? &warm : nullptr, hooks);
   bool warm_start_used = summary.warm_started;

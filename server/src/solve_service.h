@@ -51,6 +51,10 @@ enum class Refusal {
   kCancelled,        // the client cancelled or stopped reading
   kDeadline,         // the deadline passed
   kStalled,          // the reader took no data for --stall-timeout
+  // The solve ran past --max-solve-seconds. An item of a batch or of a
+  // SolveStream keeps it as data (status CANCELLED, the message naming the
+  // flag) and the call goes on; Solve and StreamIterations end with it.
+  kOverBudget,
 };
 
 struct Outcome {

@@ -239,6 +239,44 @@ TEST(GraspdBatch, DeadlineMidBatchEndsTheCallAndFreesTheWorkers) {
 }
 
 // A wrench per control tick along a trajectory, on one stream.
+// An item past --max-solve-seconds is data, as an infeasible one is: its
+// answer CANCELLED with the flag named, and the items after it answered.
+TEST(GraspdBatch, AnItemPastTheSolveBudgetIsDataAndTheNextIsAnswered) {
+  Server server({"--max-solve-seconds", "0.05"});
+  ASSERT_TRUE(server.started());
+  SolveBatchRequest batch;
+  *batch.add_requests() = LongFlow();
+  *batch.add_requests() = Feasible("after");
+  SolveBatchResponse response;
+  const grpc::Status status = server.Batch(batch, &response);
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  ASSERT_EQ(response.responses_size(), 2);
+  EXPECT_EQ(response.responses(0).status(), grasp::v1::CANCELLED);
+  EXPECT_NE(response.responses(0).message().find("--max-solve-seconds"), std::string::npos)
+      << response.responses(0).message();
+  EXPECT_EQ(response.responses(1).status(), grasp::v1::OPTIMAL);
+  EXPECT_EQ(response.responses(1).grasp_id(), "after");
+}
+
+TEST(GraspdStream, AnItemPastTheSolveBudgetIsDataAndTheStreamGoesOn) {
+  Server server({"--max-solve-seconds", "0.05"});
+  ASSERT_TRUE(server.started());
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + 30s);
+  auto stream = server.stub()->SolveStream(&context);
+  SolveResponse answer;
+  ASSERT_TRUE(stream->Write(LongFlow()));
+  ASSERT_TRUE(stream->Read(&answer));
+  EXPECT_EQ(answer.status(), grasp::v1::CANCELLED);
+  EXPECT_NE(answer.message().find("--max-solve-seconds"), std::string::npos) << answer.message();
+  ASSERT_TRUE(stream->Write(Feasible("next")));
+  ASSERT_TRUE(stream->Read(&answer));
+  EXPECT_EQ(answer.status(), grasp::v1::OPTIMAL);
+  ASSERT_TRUE(stream->WritesDone());
+  const grpc::Status status = stream->Finish();
+  EXPECT_TRUE(status.ok()) << status.error_message();
+}
+
 TEST(GraspdStream, WarmStartsAlongATrajectoryInOrder) {
   Server server;
   ASSERT_TRUE(server.started());

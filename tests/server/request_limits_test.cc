@@ -77,6 +77,22 @@ class GraspdRequests : public ::testing::Test {
   std::unique_ptr<GraspForceOptimizer::Stub> stub_;
 };
 
+// One valid but huge request (a million flow steps) must not hold a
+// solver for as long as it asks: past --max-solve-seconds the solve is
+// stopped and the call fails naming the flag; the next call is answered.
+TEST_F(GraspdRequests, ASolvePastTheBudgetIsStoppedNamingTheFlag) {
+  Start({"--max-solve-seconds", "0.05"});
+  SolveResponse response;
+  const grpc::Status status = Solve(LongFlow(), &response);
+  EXPECT_EQ(status.error_code(), grpc::RESOURCE_EXHAUSTED) << status.error_message();
+  EXPECT_NE(status.error_message().find("--max-solve-seconds"), std::string::npos)
+      << status.error_message();
+  EXPECT_TRUE(Solve(LoadRequest("paper_gravity_margin0.json")).ok());
+  EXPECT_EQ(MetricValue(Metrics(), "graspd_requests_total{code=\"RESOURCE_EXHAUSTED\",rpc=\"Solve\"}"),
+            1)
+      << Metrics();
+}
+
 TEST_F(GraspdRequests, UndecodableBodiesAreInvalidArgument) {
   Start();
   // An impossible tag, and a length-delimited field cut short.
