@@ -15,6 +15,8 @@ x-graspd: &graspd
   build: {context: .., dockerfile: deploy/Containerfile}
   environment:
     GRASPD_WORKERS: "2"
+    # gRPC's buffers within a quarter of mem_limit (docs/hardening.md).
+    GRASPD_GRPC_MEMORY_BYTES: "67108864"
   cpus: 2
   mem_limit: 256m
   # graspd drains calls in flight for up to 10 s (GRASPD_DRAIN_TIMEOUT).

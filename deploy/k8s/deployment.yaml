@@ -42,6 +42,10 @@ spec:
             - {name: GRASPD_WORKERS, value: "2"}
             - {name: GRASPD_DRAIN_TIMEOUT, value: "10"}
             - {name: GRASPD_LOG_JSON, value: "true"}
+            # gRPC's buffers within a quarter of the 256Mi limit: a flood of
+            # unfinished messages on many streams took RSS to ~4x the quota
+            # before gRPC cut their connections (docs/hardening.md).
+            - {name: GRASPD_GRPC_MEMORY_BYTES, value: "67108864"}
           resources:
             requests: {cpu: "2", memory: 128Mi}
             limits: {cpu: "2", memory: 256Mi}

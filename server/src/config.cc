@@ -78,6 +78,13 @@ void AddFlags(CLI::App* app, grasp::cli::Formatter* f, Config* c) {
           ->option_text("BYTES")
           ->transform(Number(1024, 1 << 30)),
       "GRASPD_MAX_MESSAGE_BYTES");
+  env(app->add_option("--grpc-memory-bytes", c->grpc_memory_bytes,
+                      "memory gRPC's own buffers may hold (requests still arriving, answers "
+                      "being sent); past it gRPC resets the calls and connections that hold "
+                      "the most")
+          ->option_text("BYTES")
+          ->transform(Number(16L << 20, 1L << 40)),
+      "GRASPD_GRPC_MEMORY_BYTES");
   env(app->add_option("--max-batch-items", c->max_batch_items,
                       "requests one SolveBatch may carry; more get RESOURCE_EXHAUSTED")
           ->option_text("N")

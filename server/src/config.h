@@ -17,25 +17,26 @@ struct Config {
   int workers = 0;                                // GRASPD_WORKERS; 0: one per core
   int max_inflight = 0;                           // GRASPD_MAX_INFLIGHT; 0: 4 per worker
   int max_streams = 0;                            // GRASPD_MAX_STREAMS; 0: 4 per worker
-  int max_watchers = 8;               // GRASPD_MAX_WATCHERS: WatchTraces and /live/watch at once
-  int cache_capacity = 10000;         // GRASPD_CACHE_CAPACITY
-  double cache_ttl_seconds = 600;     // GRASPD_CACHE_TTL
-  long cache_max_bytes = 64L << 20;   // GRASPD_CACHE_MAX_BYTES
-  int max_contacts = 1024;            // GRASPD_MAX_CONTACTS
-  int max_message_bytes = 4 << 20;    // GRASPD_MAX_MESSAGE_BYTES
-  int max_batch_items = 1000;         // GRASPD_MAX_BATCH_ITEMS
-  double drain_timeout_seconds = 10;  // GRASPD_DRAIN_TIMEOUT
-  double stall_timeout_seconds = 10;  // GRASPD_STALL_TIMEOUT
-  double max_solve_seconds = 5;       // GRASPD_MAX_SOLVE_SECONDS; 0: no budget
-  int http_threads = 128;             // GRASPD_HTTP_THREADS
-  std::string live_view_origins;      // GRASPD_LIVE_VIEW_ORIGINS: comma-separated
-  std::string tls_cert;               // GRASPD_TLS_CERT
-  std::string tls_key;                // GRASPD_TLS_KEY
-  std::string auth_token_file;        // GRASPD_AUTH_TOKEN_FILE
-  std::string log_level = "info";     // GRASPD_LOG_LEVEL
-  bool log_json = false;              // GRASPD_LOG_JSON
-  std::string ready_file;             // GRASPD_READY_FILE: JSON with the bound ports
-  bool live_view = false;             // GRASPD_LIVE_VIEW: serve /live on the metrics port
+  int max_watchers = 8;                 // GRASPD_MAX_WATCHERS: WatchTraces and /live/watch at once
+  int cache_capacity = 10000;           // GRASPD_CACHE_CAPACITY
+  double cache_ttl_seconds = 600;       // GRASPD_CACHE_TTL
+  long cache_max_bytes = 64L << 20;     // GRASPD_CACHE_MAX_BYTES
+  int max_contacts = 1024;              // GRASPD_MAX_CONTACTS
+  int max_message_bytes = 4 << 20;      // GRASPD_MAX_MESSAGE_BYTES
+  long grpc_memory_bytes = 256L << 20;  // GRASPD_GRPC_MEMORY_BYTES: gRPC's own buffers
+  int max_batch_items = 1000;           // GRASPD_MAX_BATCH_ITEMS
+  double drain_timeout_seconds = 10;    // GRASPD_DRAIN_TIMEOUT
+  double stall_timeout_seconds = 10;    // GRASPD_STALL_TIMEOUT
+  double max_solve_seconds = 10;        // GRASPD_MAX_SOLVE_SECONDS; 0: no budget
+  int http_threads = 128;               // GRASPD_HTTP_THREADS
+  std::string live_view_origins;        // GRASPD_LIVE_VIEW_ORIGINS: comma-separated
+  std::string tls_cert;                 // GRASPD_TLS_CERT
+  std::string tls_key;                  // GRASPD_TLS_KEY
+  std::string auth_token_file;          // GRASPD_AUTH_TOKEN_FILE
+  std::string log_level = "info";       // GRASPD_LOG_LEVEL
+  bool log_json = false;                // GRASPD_LOG_JSON
+  std::string ready_file;               // GRASPD_READY_FILE: JSON with the bound ports
+  bool live_view = false;               // GRASPD_LIVE_VIEW: serve /live on the metrics port
 
   // Resolved values.
   int ResolvedWorkers() const;

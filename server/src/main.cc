@@ -7,6 +7,7 @@
 #include <pthread.h>
 #include <signal.h>
 #include <spdlog/spdlog.h>
+#include <sys/resource.h>
 
 #include <algorithm>
 #include <chrono>
@@ -53,8 +54,30 @@ sigset_t DrainSignals() {
   return signals;
 }
 
+// gRPC stops accepting connections for good once accept4 fails with
+// EMFILE (a known gRPC bug: a burst of 1 100 idle connections under a soft
+// limit of 1 024 left graspd refusing every new client until restarted).
+// The soft limit is raised to the hard one, so that such a burst has to be
+// as large as the hard limit; operators raise that (docs/hardening.md).
+void RaiseOpenFileLimit() {
+  rlimit limit{};
+  if (getrlimit(RLIMIT_NOFILE, &limit) != 0 || limit.rlim_cur >= limit.rlim_max) return;
+  const rlim_t before = limit.rlim_cur;
+  limit.rlim_cur = limit.rlim_max;
+  if (setrlimit(RLIMIT_NOFILE, &limit) == 0) {
+    spdlog::info("open files: soft limit raised from {} to the hard limit {}",
+                 static_cast<unsigned long long>(before),
+                 static_cast<unsigned long long>(limit.rlim_max));
+  } else {
+    spdlog::warn("open files: cannot raise the soft limit {} to {}",
+                 static_cast<unsigned long long>(before),
+                 static_cast<unsigned long long>(limit.rlim_max));
+  }
+}
+
 int Run(const graspd::Config& config) {
   sigset_t signals = DrainSignals();
+  RaiseOpenFileLimit();
   // A long-running server keeps its heap: no trimming and re-faulting of
   // pages between requests.
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
@@ -119,7 +142,12 @@ int Run(const graspd::Config& config) {
   // (ENHANCE_YOUR_CALM, too_many_pings), failing its next calls UNAVAILABLE.
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
   builder.SetMaxReceiveMessageSize(config.max_message_bytes);
-  builder.SetMaxSendMessageSize(config.max_message_bytes);
+  // Answers are bounded by the requests' limits (a batch's answers take
+  // about twice its request: forces and margins per contact). A send cap as
+  // low as the request's failed a batch within --max-message-bytes after
+  // solving every item ("Sent message larger than max", 8.3 MB for a 3.9 MB
+  // batch of 40 items of 1 024 contacts).
+  builder.SetMaxSendMessageSize(-1);
   // Bounded worker model: graspd admits at most --max-inflight unary calls
   // and --max-streams streams and refuses the rest itself, with its own
   // message. gRPC's pool keeps threads for all admitted calls and room for
@@ -133,6 +161,11 @@ int Run(const graspd::Config& config) {
   const int pollers = config.ResolvedGrpcPollers();
   grpc::ResourceQuota quota("graspd");
   quota.SetMaxThreads(config.ResolvedGrpcThreadCap());
+  // gRPC admits a message's bytes before any handler (or the message size
+  // limit) sees them, and grows a stream's window to the length a message
+  // announces: without a quota one client announcing a 1.5 GB message and
+  // sending all of it but its last byte made graspd hold 1.5 GB.
+  quota.Resize(static_cast<size_t>(config.grpc_memory_bytes));
   builder.SetResourceQuota(quota);
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::NUM_CQS, 1);
   // Threads up to MAX_POLLERS (every admitted call and more) never retire

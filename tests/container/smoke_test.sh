@@ -61,7 +61,7 @@ serving() {  # graspd at $ADDR answers SERVING within 10 s
 GRPC_PORT="$(free_port)"
 METRICS_PORT="$(free_port)"
 ADDR="127.0.0.1:$GRPC_PORT"
-podman run -d --name "$NAME" --cpus 2 --memory 256m \
+podman run -d --name "$NAME" --cpus 2 --memory 256m -e GRASPD_GRPC_MEMORY_BYTES=67108864 \
   -p "127.0.0.1:$GRPC_PORT:50051" -p "127.0.0.1:$METRICS_PORT:9464" "$IMAGE" > /dev/null
 
 check "graspd in the container is SERVING on $ADDR" serving

@@ -167,7 +167,9 @@ def scrape(server):
 def stack():
     with contextlib.ExitStack() as stack:
         # A long drain, so that a draining replica can be watched (last test).
-        replicas = [stack.enter_context(running_graspd("--drain-timeout=60"))
+        # No solve budget: the drain test holds a long call in flight on purpose.
+        replicas = [stack.enter_context(running_graspd("--drain-timeout=60",
+                                                       "--max-solve-seconds=0"))
                     for _ in range(3)]
         reference = stack.enter_context(running_graspd("--cache-capacity=0"))
         tmp = stack.enter_context(tempfile.TemporaryDirectory())

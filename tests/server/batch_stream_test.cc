@@ -277,6 +277,26 @@ TEST(GraspdStream, AnItemPastTheSolveBudgetIsDataAndTheStreamGoesOn) {
   EXPECT_TRUE(status.ok()) << status.error_message();
 }
 
+// --max-message-bytes bounds requests; the answers (forces and margins per
+// contact, about twice the request) are sent whatever their size, never
+// refused after every item was solved.
+TEST(GraspdBatch, AnswersLargerThanTheRequestLimitAreSent) {
+  Server server({"--max-message-bytes", "65536"});
+  ASSERT_TRUE(server.started());
+  SolveBatchRequest batch;
+  for (int i = 0;; ++i) {
+    const SolveRequest item = Feasible("item-" + std::to_string(i));
+    if (batch.ByteSizeLong() + item.ByteSizeLong() + 8 > 65536) break;
+    *batch.add_requests() = item;
+  }
+  SolveBatchResponse response;
+  const grpc::Status status = server.Batch(batch, &response);
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  ASSERT_EQ(response.responses_size(), batch.requests_size());
+  EXPECT_GT(response.ByteSizeLong(), 65536u);  // the answers are over the request limit
+  for (const SolveResponse& r : response.responses()) EXPECT_EQ(r.status(), grasp::v1::OPTIMAL);
+}
+
 TEST(GraspdStream, WarmStartsAlongATrajectoryInOrder) {
   Server server;
   ASSERT_TRUE(server.started());

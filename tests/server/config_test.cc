@@ -69,7 +69,8 @@ TEST_F(ConfigTest, WithoutFlagOrVariableTheDefaultHolds) {
   EXPECT_EQ(config.cache_ttl_seconds, defaults.cache_ttl_seconds);
   EXPECT_EQ(config.cache_max_bytes, defaults.cache_max_bytes);
   EXPECT_EQ(config.max_watchers, defaults.max_watchers);
-  EXPECT_EQ(config.max_solve_seconds, 5.0);
+  EXPECT_EQ(config.max_solve_seconds, 10.0);
+  EXPECT_EQ(config.grpc_memory_bytes, 256L << 20);
   EXPECT_EQ(config.log_level, "info");
   EXPECT_FALSE(config.log_json);
   EXPECT_FALSE(config.live_view);
@@ -135,6 +136,7 @@ TEST_F(ConfigTest, BadFlagsAreRefusedNamingTheFlag) {
       {{"--cache-ttl=soon"}, "--cache-ttl"},
       {{"--stall-timeout=0"}, "--stall-timeout"},
       {{"--max-solve-seconds=-1"}, "--max-solve-seconds"},
+      {{"--grpc-memory-bytes=1000"}, "--grpc-memory-bytes"},
       {{"--log-level=loud"}, "--log-level"},
       {{"--listen="}, "--listen"},
       {{"--max-contacts"}, "--max-contacts"},  // no value

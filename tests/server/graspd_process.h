@@ -25,6 +25,7 @@ class GraspdProcess {
   bool Running();
 
   std::string address() const { return "127.0.0.1:" + std::to_string(grpc_port_); }
+  pid_t pid() const { return pid_; }
   int grpc_port() const { return grpc_port_; }
   int metrics_port() const { return metrics_port_; }
   std::string Log() const;  // its stderr so far

@@ -4,8 +4,14 @@
 #include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
+#include <poll.h>
+#include <sys/resource.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <chrono>
+#include <fstream>
+#include <sstream>
 #include <thread>
 
 #include "grasp/v1/grasp.grpc.pb.h"
@@ -52,6 +58,97 @@ grpc::Status RawCall(const std::shared_ptr<grpc::Channel>& channel, const std::s
   return status;
 }
 
+// A raw HTTP/2 client that does what gRPC's own never would: it announces
+// one message of `announced` bytes on a SolveBatch stream and sends as much
+// of it as graspd's flow control lets it, never the last byte. Returns the
+// bytes graspd accepted before it reset the stream or the connection, or
+// stopped granting window (no progress for 5 s), or `give_up` was reached.
+size_t BytesAcceptedOfAnUnfinishedMessage(int port, uint32_t announced, size_t give_up) {
+  const int fd = ConnectLoopback(port);
+  if (fd < 0) return 0;
+  const auto frame = [](uint8_t type, uint8_t flags, uint32_t stream, const std::string& payload) {
+    std::string f;
+    const size_t n = payload.size();
+    f += static_cast<char>(n >> 16), f += static_cast<char>(n >> 8), f += static_cast<char>(n);
+    f += static_cast<char>(type), f += static_cast<char>(flags);
+    for (int b = 3; b >= 0; --b) f += static_cast<char>(stream >> (8 * b));
+    return f + payload;
+  };
+  // HPACK literal fields without indexing (names and values under 127 bytes).
+  const auto field = [](const std::string& name, const std::string& value) {
+    return std::string(1, '\0') + static_cast<char>(name.size()) + name +
+           static_cast<char>(value.size()) + value;
+  };
+  const std::string headers = field(":method", "POST") + field(":scheme", "http") +
+                              field(":path", "/grasp.v1.GraspForceOptimizer/SolveBatch") +
+                              field(":authority", "localhost") +
+                              field("content-type", "application/grpc") + field("te", "trailers");
+  std::string start =
+      "PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + frame(4, 0, 0, "") + frame(1, 4, 1, headers);
+  std::string prefix(5, '\0');  // uncompressed, then the announced length
+  for (int b = 0; b < 4; ++b) prefix[1 + b] = static_cast<char>(announced >> (8 * (3 - b)));
+  if (!SendAll(fd, start)) return 0;
+  int64_t connection_window = 65535, stream_window = 65535;
+  size_t sent = 0;  // message bytes, the 5-byte prefix included
+  const size_t total = static_cast<size_t>(announced) + 5 - 1;
+  std::string in;
+  const std::string zeros(16384, '\0');
+  bool ended = false;
+  auto last_progress = std::chrono::steady_clock::now();
+  while (!ended && sent < total && sent < give_up &&
+         std::chrono::steady_clock::now() - last_progress < std::chrono::seconds(5)) {
+    const int64_t room = std::min<int64_t>(
+        {connection_window, stream_window, 16384, static_cast<int64_t>(total - sent)});
+    if (room > 0) {
+      std::string payload = sent == 0 ? prefix.substr(0, std::min<int64_t>(room, 5)) : "";
+      payload += zeros.substr(0, static_cast<size_t>(room) - payload.size());
+      if (!SendAll(fd, frame(0, 0, 1, payload))) break;
+      sent += payload.size();
+      connection_window -= static_cast<int64_t>(payload.size());
+      stream_window -= static_cast<int64_t>(payload.size());
+      last_progress = std::chrono::steady_clock::now();
+    }
+    pollfd p{fd, POLLIN, 0};
+    while (poll(&p, 1, room > 0 ? 0 : 100) > 0) {
+      char buf[65536];
+      const ssize_t n = recv(fd, buf, sizeof buf, 0);
+      if (n <= 0) {
+        ended = true;  // the connection was closed
+        break;
+      }
+      in.append(buf, static_cast<size_t>(n));
+      while (in.size() >= 9) {
+        const auto byte = [&in](size_t at) {
+          return static_cast<uint32_t>(static_cast<uint8_t>(in[at]));
+        };
+        const size_t len = (byte(0) << 16) | (byte(1) << 8) | byte(2);
+        if (in.size() < 9 + len) break;
+        const uint32_t type = byte(3), flags = byte(4);
+        const uint32_t stream =
+            ((byte(5) << 24) | (byte(6) << 16) | (byte(7) << 8) | byte(8)) & 0x7fffffffu;
+        const auto u32 = [&byte](size_t at) {
+          return (byte(at) << 24) | (byte(at + 1) << 16) | (byte(at + 2) << 8) | byte(at + 3);
+        };
+        if (type == 4 && !(flags & 1)) {  // SETTINGS: the initial window; acknowledged
+          for (size_t at = 9; at + 6 <= 9 + len; at += 6) {
+            if (((byte(at) << 8) | byte(at + 1)) == 4) {
+              stream_window += static_cast<int64_t>(u32(at + 2)) - 65535;
+            }
+          }
+          SendAll(fd, frame(4, 1, 0, ""));
+        } else if (type == 8 && len == 4) {  // WINDOW_UPDATE
+          (stream == 0 ? connection_window : stream_window) += u32(9) & 0x7fffffffu;
+        } else if (type == 3 || type == 7) {  // RST_STREAM, GOAWAY
+          ended = true;
+        }
+        in.erase(0, 9 + len);
+      }
+    }
+  }
+  close(fd);
+  return sent;
+}
+
 class GraspdRequests : public ::testing::Test {
  protected:
   void Start(std::vector<std::string> flags = {}) {
@@ -88,9 +185,60 @@ TEST_F(GraspdRequests, ASolvePastTheBudgetIsStoppedNamingTheFlag) {
   EXPECT_NE(status.error_message().find("--max-solve-seconds"), std::string::npos)
       << status.error_message();
   EXPECT_TRUE(Solve(LoadRequest("paper_gravity_margin0.json")).ok());
-  EXPECT_EQ(MetricValue(Metrics(), "graspd_requests_total{code=\"RESOURCE_EXHAUSTED\",rpc=\"Solve\"}"),
-            1)
+  EXPECT_EQ(
+      MetricValue(Metrics(), "graspd_requests_total{code=\"RESOURCE_EXHAUSTED\",rpc=\"Solve\"}"), 1)
       << Metrics();
+}
+
+// gRPC takes a message's bytes in before graspd's handler or the message
+// size limit sees them; the memory quota (--grpc-memory-bytes) is what cuts
+// a client off that announces 1 GiB and sends all but the last byte. Without
+// it graspd took the whole GiB (1.5 GB of RSS for a 1.5 GB message).
+TEST_F(GraspdRequests, AnUnfinishedHugeMessageIsCutOffNearTheMemoryQuota) {
+  Start({"--grpc-memory-bytes", std::to_string(64 << 20)});
+  const size_t accepted =
+      BytesAcceptedOfAnUnfinishedMessage(server_->grpc_port(), 1u << 30, size_t{1} << 30);
+  EXPECT_GT(accepted, size_t{1} << 20);  // the client did send: the bound is the server's
+  EXPECT_LT(accepted, size_t{256} << 20);
+  EXPECT_TRUE(Solve(LoadRequest("paper_gravity_margin0.json")).ok());
+}
+
+TEST_F(GraspdRequests, TheDefaultMemoryQuotaCutsOffAnUnfinishedHugeMessage) {
+  Start();
+  const size_t accepted =
+      BytesAcceptedOfAnUnfinishedMessage(server_->grpc_port(), 1u << 30, size_t{1} << 30);
+  EXPECT_LT(accepted, size_t{768} << 20);  // the quota is 256 MiB
+  EXPECT_TRUE(Solve(LoadRequest("paper_gravity_margin0.json")).ok());
+}
+
+// gRPC never accepts again once accept4 has failed with EMFILE (a known
+// gRPC bug). graspd raises its soft open-file limit to the hard one, so a
+// burst of idle connections past the soft limit it was started with leaves
+// it accepting new clients.
+TEST_F(GraspdRequests, IdleConnectionsPastTheInheritedSoftFileLimitLeaveItAccepting) {
+  rlimit saved{};
+  ASSERT_EQ(getrlimit(RLIMIT_NOFILE, &saved), 0);
+  if (saved.rlim_max < 4096) GTEST_SKIP() << "hard open-file limit " << saved.rlim_max;
+  rlimit low = saved;
+  low.rlim_cur = 256;  // graspd inherits it
+  ASSERT_EQ(setrlimit(RLIMIT_NOFILE, &low), 0);
+  Start();
+  ASSERT_EQ(setrlimit(RLIMIT_NOFILE, &saved), 0);
+  std::ifstream limits("/proc/" + std::to_string(server_->pid()) + "/limits");
+  std::string line, soft, hard;
+  while (std::getline(limits, line)) {
+    if (line.rfind("Max open files", 0) != 0) continue;
+    std::istringstream fields(line.substr(14));
+    fields >> soft >> hard;
+  }
+  EXPECT_EQ(soft, hard) << "graspd's open-file limits: " << soft << " / " << hard;
+  std::vector<int> idle;
+  for (int i = 0; i < 400; ++i) idle.push_back(ConnectLoopback(server_->grpc_port()));
+  std::this_thread::sleep_for(500ms);  // accepted meanwhile (or, at 256, refused)
+  for (int fd : idle) {
+    if (fd >= 0) close(fd);
+  }
+  EXPECT_TRUE(Solve(LoadRequest("paper_gravity_margin0.json")).ok()) << server_->Log();
 }
 
 TEST_F(GraspdRequests, UndecodableBodiesAreInvalidArgument) {
