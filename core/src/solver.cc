@@ -232,6 +232,18 @@ bool Prepare(const Grasp& grasp, const Wrench& wrench, const SolverOptions& opti
     *error = "wrench.torque is not finite";
     return false;
   }
+  // Squares of ~1e160 overflow in the solve's norms: such loads came back
+  // MARGIN_UNREACHABLE ("no force ... lies inside every friction cone"),
+  // which says nothing about the grasp. The bound is the positions' one.
+  constexpr double kMaxLoad = 1e100;
+  if (wrench.force.cwiseAbs().maxCoeff() > kMaxLoad) {
+    *error = "wrench.force is too large: a component beyond 1e100 overflows the solve";
+    return false;
+  }
+  if (wrench.torque.cwiseAbs().maxCoeff() > kMaxLoad) {
+    *error = "wrench.torque is too large: a component beyond 1e100 overflows the solve";
+    return false;
+  }
   if (std::string e = options.Validate(k); !e.empty()) {
     *error = std::move(e);
     return false;

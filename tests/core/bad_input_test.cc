@@ -78,6 +78,23 @@ TEST(BadInput, WrenchNotFinite) {
   ExpectInvalid(testing::PaperGrasp(), w, SolverOptions(), "wrench.force");
 }
 
+// Beyond 1e100 a load overflows the solve's norms (at ~1e160 it came back
+// MARGIN_UNREACHABLE, a false statement about the grasp); 1e100 itself is
+// solved.
+TEST(BadInput, WrenchBeyond1e100IsRefusedNamingIt) {
+  for (const double scale : {1e101, 1e160, 1e300}) {
+    Wrench w = testing::PaperGravity();
+    w.force *= scale / w.force.cwiseAbs().maxCoeff();
+    ExpectInvalid(testing::PaperGrasp(), w, SolverOptions(), "wrench.force is too large");
+    w = testing::PaperGravity();
+    w.torque = Eigen::Vector3d(0.0, scale, 0.0);
+    ExpectInvalid(testing::PaperGrasp(), w, SolverOptions(), "wrench.torque is too large");
+  }
+  Wrench w = testing::PaperGravity();
+  w.force *= 1e100 / w.force.cwiseAbs().maxCoeff();
+  EXPECT_TRUE(Solve(testing::PaperGrasp(), w, SolverOptions()).ok());
+}
+
 TEST(BadInput, OptionsOutOfRange) {
   struct Case {
     std::function<void(SolverOptions&)> spoil;
