@@ -109,6 +109,12 @@ void AddFlags(CLI::App* app, grasp::cli::Formatter* f, Config* c) {
           ->option_text("SECONDS")
           ->transform(Number(0.1, 3600.0)),
       "GRASPD_STALL_TIMEOUT");
+  env(app->add_option("--stream-idle-timeout", c->stream_idle_seconds,
+                      "seconds a SolveStream may go without a request before graspd ends "
+                      "it (its --max-streams place is then free)")
+          ->option_text("SECONDS")
+          ->transform(Number(0.1, 86400.0)),
+      "GRASPD_STREAM_IDLE_TIMEOUT");
   env(app->add_option("--http-threads", c->http_threads,
                       "HTTP connections served at once on the metrics port")
           ->option_text("N")

@@ -27,6 +27,7 @@ struct Config {
   int max_batch_items = 1000;           // GRASPD_MAX_BATCH_ITEMS
   double drain_timeout_seconds = 10;    // GRASPD_DRAIN_TIMEOUT
   double stall_timeout_seconds = 10;    // GRASPD_STALL_TIMEOUT
+  double stream_idle_seconds = 60;      // GRASPD_STREAM_IDLE_TIMEOUT: SolveStream without requests
   double max_solve_seconds = 10;        // GRASPD_MAX_SOLVE_SECONDS; 0: no budget
   int http_threads = 128;               // GRASPD_HTTP_THREADS
   std::string live_view_origins;        // GRASPD_LIVE_VIEW_ORIGINS: comma-separated

@@ -106,6 +106,8 @@ GraspService::GraspService(SolveService* service)
     : service_(service),
       watchdog_(std::chrono::duration_cast<Clock::duration>(
           std::chrono::duration<double>(service->config().stall_timeout_seconds))),
+      idle_watchdog_(std::chrono::duration_cast<Clock::duration>(
+          std::chrono::duration<double>(service->config().stream_idle_seconds))),
       pool_(service->workers(), service->config().ResolvedMaxInflight() * service->workers()) {
   const std::string prefix = "/" + std::string(GraspForceOptimizer::service_full_name()) + "/";
   for (const char* name :
@@ -416,11 +418,20 @@ grpc::Status GraspService::SolveStream(
   if (!ticket) return Finish(call, start, out);
   StallWatchdog::Watch watch(&watchdog_, [context] { context->TryCancel(); });
   call.stalled = [&watch] { return watch.stalled(); };
+  // The wait for each next request is watched as a write is: past
+  // --stream-idle-timeout the stream is ended.
+  StallWatchdog::Watch idle(&idle_watchdog_, [context] { context->TryCancel(); });
+  const auto next_request = [&](grpc::ByteBuffer* bytes) {
+    idle.WriteStarting();
+    const bool read = stream->Read(bytes);
+    idle.WriteDone();
+    return read;
+  };
   Metrics* metrics = service_->metrics();
   int index = 0;
   // Flow control: one request read, answered and written at a time, so a
   // client that stops reading stops its own stream only.
-  for (grpc::ByteBuffer bytes; stream->Read(&bytes); ++index) {
+  for (grpc::ByteBuffer bytes; next_request(&bytes); ++index) {
     grasp::v1::SolveRequest request;
     Outcome item;
     if (ParseBytes(bytes, &request)) {
@@ -456,6 +467,11 @@ grpc::Status GraspService::SolveStream(
     out.refusal = Refusal::kStalled;
     out.message = service_->StalledMessage();
     out.label = "stalled";
+  } else if (idle.stalled()) {
+    out.refusal = Refusal::kStalled;
+    out.message = fmt::format("no request for {:g} s (--stream-idle-timeout); stream ended",
+                              service_->config().stream_idle_seconds);
+    out.label = "idle";
   } else if (context->IsCancelled()) {
     out.refusal = Refusal::kCancelled;
     out.message = "cancelled by the client";

@@ -120,6 +120,9 @@ class GraspService final : public grpc::Service {
 
   SolveService* service_;
   StallWatchdog watchdog_;
+  // The same watch over a SolveStream's wait for its next request
+  // (--stream-idle-timeout): a stream that sends nothing frees its place.
+  StallWatchdog idle_watchdog_;
   // Unary calls' solves off gRPC's threads; admission bounds its queue (a
   // Solve queues one task, a batch one per lane).
   SolverPool pool_;

@@ -297,6 +297,50 @@ TEST(GraspdBatch, AnswersLargerThanTheRequestLimitAreSent) {
   for (const SolveResponse& r : response.responses()) EXPECT_EQ(r.status(), grasp::v1::OPTIMAL);
 }
 
+// A SolveStream that sends nothing held its --max-streams place for as long
+// as its client liked; past --stream-idle-timeout it is ended, the reason
+// logged, and its place serves the next stream.
+TEST(GraspdStream, AStreamWithoutRequestsIsEndedAfterTheIdleTimeout) {
+  Server server({"--stream-idle-timeout=0.5", "--max-streams=1"});
+  ASSERT_TRUE(server.started());
+  grpc::ClientContext idle_context;
+  idle_context.set_deadline(std::chrono::system_clock::now() + 30s);
+  auto idle = server.stub()->SolveStream(&idle_context);
+  SolveResponse answer;
+  EXPECT_FALSE(idle->Read(&answer));  // until graspd ends it
+  // Ended by graspd (CANCELLED), not by the client's deadline.
+  EXPECT_EQ(idle->Finish().error_code(), grpc::CANCELLED);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + 30s);
+  auto next = server.stub()->SolveStream(&context);
+  ASSERT_TRUE(next->Write(Feasible("after")));
+  ASSERT_TRUE(next->Read(&answer));
+  EXPECT_EQ(answer.status(), grasp::v1::OPTIMAL);
+  ASSERT_TRUE(next->WritesDone());
+  EXPECT_TRUE(next->Finish().ok());
+  EXPECT_NE(server.process().Log().find("no request for 0.5 s (--stream-idle-timeout)"),
+            std::string::npos)
+      << server.process().Log();
+}
+
+// The idle time is the wait for each next request, not the stream's age.
+TEST(GraspdStream, RequestsKeepAStreamFromIdling) {
+  Server server({"--stream-idle-timeout=1"});
+  ASSERT_TRUE(server.started());
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + 60s);
+  auto stream = server.stub()->SolveStream(&context);
+  for (int i = 0; i < 8; ++i) {  // 8 x 0.25 s: twice the idle timeout in all
+    std::this_thread::sleep_for(250ms);
+    ASSERT_TRUE(stream->Write(Feasible("tick")));
+    SolveResponse answer;
+    ASSERT_TRUE(stream->Read(&answer)) << i;
+    EXPECT_EQ(answer.status(), grasp::v1::OPTIMAL);
+  }
+  ASSERT_TRUE(stream->WritesDone());
+  EXPECT_TRUE(stream->Finish().ok());
+}
+
 TEST(GraspdStream, WarmStartsAlongATrajectoryInOrder) {
   Server server;
   ASSERT_TRUE(server.started());

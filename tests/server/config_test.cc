@@ -71,6 +71,7 @@ TEST_F(ConfigTest, WithoutFlagOrVariableTheDefaultHolds) {
   EXPECT_EQ(config.max_watchers, defaults.max_watchers);
   EXPECT_EQ(config.max_solve_seconds, 10.0);
   EXPECT_EQ(config.grpc_memory_bytes, 256L << 20);
+  EXPECT_EQ(config.stream_idle_seconds, 60.0);
   EXPECT_EQ(config.log_level, "info");
   EXPECT_FALSE(config.log_json);
   EXPECT_FALSE(config.live_view);
@@ -137,6 +138,7 @@ TEST_F(ConfigTest, BadFlagsAreRefusedNamingTheFlag) {
       {{"--stall-timeout=0"}, "--stall-timeout"},
       {{"--max-solve-seconds=-1"}, "--max-solve-seconds"},
       {{"--grpc-memory-bytes=1000"}, "--grpc-memory-bytes"},
+      {{"--stream-idle-timeout=0"}, "--stream-idle-timeout"},
       {{"--log-level=loud"}, "--log-level"},
       {{"--listen="}, "--listen"},
       {{"--max-contacts"}, "--max-contacts"},  // no value
