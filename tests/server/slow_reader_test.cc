@@ -75,7 +75,10 @@ grpc::Status TimedSolve(GraspForceOptimizer::Stub* stub, const SolveRequest& req
 }
 
 TEST(GraspdSlowReaders, NonReadingClientsHoldNoSolverSlot) {
-  GraspdProcess server({"--workers=2", "--max-streams=16", "--live-view", "--stall-timeout=300"});
+  // No solve budget in this file: its streams run long, or stall, on purpose
+  // (a budget would end them first, at its own time, not the stall timeout).
+  GraspdProcess server({"--workers=2", "--max-streams=16", "--live-view", "--stall-timeout=300",
+                        "--max-solve-seconds=0"});
   std::string error;
   ASSERT_TRUE(server.Start(&error)) << error;
   auto stub = GraspForceOptimizer::NewStub(
@@ -110,7 +113,8 @@ TEST(GraspdSlowReaders, NonReadingClientsHoldNoSolverSlot) {
 }
 
 TEST(GraspdSlowReaders, AStalledReaderIsEndedAfterTheStallTimeout) {
-  GraspdProcess server({"--workers=1", "--live-view", "--stall-timeout=1"});
+  GraspdProcess server(
+      {"--workers=1", "--live-view", "--stall-timeout=1", "--max-solve-seconds=0"});
   std::string error;
   ASSERT_TRUE(server.Start(&error)) << error;
   auto stub = GraspForceOptimizer::NewStub(
@@ -156,8 +160,8 @@ TEST(GraspdSlowReaders, AStalledReaderIsEndedAfterTheStallTimeout) {
 // the rest itself, with its own message (never gRPC's "Server Threadpool
 // Exhausted"), and Solve keeps its own capacity.
 TEST(GraspdAdmission, ManyStreamsCannotStarveSolve) {
-  GraspdProcess server(
-      {"--workers=2", "--max-streams=8", "--max-inflight=8", "--stall-timeout=300"});
+  GraspdProcess server({"--workers=2", "--max-streams=8", "--max-inflight=8", "--stall-timeout=300",
+                        "--max-solve-seconds=0"});
   std::string error;
   ASSERT_TRUE(server.Start(&error)) << error;
   std::vector<std::unique_ptr<GraspForceOptimizer::Stub>> stubs;
