@@ -62,8 +62,8 @@ grpc::Status RawCall(const std::shared_ptr<grpc::Channel>& channel, const std::s
 // one message of `announced` bytes on a SolveBatch stream and sends as much
 // of it as graspd's flow control lets it, never the last byte. Returns the
 // bytes graspd accepted before it reset the stream or the connection, or
-// stopped granting window (no progress for 5 s), or `give_up` was reached.
-size_t BytesAcceptedOfAnUnfinishedMessage(int port, uint32_t announced, size_t give_up) {
+// stopped granting window (no progress for 5 s).
+size_t BytesAcceptedOfAnUnfinishedMessage(int port, uint32_t announced) {
   const int fd = ConnectLoopback(port);
   if (fd < 0) return 0;
   const auto frame = [](uint8_t type, uint8_t flags, uint32_t stream, const std::string& payload) {
@@ -83,7 +83,7 @@ size_t BytesAcceptedOfAnUnfinishedMessage(int port, uint32_t announced, size_t g
                               field(":path", "/grasp.v1.GraspForceOptimizer/SolveBatch") +
                               field(":authority", "localhost") +
                               field("content-type", "application/grpc") + field("te", "trailers");
-  std::string start =
+  const std::string start =
       "PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + frame(4, 0, 0, "") + frame(1, 4, 1, headers);
   std::string prefix(5, '\0');  // uncompressed, then the announced length
   for (int b = 0; b < 4; ++b) prefix[1 + b] = static_cast<char>(announced >> (8 * (3 - b)));
@@ -95,7 +95,7 @@ size_t BytesAcceptedOfAnUnfinishedMessage(int port, uint32_t announced, size_t g
   const std::string zeros(16384, '\0');
   bool ended = false;
   auto last_progress = std::chrono::steady_clock::now();
-  while (!ended && sent < total && sent < give_up &&
+  while (!ended && sent < total &&
          std::chrono::steady_clock::now() - last_progress < std::chrono::seconds(5)) {
     const int64_t room = std::min<int64_t>(
         {connection_window, stream_window, 16384, static_cast<int64_t>(total - sent)});
@@ -196,8 +196,7 @@ TEST_F(GraspdRequests, ASolvePastTheBudgetIsStoppedNamingTheFlag) {
 // it graspd took the whole GiB (1.5 GB of RSS for a 1.5 GB message).
 TEST_F(GraspdRequests, AnUnfinishedHugeMessageIsCutOffNearTheMemoryQuota) {
   Start({"--grpc-memory-bytes", std::to_string(64 << 20)});
-  const size_t accepted =
-      BytesAcceptedOfAnUnfinishedMessage(server_->grpc_port(), 1u << 30, size_t{1} << 30);
+  const size_t accepted = BytesAcceptedOfAnUnfinishedMessage(server_->grpc_port(), 1u << 30);
   EXPECT_GT(accepted, size_t{1} << 20);  // the client did send: the bound is the server's
   EXPECT_LT(accepted, size_t{256} << 20);
   EXPECT_TRUE(Solve(LoadRequest("paper_gravity_margin0.json")).ok());
@@ -205,8 +204,7 @@ TEST_F(GraspdRequests, AnUnfinishedHugeMessageIsCutOffNearTheMemoryQuota) {
 
 TEST_F(GraspdRequests, TheDefaultMemoryQuotaCutsOffAnUnfinishedHugeMessage) {
   Start();
-  const size_t accepted =
-      BytesAcceptedOfAnUnfinishedMessage(server_->grpc_port(), 1u << 30, size_t{1} << 30);
+  const size_t accepted = BytesAcceptedOfAnUnfinishedMessage(server_->grpc_port(), 1u << 30);
   EXPECT_LT(accepted, size_t{768} << 20);  // the quota is 256 MiB
   EXPECT_TRUE(Solve(LoadRequest("paper_gravity_margin0.json")).ok());
 }
