@@ -100,14 +100,17 @@ Outcome Undecodable(grpc::ServerContextBase* context, const grpc::ByteBuffer& by
   return out;
 }
 
+// A flag's seconds as the watchdogs' clock ticks.
+Clock::duration Seconds(double seconds) {
+  return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+}
+
 }  // namespace
 
 GraspService::GraspService(SolveService* service)
     : service_(service),
-      watchdog_(std::chrono::duration_cast<Clock::duration>(
-          std::chrono::duration<double>(service->config().stall_timeout_seconds))),
-      idle_watchdog_(std::chrono::duration_cast<Clock::duration>(
-          std::chrono::duration<double>(service->config().stream_idle_seconds))),
+      watchdog_(Seconds(service->config().stall_timeout_seconds)),
+      idle_watchdog_(Seconds(service->config().stream_idle_seconds)),
       pool_(service->workers(), service->config().ResolvedMaxInflight() * service->workers()) {
   const std::string prefix = "/" + std::string(GraspForceOptimizer::service_full_name()) + "/";
   for (const char* name :
@@ -198,9 +201,9 @@ grpc::Status GraspService::WatchTraces(grpc::ServerContext* context, const grpc:
       return finish(grpc::Status(grpc::UNAVAILABLE, "graspd is draining; watch elsewhere"));
     }
     for (const TraceHub::EventPtr& e : events) {
-      watch.WriteStarting();
+      watch.WaitStarting();
       reading = writer->Write(*e);
-      watch.WriteDone();
+      watch.WaitDone();
       if (!reading) break;
     }
   }
@@ -288,9 +291,9 @@ grpc::Status GraspService::StreamIterations(grpc::ServerContext* context,
   StallWatchdog::Watch watch(&watchdog_, [context] { context->TryCancel(); });
   call.stalled = [&watch] { return watch.stalled(); };
   const EventSink sink = [writer, &watch](const grasp::v1::SolveEvent& e) {
-    watch.WriteStarting();
+    watch.WaitStarting();
     const bool ok = writer->Write(e);
-    watch.WriteDone();
+    watch.WaitDone();
     return ok;
   };
   Outcome out = service_->Serve(call, request, &sink);
@@ -322,8 +325,7 @@ void GraspService::BatchLane(const std::shared_ptr<BatchCall>& call) {
     // other call.
     Outcome& item = call->outcomes[i];
     item = service_->Answer(call->info, call->batch.requests(i), nullptr);
-    // An item past the solve budget is data (CANCELLED, naming the flag).
-    if (item.refusal != Refusal::kNone && item.refusal != Refusal::kOverBudget) {
+    if (EndsTheCall(item.refusal)) {
       std::lock_guard<std::mutex> lock(call->stop_mutex);
       if (!call->stopped.exchange(true)) call->stop = item;
     }
@@ -418,13 +420,13 @@ grpc::Status GraspService::SolveStream(
   if (!ticket) return Finish(call, start, out);
   StallWatchdog::Watch watch(&watchdog_, [context] { context->TryCancel(); });
   call.stalled = [&watch] { return watch.stalled(); };
-  // The wait for each next request is watched as a write is: past
+  // The wait for each next request is watched too: past
   // --stream-idle-timeout the stream is ended.
   StallWatchdog::Watch idle(&idle_watchdog_, [context] { context->TryCancel(); });
   const auto next_request = [&](grpc::ByteBuffer* bytes) {
-    idle.WriteStarting();
+    idle.WaitStarting();
     const bool read = stream->Read(bytes);
-    idle.WriteDone();
+    idle.WaitDone();
     return read;
   };
   Metrics* metrics = service_->metrics();
@@ -440,7 +442,7 @@ grpc::Status GraspService::SolveStream(
       item.response.set_status(grasp::v1::INVALID_INPUT);
       item.response.set_message("message " + std::to_string(index) + ": " + Unparsable(request));
     }
-    if (item.refusal != Refusal::kNone && item.refusal != Refusal::kOverBudget) {
+    if (EndsTheCall(item.refusal)) {
       item.method = "stream";
       return Finish(call, start, item);
     }
@@ -450,9 +452,9 @@ grpc::Status GraspService::SolveStream(
     // is answered. (Checked after the write, a drain that a client started
     // on reading the answer could end the stream before its next request.)
     const bool drain_seen = service_->draining();
-    watch.WriteStarting();
+    watch.WaitStarting();
     const bool written = stream->Write(item.response);
-    watch.WriteDone();
+    watch.WaitDone();
     if (!written) break;
     if (drain_seen) {
       out.refusal = Refusal::kDraining;

@@ -248,9 +248,9 @@ Outcome SolveService::Answer(const CallInfo& call, const grasp::v1::SolveRequest
     Outcome o;
     if (over_budget()) {
       o = Refuse(Refusal::kOverBudget,
-                 "solve stopped after " + fmt::format("{:g}", config_.max_solve_seconds) +
-                     " s, this server's budget per request (--max-solve-seconds); ask for "
-                     "fewer iterations or contacts");
+                 fmt::format("solve stopped after {:g} s, this server's budget per request "
+                             "(--max-solve-seconds); ask for fewer iterations or contacts",
+                             config_.max_solve_seconds));
     } else if (call.stalled && call.stalled()) {
       o = Refuse(Refusal::kStalled, StalledMessage());
     } else if (deadline_passed() || (call.deadline_near && call.deadline_near())) {

@@ -57,6 +57,10 @@ enum class Refusal {
   kOverBudget,
 };
 
+// Whether an item's refusal ends its SolveBatch or SolveStream: every one but
+// kOverBudget, which is that item's answer (CANCELLED, naming the flag).
+inline bool EndsTheCall(Refusal r) { return r != Refusal::kNone && r != Refusal::kOverBudget; }
+
 struct Outcome {
   Refusal refusal = Refusal::kNone;
   std::string message;  // why, when refused

@@ -23,7 +23,7 @@ void StallWatchdog::Run() {
   while (!stop_cv_.wait_for(lock, period, [this] { return stop_; })) {
     const Clock::rep now = Clock::now().time_since_epoch().count();
     for (const auto& state : watched_) {
-      const Clock::rep since = state->writing_since.load();
+      const Clock::rep since = state->waiting_since.load();
       if (since != 0 && now - since > bound_.count() && !state->stalled.exchange(true)) {
         state->cancel();
       }
@@ -43,11 +43,11 @@ StallWatchdog::Watch::~Watch() {
   watchdog_->watched_.erase(state_);
 }
 
-void StallWatchdog::Watch::WriteStarting() {
-  state_->writing_since = std::max<Clock::rep>(1, Clock::now().time_since_epoch().count());
+void StallWatchdog::Watch::WaitStarting() {
+  state_->waiting_since = std::max<Clock::rep>(1, Clock::now().time_since_epoch().count());
 }
 
-void StallWatchdog::Watch::WriteDone() { state_->writing_since = 0; }
+void StallWatchdog::Watch::WaitDone() { state_->waiting_since = 0; }
 
 bool StallWatchdog::Watch::stalled() const { return state_->stalled.load(); }
 

@@ -1,8 +1,9 @@
-// The stall watchdog: ends streams whose reader stopped taking data. A
+// The stall watchdog: ends streams that wait on their client too long. A
 // write to a client that does not read blocks once its flow-control window
-// is full; one thread looks at the writes in progress and calls a stream's
-// cancel function when one has lasted longer than the bound, so that the
-// call ends and frees its thread.
+// is full, and a SolveStream's read blocks while its client sends nothing;
+// one thread looks at the waits in progress and calls a stream's cancel
+// function when one has lasted longer than the bound, so that the call
+// ends and frees its thread.
 #pragma once
 
 #include <atomic>
@@ -35,8 +36,8 @@ class StallWatchdog {
     ~Watch();
     Watch(const Watch&) = delete;
     Watch& operator=(const Watch&) = delete;
-    void WriteStarting();
-    void WriteDone();
+    void WaitStarting();
+    void WaitDone();
     // Whether the watchdog ended this stream.
     bool stalled() const;
 
@@ -44,7 +45,7 @@ class StallWatchdog {
     friend class StallWatchdog;
     struct State {
       std::function<void()> cancel;
-      std::atomic<Clock::rep> writing_since{0};  // 0: not in a write
+      std::atomic<Clock::rep> waiting_since{0};  // 0: not waiting
       std::atomic<bool> stalled{false};
     };
     StallWatchdog* watchdog_;

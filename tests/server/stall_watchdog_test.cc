@@ -26,7 +26,7 @@ TEST(StallWatchdogTest, ABlockedWriteIsCancelledOnce) {
   StallWatchdog watchdog(50ms);
   std::atomic<int> cancels{0};
   StallWatchdog::Watch watch(&watchdog, [&cancels] { ++cancels; });
-  watch.WriteStarting();
+  watch.WaitStarting();
   ASSERT_TRUE(Eventually([&] { return cancels.load() > 0; }));
   EXPECT_TRUE(watch.stalled());
   std::this_thread::sleep_for(200ms);
@@ -38,9 +38,9 @@ TEST(StallWatchdogTest, WritesThatFinishAreNotCancelled) {
   std::atomic<int> cancels{0};
   StallWatchdog::Watch watch(&watchdog, [&cancels] { ++cancels; });
   for (int i = 0; i < 100; ++i) {
-    watch.WriteStarting();
+    watch.WaitStarting();
     std::this_thread::sleep_for(1ms);
-    watch.WriteDone();
+    watch.WaitDone();
   }
   EXPECT_EQ(cancels.load(), 0);
   EXPECT_FALSE(watch.stalled());
@@ -51,7 +51,7 @@ TEST(StallWatchdogTest, AGoneStreamIsNeverCancelled) {
   std::atomic<int> cancels{0};
   {
     StallWatchdog::Watch watch(&watchdog, [&cancels] { ++cancels; });
-    watch.WriteStarting();
+    watch.WaitStarting();
   }
   std::this_thread::sleep_for(200ms);
   EXPECT_EQ(cancels.load(), 0);
