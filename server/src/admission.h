@@ -1,8 +1,8 @@
-// Admission: which calls graspd takes on. Unary calls and streams (gRPC's
-// StreamIterations and the live view) have pools of their own, so that
-// long streams can never take the capacity Solve needs; past its pool's
-// bound a call is refused at once (never queued), and once draining every
-// new call is.
+// Admission: which calls graspd takes on. Unary calls, streams (gRPC's
+// StreamIterations and SolveStream, and the live view) and batches
+// (SolveBatch) have pools of their own, so that long streams or batch loops
+// can never take the places Solve needs; past its pool's bound a call is
+// refused at once (never queued), and once draining every new call is.
 #pragma once
 
 #include <atomic>
@@ -11,9 +11,9 @@ namespace graspd {
 
 class Admission {
  public:
-  enum class Pool { kUnary, kStream };
+  enum class Pool { kUnary, kStream, kBatch };
 
-  Admission(int max_unary, int max_streams);
+  Admission(int max_unary, int max_streams, int max_batches);
 
   // A place in a pool, held while alive; empty when the call was refused.
   class Ticket {
@@ -35,7 +35,7 @@ class Admission {
 
   // A ticket, or an empty one when the pool is full or graspd is draining.
   Ticket Admit(Pool pool);
-  int limit(Pool pool) const { return pool == Pool::kUnary ? max_unary_ : max_streams_; }
+  int limit(Pool pool) const;
 
   // From now on every call is refused; admitted calls finish.
   void StartDraining() { draining_ = true; }
@@ -46,8 +46,10 @@ class Admission {
  private:
   const int max_unary_;
   const int max_streams_;
+  const int max_batches_;
   std::atomic<int> unary_{0};
   std::atomic<int> streams_{0};
+  std::atomic<int> batches_{0};
   std::atomic<int> admitted_{0};
   std::atomic<bool> draining_{false};
 };

@@ -48,6 +48,13 @@ void AddFlags(CLI::App* app, grasp::cli::Formatter* f, Config* c) {
           ->option_text("N")
           ->transform(Number(0, 100000)),
       "GRASPD_MAX_STREAMS");
+  env(app->add_option("--max-batches", c->max_batches,
+                      "SolveBatch calls admitted at once, apart from --max-inflight (their "
+                      "items share the workers with every call); more get RESOURCE_EXHAUSTED "
+                      "(0: 2 per worker)")
+          ->option_text("N")
+          ->transform(Number(0, 100000)),
+      "GRASPD_MAX_BATCHES");
   env(app->add_option("--max-watchers", c->max_watchers,
                       "WatchTraces calls and /live/watch pages at once; more get "
                       "RESOURCE_EXHAUSTED")
@@ -177,6 +184,10 @@ int Config::ResolvedMaxInflight() const {
 
 int Config::ResolvedMaxStreams() const {
   return max_streams > 0 ? max_streams : 4 * ResolvedWorkers();
+}
+
+int Config::ResolvedMaxBatches() const {
+  return max_batches > 0 ? max_batches : 2 * ResolvedWorkers();
 }
 
 int Config::ResolvedGrpcPollers() const {

@@ -17,6 +17,7 @@ struct Config {
   int workers = 0;                                // GRASPD_WORKERS; 0: one per core
   int max_inflight = 0;                           // GRASPD_MAX_INFLIGHT; 0: 4 per worker
   int max_streams = 0;                            // GRASPD_MAX_STREAMS; 0: 4 per worker
+  int max_batches = 0;                            // GRASPD_MAX_BATCHES; 0: 2 per worker
   int max_watchers = 8;                 // GRASPD_MAX_WATCHERS: WatchTraces and /live/watch at once
   int cache_capacity = 10000;           // GRASPD_CACHE_CAPACITY
   double cache_ttl_seconds = 600;       // GRASPD_CACHE_TTL
@@ -43,6 +44,7 @@ struct Config {
   int ResolvedWorkers() const;
   int ResolvedMaxInflight() const;
   int ResolvedMaxStreams() const;
+  int ResolvedMaxBatches() const;
   // gRPC's handler threads kept polling: every admitted call, plus room for
   // graspd's own refusals and for health and reflection.
   int ResolvedGrpcPollers() const;

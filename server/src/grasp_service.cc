@@ -111,7 +111,11 @@ GraspService::GraspService(SolveService* service)
     : service_(service),
       watchdog_(Seconds(service->config().stall_timeout_seconds)),
       idle_watchdog_(Seconds(service->config().stream_idle_seconds)),
-      pool_(service->workers(), service->config().ResolvedMaxInflight() * service->workers()) {
+      // Room for a task per admitted Solve and a lane per worker of each
+      // admitted batch, on every worker.
+      pool_(service->workers(),
+            (service->config().ResolvedMaxInflight() + service->config().ResolvedMaxBatches()) *
+                service->workers()) {
   const std::string prefix = "/" + std::string(GraspForceOptimizer::service_full_name()) + "/";
   for (const char* name :
        {"Solve", "StreamIterations", "SolveBatch", "SolveStream", "WatchTraces"}) {
@@ -368,7 +372,7 @@ grpc::ServerUnaryReactor* GraspService::SolveBatch(grpc::CallbackServerContext* 
   }
   Outcome out;
   out.method = "batch";
-  call->ticket.emplace(service_->Admit(call->info, Admission::Pool::kUnary, &out));
+  call->ticket.emplace(service_->Admit(call->info, Admission::Pool::kBatch, &out));
   if (!*call->ticket) {
     End(call.get(), std::move(out), nullptr);
     return reactor;

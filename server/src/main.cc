@@ -148,15 +148,15 @@ int Run(const graspd::Config& config) {
   // solving every item ("Sent message larger than max", 8.3 MB for a 3.9 MB
   // batch of 40 items of 1 024 contacts).
   builder.SetMaxSendMessageSize(-1);
-  // Bounded worker model: graspd admits at most --max-inflight unary calls
-  // and --max-streams streams and refuses the rest itself, with its own
-  // message. gRPC's pool keeps threads for all admitted calls and room for
-  // refusals (reused, never one per request); a burst beyond that gets
-  // short-lived threads up to a hard cap rather than gRPC's own "Server
-  // Threadpool Exhausted" (which it answers when no thread is left to
-  // poll). Of the admitted calls, `workers` solve at once, the rest wait.
-  // (Solve is a callback method: its calls take none of these threads; see
-  // GraspService.)
+  // Bounded worker model: graspd admits at most --max-inflight unary calls,
+  // --max-streams streams and --max-batches batches and refuses the rest
+  // itself, with its own message. gRPC's pool keeps threads for all
+  // admitted calls and room for refusals (reused, never one per request); a
+  // burst beyond that gets short-lived threads up to a hard cap rather than
+  // gRPC's own "Server Threadpool Exhausted" (which it answers when no
+  // thread is left to poll). Of the admitted calls, `workers` solve at once,
+  // the rest wait. (Solve and SolveBatch are callback methods: their calls
+  // take none of these threads; see GraspService.)
   const int workers = config.ResolvedWorkers();
   const int pollers = config.ResolvedGrpcPollers();
   grpc::ResourceQuota quota("graspd");
@@ -189,11 +189,11 @@ int Run(const graspd::Config& config) {
   health->SetServingStatus(kServiceName, true);
   health->SetServingStatus(true);
   spdlog::info(
-      "serving {} on port {} (metrics port {}, {} workers, admitting {} unary calls and {} "
-      "streams, cache {} entries / {} bytes / {} s, TLS {}, auth {})",
+      "serving {} on port {} (metrics port {}, {} workers, admitting {} unary calls, {} "
+      "streams and {} batches, cache {} entries / {} bytes / {} s, TLS {}, auth {})",
       kServiceName, grpc_port, metrics_port, workers, config.ResolvedMaxInflight(),
-      config.ResolvedMaxStreams(), config.cache_capacity, config.cache_max_bytes,
-      config.cache_ttl_seconds, config.tls_cert.empty() ? "off" : "on",
+      config.ResolvedMaxStreams(), config.ResolvedMaxBatches(), config.cache_capacity,
+      config.cache_max_bytes, config.cache_ttl_seconds, config.tls_cert.empty() ? "off" : "on",
       token.empty() ? "off" : "bearer token");
   if (!config.ready_file.empty()) {
     const std::string tmp = config.ready_file + ".tmp";

@@ -80,7 +80,8 @@ SolveService::SolveService(const Config& config, Metrics* metrics, WarmStartCach
       cache_(cache),
       auth_(std::move(token)),
       workers_(config.ResolvedWorkers()),
-      admission_(config.ResolvedMaxInflight(), config.ResolvedMaxStreams()),
+      admission_(config.ResolvedMaxInflight(), config.ResolvedMaxStreams(),
+                 config.ResolvedMaxBatches()),
       slots_(config.ResolvedWorkers()),
       traces_(metrics, config.max_watchers) {}
 
@@ -196,14 +197,13 @@ Admission::Ticket SolveService::Admit(const CallInfo& call, Admission::Pool pool
   }
   Admission::Ticket ticket = admission_.Admit(pool);
   if (!ticket) {
-    const std::string bound = std::to_string(admission_.limit(pool));
+    const char* what = pool == Admission::Pool::kUnary    ? "unary calls in flight, --max-inflight"
+                       : pool == Admission::Pool::kStream ? "streams open, --max-streams"
+                                                          : "batches in flight, --max-batches";
     *refused = admission_.draining()
                    ? Refuse(Refusal::kDraining, draining)
-                   : Refuse(Refusal::kAtCapacity,
-                            pool == Admission::Pool::kUnary
-                                ? "server at capacity (" + bound +
-                                      " unary calls in flight, --max-inflight)"
-                                : "server at capacity (" + bound + " streams open, --max-streams)");
+                   : Refuse(Refusal::kAtCapacity, fmt::format("server at capacity ({} {})",
+                                                              admission_.limit(pool), what));
   }
   return ticket;
 }

@@ -16,7 +16,7 @@ namespace graspd {
 namespace {
 
 TEST(AdmissionTest, EachPoolHasItsOwnBound) {
-  Admission admission(2, 1);
+  Admission admission(2, 1, 1);
   Admission::Ticket u1 = admission.Admit(Admission::Pool::kUnary);
   Admission::Ticket u2 = admission.Admit(Admission::Pool::kUnary);
   Admission::Ticket s1 = admission.Admit(Admission::Pool::kStream);
@@ -33,8 +33,28 @@ TEST(AdmissionTest, EachPoolHasItsOwnBound) {
   EXPECT_TRUE(admission.Admit(Admission::Pool::kUnary));
 }
 
+// Batches are long calls: a full batch pool leaves the unary places alone,
+// and full unary and stream pools leave batches theirs.
+TEST(AdmissionTest, BatchesHaveAPoolOfTheirOwn) {
+  Admission admission(1, 1, 2);
+  EXPECT_EQ(admission.limit(Admission::Pool::kBatch), 2);
+  Admission::Ticket u = admission.Admit(Admission::Pool::kUnary);
+  Admission::Ticket s = admission.Admit(Admission::Pool::kStream);
+  ASSERT_TRUE(u && s);
+  {
+    Admission::Ticket b1 = admission.Admit(Admission::Pool::kBatch);
+    Admission::Ticket b2 = admission.Admit(Admission::Pool::kBatch);
+    EXPECT_TRUE(b1 && b2);
+    EXPECT_FALSE(admission.Admit(Admission::Pool::kBatch));
+    EXPECT_EQ(admission.admitted(), 4);
+  }
+  EXPECT_EQ(admission.admitted(), 2);
+  EXPECT_TRUE(admission.Admit(Admission::Pool::kBatch));
+  EXPECT_FALSE(admission.Admit(Admission::Pool::kUnary));  // still held by u
+}
+
 TEST(AdmissionTest, RefusedCallsAreNotCountedAndDrainingRefusesAll) {
-  Admission admission(1, 1);
+  Admission admission(1, 1, 1);
   for (int i = 0; i < 10; ++i) {
     Admission::Ticket t = admission.Admit(Admission::Pool::kUnary);
     EXPECT_TRUE(t);
@@ -48,7 +68,7 @@ TEST(AdmissionTest, RefusedCallsAreNotCountedAndDrainingRefusesAll) {
 }
 
 TEST(AdmissionTest, ConcurrentCallersNeverOvershoot) {
-  Admission admission(3, 3);
+  Admission admission(3, 3, 3);
   std::atomic<int> inside{0}, most{0};
   std::vector<std::thread> threads;
   for (int t = 0; t < 8; ++t) {

@@ -197,6 +197,53 @@ TEST(GraspdBatch, OverTheItemLimitIsRefusedNamingIt) {
   EXPECT_TRUE(small.Batch(one, &response).ok());
 }
 
+// Batches are long calls with a pool of their own: a batch in flight takes
+// none of the --max-inflight places Solve needs (before, ten clients looping
+// 1 000-item batches left 72 % of other Solves refused at capacity), and a
+// batch past --max-batches is refused naming it.
+TEST(GraspdBatch, BatchesTakeNoSolvePlace) {
+  Server server({"--workers=1", "--max-inflight=1", "--max-batches=1"});
+  ASSERT_TRUE(server.started());
+  SolveBatchRequest long_batch;
+  for (int i = 0; i < 50; ++i) *long_batch.add_requests() = LongFlow();
+  grpc::ClientContext held;
+  held.set_deadline(std::chrono::system_clock::now() + 60s);
+  SolveBatchResponse held_response;
+  grpc::Status held_status;
+  std::promise<void> held_done;
+  server.stub()->async()->SolveBatch(&held, &long_batch, &held_response, [&](grpc::Status s) {
+    held_status = std::move(s);
+    held_done.set_value();
+  });
+  // In flight (and so admitted: nothing else is) before the next call.
+  for (int i = 0; i < 300; ++i) {
+    if (MetricValue(HttpGet(server.process().metrics_port(), "/metrics"),
+                    "graspd_inflight_requests") >= 1) {
+      break;
+    }
+    std::this_thread::sleep_for(10ms);
+  }
+  SolveBatchRequest one;
+  *one.add_requests() = Feasible("second-batch");
+  SolveBatchResponse second_response;
+  const grpc::Status second = server.Batch(one, &second_response);
+  EXPECT_EQ(second.error_code(), grpc::RESOURCE_EXHAUSTED);
+  EXPECT_NE(second.error_message().find("(1 batches in flight, --max-batches)"), std::string::npos)
+      << second.error_message();
+  // The only unary place is Solve's: answered behind the batch's current item.
+  for (int i = 0; i < 3; ++i) {
+    SolveResponse ok;
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + 30s);
+    const grpc::Status status = server.stub()->Solve(&context, Feasible("solve"), &ok);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    EXPECT_EQ(ok.status(), grasp::v1::OPTIMAL);
+  }
+  held.TryCancel();
+  held_done.get_future().wait();
+  EXPECT_EQ(held_status.error_code(), grpc::CANCELLED) << held_status.error_message();
+}
+
 TEST(GraspdBatch, UndecodableBatchIsInvalidArgument) {
   Server server;
   ASSERT_TRUE(server.started());
@@ -238,7 +285,6 @@ TEST(GraspdBatch, DeadlineMidBatchEndsTheCallAndFreesTheWorkers) {
   EXPECT_EQ(ended, 1);
 }
 
-// A wrench per control tick along a trajectory, on one stream.
 // An item past --max-solve-seconds is data, as an infeasible one is: its
 // answer CANCELLED with the flag named, and the items after it answered.
 TEST(GraspdBatch, AnItemPastTheSolveBudgetIsDataAndTheNextIsAnswered) {
@@ -341,6 +387,7 @@ TEST(GraspdStream, RequestsKeepAStreamFromIdling) {
   EXPECT_TRUE(stream->Finish().ok());
 }
 
+// A wrench per control tick along a trajectory, on one stream.
 TEST(GraspdStream, WarmStartsAlongATrajectoryInOrder) {
   Server server;
   ASSERT_TRUE(server.started());

@@ -72,6 +72,8 @@ TEST_F(ConfigTest, WithoutFlagOrVariableTheDefaultHolds) {
   EXPECT_EQ(config.max_solve_seconds, 10.0);
   EXPECT_EQ(config.grpc_memory_bytes, 256L << 20);
   EXPECT_EQ(config.stream_idle_seconds, 60.0);
+  config.workers = 3;
+  EXPECT_EQ(config.ResolvedMaxBatches(), 6);  // 2 per worker
   EXPECT_EQ(config.log_level, "info");
   EXPECT_FALSE(config.log_json);
   EXPECT_FALSE(config.live_view);
@@ -82,9 +84,11 @@ TEST_F(ConfigTest, TheVariableWinsOverTheDefault) {
   SetEnv("GRASPD_LISTEN", "127.0.0.1:0");
   SetEnv("GRASPD_LIVE_VIEW", "true");
   SetEnv("GRASPD_CACHE_MAX_BYTES", "1099511627776");  // 1 TiB: a long
+  SetEnv("GRASPD_MAX_BATCHES", "5");
   Config config;
   std::string error;
   ASSERT_TRUE(Parse({}, &config, &error)) << error;
+  EXPECT_EQ(config.ResolvedMaxBatches(), 5);
   EXPECT_EQ(config.cache_ttl_seconds, 30);
   EXPECT_EQ(config.listen, "127.0.0.1:0");
   EXPECT_TRUE(config.live_view);
@@ -139,6 +143,7 @@ TEST_F(ConfigTest, BadFlagsAreRefusedNamingTheFlag) {
       {{"--max-solve-seconds=-1"}, "--max-solve-seconds"},
       {{"--grpc-memory-bytes=1000"}, "--grpc-memory-bytes"},
       {{"--stream-idle-timeout=0"}, "--stream-idle-timeout"},
+      {{"--max-batches=-1"}, "--max-batches"},
       {{"--log-level=loud"}, "--log-level"},
       {{"--listen="}, "--listen"},
       {{"--max-contacts"}, "--max-contacts"},  // no value
