@@ -257,6 +257,19 @@ bool Prepare(const Grasp& grasp, const Wrench& wrench, const SolverOptions& opti
     p->built_from = grasp;
     p->built = true;
   }
+  // A load below 1e-100 (squares below 1e-200) underflows the load scale's
+  // norm: a 5e-300 load was solved in units of 1, its answer squeezing
+  // 1e298 times the load with no warning. Such a load is a units mistake
+  // or a zero meant; zero itself is fine (internal forces only).
+  constexpr double kMinLoad = 1e-100;
+  const double load =
+      std::max(wrench.force.stableNorm(), wrench.torque.stableNorm() / p->model.length_scale());
+  if (load > 0.0 && load < kMinLoad) {
+    *error =
+        "wrench is too small: |force| and |torque| / the grasp's size below 1e-100 underflow "
+        "the solve (send 0 for no load)";
+    return false;
+  }
   const double scale = LoadScale(p->model, wrench);
   p->force_scale = scale;
   p->fe = wrench.AsVector() / scale;

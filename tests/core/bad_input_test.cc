@@ -95,6 +95,24 @@ TEST(BadInput, WrenchBeyond1e100IsRefusedNamingIt) {
   EXPECT_TRUE(Solve(testing::PaperGrasp(), w, SolverOptions()).ok());
 }
 
+// Below 1e-100 the load scale's norm underflowed: a 5e-300 load was solved
+// in units of 1 and its answer squeezed 1e298 times the load, unwarned.
+TEST(BadInput, WrenchBelow1e100thIsRefusedNamingIt) {
+  for (const double size : {1e-101, 1e-160, 5e-300}) {
+    Wrench w = testing::PaperGravity();
+    w.force *= size / w.force.norm();
+    ExpectInvalid(testing::PaperGrasp(), w, SolverOptions(), "wrench is too small");
+    w.force.setZero();
+    w.torque = Eigen::Vector3d(0.0, size, 0.0);
+    ExpectInvalid(testing::PaperGrasp(), w, SolverOptions(), "wrench is too small");
+  }
+  Wrench w = testing::PaperGravity();
+  w.force *= 1e-99 / w.force.norm();
+  EXPECT_TRUE(Solve(testing::PaperGrasp(), w, SolverOptions()).ok());
+  // No load at all is internal forces only.
+  EXPECT_TRUE(Solve(testing::PaperGrasp(), Wrench(), SolverOptions()).ok());
+}
+
 TEST(BadInput, OptionsOutOfRange) {
   struct Case {
     std::function<void(SolverOptions&)> spoil;
