@@ -4,6 +4,7 @@
 // on the Newton-decrement certificate.
 #include <Eigen/Cholesky>
 #include <Eigen/QR>
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <memory>
@@ -80,6 +81,13 @@ bool NullSpaceStep(const GraspModel& model, NewtonWorkspace* w, const Eigen::Vec
   return step->dh.allFinite() && std::isfinite(dec);
 }
 
+// Keeps the step's slope -g . d in *w and tells whether d is a descent step
+// of positive curvature (or g is zero: the optimum itself).
+bool Descends(const Eigen::VectorXd& projected, NewtonWorkspace* w, const BlockKktStep* step) {
+  w->slope = -projected.dot(step->dh);
+  return step->decrement_squared > 0.0 ? w->slope > 0.0 : projected.isZero(0.0);
+}
+
 bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w, const Eigen::VectorXd& x,
                 double* cost, Eigen::VectorXd* gradient, BlockKktStep* step) {
   w->damped = false;
@@ -97,12 +105,19 @@ bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w, const Eigen::Vecto
   // The exact step has -g . d = d^T H d (up to g's round-off); elimination
   // that lost its digits (see NullSpaceStep) breaks it.
   const bool solved = w->solver.Solve(p, step);
-  if (solved && std::abs(-projected.dot(step->dh) - step->decrement_squared) <=
-                    1e-6 * step->decrement_squared + 1e-12 * projected.norm() * step->dh.norm()) {
+  if (solved &&
+      std::abs(-projected.dot(step->dh) - step->decrement_squared) <=
+          1e-6 * step->decrement_squared + 1e-12 * projected.norm() * step->dh.norm() &&
+      Descends(projected, w, step)) {
     return true;
   }
-  if (NullSpaceStep(*c.model, w, *gradient, step)) return true;
-  if (w->solver.Solve(p, step)) return true;
+  // Past here a step that lost its digits may come with d^T H d <= 0 (near
+  // a cone's edge, margins ~1e-6, the blocks are indefinite to working
+  // precision): no descent direction, and once read as a decrement of 0 it
+  // certified a start at 1 000 times the optimum's cost as OPTIMAL. Such
+  // steps are passed over.
+  if (NullSpaceStep(*c.model, w, *gradient, step) && Descends(projected, w, step)) return true;
+  if (w->solver.Solve(p, step) && Descends(projected, w, step)) return true;
   // A contact whose force tends to zero has a huge Hessian block and takes
   // its columns of G out of the reduced system, which then looks singular.
   // Damping every block towards its own diagonal scale restores a step (the
@@ -112,14 +127,14 @@ bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w, const Eigen::Vecto
   for (Eigen::Matrix4d& h : w->blocks)
     h += 1e-9 * h.diagonal().maxCoeff() * Eigen::Matrix4d::Identity();
   w->damped = true;
-  if (w->solver.Solve(p, step)) return true;
+  if (w->solver.Solve(p, step) && Descends(projected, w, step)) return true;
   // Forces far above the load leave some blocks' curvature ~1e-20 of the
   // largest (W_i / f3^3): no block-relative damping reaches them. Damping
   // every block by a share of the largest curvature gives a step again.
   double largest = 0.0;
   for (const Eigen::Matrix4d& h : w->blocks) largest = std::max(largest, h.diagonal().maxCoeff());
   for (Eigen::Matrix4d& h : w->blocks) h += 1e-12 * largest * Eigen::Matrix4d::Identity();
-  return w->solver.Solve(p, step);
+  return w->solver.Solve(p, step) && Descends(projected, w, step);
 }
 
 }  // namespace
@@ -176,6 +191,12 @@ bool Emit(const OptimizeContext& c, Phase phase, int index, const Eigen::VectorX
   return c.hooks->on_iteration(e);
 }
 
+// The decrement a certificate rests on: the larger of the step's two
+// estimates of lambda^2, d^T H d and -g . d (equal for an exact step).
+double CertifyingDecrement(const NewtonWorkspace& w, const BlockKktStep& step) {
+  return std::sqrt(std::max({0.0, step.decrement_squared, w.slope}));
+}
+
 bool MeetsCertificate(const OptimizeContext& c, double decrement, double cost) {
   // lambda^2 / 2 estimates psi - psi*: a relative suboptimality bound.
   return std::isfinite(decrement) &&
@@ -191,7 +212,7 @@ double NewtonDecrement(const OptimizeContext& c, const Eigen::VectorXd& x) {
   if (!NewtonStep(c, &w, x, &cost, &w.gradient, &w.step) || w.damped) {
     return std::numeric_limits<double>::quiet_NaN();
   }
-  return std::sqrt(std::max(0.0, w.step.decrement_squared));
+  return CertifyingDecrement(w, w.step);
 }
 
 namespace {
@@ -225,7 +246,10 @@ void PlainNewton(const OptimizeContext& c, NewtonWorkspace& w, int max_iteration
     }
     r.decrement = std::sqrt(std::max(0.0, step.decrement_squared));
     const bool step_damped = w.damped;  // (trial steps below overwrite w.damped)
-    if (!r.converged && !step_damped && MeetsCertificate(c, r.decrement, cost)) {
+    // Both of the step's estimates of lambda^2 (equal for an exact step):
+    // where elimination lost digits, the larger.
+    const double certifying = CertifyingDecrement(w, step);
+    if (!r.converged && !step_damped && MeetsCertificate(c, certifying, cost)) {
       r.converged = true;
     }
     if (r.converged) {
@@ -309,7 +333,7 @@ void PlainNewton(const OptimizeContext& c, NewtonWorkspace& w, int max_iteration
         // No decrease is measurable in floating point: optimal up to
         // round-off when the decrement is that small.
         r.converged =
-            !step_damped && step.decrement_squared <= 1e-12 * std::max(1.0, std::abs(cost));
+            !step_damped && certifying * certifying <= 1e-12 * std::max(1.0, std::abs(cost));
         if (!r.converged) {
           r.message = "line search stalled";
           r.stalled = true;

@@ -18,6 +18,7 @@ struct NewtonWorkspace {
   std::vector<Eigen::Matrix4d> blocks;
   BlockKktSolver solver;
   bool damped = false;  // the last system needed damping
+  double slope = 0.0;   // -g . d of the last step (g projected)
   // The null-space method's basis of {d : G d = 0}, built on first use by
   // each RunNewton (its rows change from solve to solve).
   Eigen::MatrixXd null_basis, reduced, hz;

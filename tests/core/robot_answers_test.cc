@@ -388,6 +388,91 @@ TEST(RobotAnswers, AFloorJustBelowAQualityNearOneIsReachable) {
   }
 }
 
+// Grasps (from a planner's random boxes and cylinders) whose starts at floor
+// 0 lie within ~1e-6 of a cone's edge or a contact's apex, in mm and in m.
+// There the 4x4 blocks are indefinite to working precision and a Newton
+// system lost its digits with d^T H d <= 0, which was read as a decrement of
+// 0: in mm the start came back OPTIMAL after 0 steps at cost 317.9 (the
+// optimum, found in m, is 40.12), another at 15 300 N for a 5 N load, a
+// third ITERATION_LIMIT at cost 8e8. The answer cannot depend on the unit.
+TEST(RobotAnswers, NearTheConesEdgeTheCertificateHoldsInAnyUnit) {
+  struct Row {
+    double px, py, pz, nx, ny, nz;
+    ContactModel model;
+  };
+  struct Candidate {
+    std::vector<Row> rows;
+    double friction, torsional_mm;
+  };
+  const ContactModel soft = ContactModel::kSoftFinger, hard = ContactModel::kHardFinger,
+                     bare = ContactModel::kFrictionless;
+  const std::vector<Candidate> candidates = {
+      {{{1.0186111345170303, 25.733741564337134, 47.69978557122361, 0, -1, 0, soft},
+        {41.85843665771755, 4.95974567344178, 19.77517582246275, -1, 0, 0, soft},
+        {24.371998854603063, -25.733741564337134, 39.53435651909788, 0, 1, 0, soft},
+        {23.10318605025863, -25.733741564337134, 21.283633369536297, 0, 1, 0, soft},
+        {-29.132612560844258, -16.738562035311453, 51.55581073701686, 0, 0, -1, soft}},
+       0.8101766403995452,
+       3.203105814798235},
+      {{{-22.055656084017073, -19.492085850939745, 10.098134111440206, 0.7493115371931657,
+         0.662217653214723, 0, hard},
+        {-28.45954247154379, -7.5131763207873545, -20.596419387707428, 0.966875047195724,
+         0.2552501579044892, 0, bare},
+        {17.542417605763323, 9.337784207229664, 22.414169024108585, 0, 0, -1, bare},
+        {11.998524722185813, 26.878035281767534, 3.1830108852023997, -0.4076338953320203,
+         -0.9131454469997884, 0, hard},
+        {-19.445323982186967, -22.09689460862384, -21.22182009944518, 0.6606289810109267,
+         0.7507125611367276, 0, bare},
+        {-22.87583562468245, -18.522675848520215, -18.68531156252986, 0.7771760446033856,
+         0.6292832396422429, 0, soft},
+        {-6.312817816414262, -6.572479560788038, -22.414169024108585, 0, 0, 1, bare},
+        {25.366500493837865, 14.930975480957962, -13.457875474009226, -0.8617930659529472,
+         -0.5072600038199533, 0, bare}},
+       0.4657126052196966,
+       3.039932211259145},
+      {{{19.1672000872523, -16.518597088217952, 16.722902608408404, -0.75750477046813,
+         0.6528296276349792, 0, bare},
+        {-2.6815302890578026, -25.160584338534605, 11.065863553809088, 0.10597645857868541,
+         0.994368639000205, 0, soft},
+        {24.047419796840522, -7.871925435506222, -34.22547021967353, -0.950375387674465,
+         0.31110548452672826, 0, soft},
+        {2.256612281154847, 19.62709664865757, -37.97766370875186, 0, 0, 1, soft},
+        {-15.239930079494274, 20.198765806845056, 37.33973621886123, 0.6022955718240528,
+         -0.7982731638738316, 0, bare},
+        {9.246596550168016, -2.4240769434059763, 37.97766370875186, 0, 0, -1, soft},
+        {14.497057023539817, -18.01982365688701, 37.97766370875186, 0, 0, -1, bare}},
+       0.7141609489529528,
+       2.0199966428098426}};
+  Wrench w;
+  w.force = Eigen::Vector3d(0, 0, -5);
+  SolverOptions o;
+  o.margin_floor = 0.0;
+  for (size_t ci = 0; ci < candidates.size(); ++ci) {
+    SolveSummary answers[2];
+    for (const int unit : {0, 1}) {  // mm, then m
+      const double length = unit == 0 ? 1.0 : 1e-3;
+      Grasp g;
+      for (const Row& r : candidates[ci].rows) {
+        Contact c;
+        c.position = length * Eigen::Vector3d(r.px, r.py, r.pz);
+        c.normal = Eigen::Vector3d(r.nx, r.ny, r.nz);
+        c.model = r.model;
+        c.friction = candidates[ci].friction;
+        if (r.model == soft) c.torsional_friction = length * candidates[ci].torsional_mm;
+        g.contacts.push_back(c);
+      }
+      answers[unit] = Solve(g, w, o);
+      ASSERT_EQ(answers[unit].status, Status::kOptimal)
+          << "candidate " << ci << (unit == 0 ? " in mm: " : " in m: ") << answers[unit].message;
+    }
+    EXPECT_NEAR(answers[0].cost, answers[1].cost, 1e-6 * answers[1].cost) << "candidate " << ci;
+    const double largest = answers[1].forces.col(2).maxCoeff();
+    EXPECT_LE((answers[0].forces.col(2) - answers[1].forces.col(2)).cwiseAbs().maxCoeff(),
+              1e-5 * largest)
+        << "candidate " << ci;
+  }
+}
+
 // A planner that asks for the quality it was told, less its resolution:
 // floors 1e-4 below certified qualities (the tightened cones a sliver that
 // thin) reach the certificate. Before Newton's far steps were taken back
