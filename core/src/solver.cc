@@ -805,6 +805,13 @@ void SolveInto(SolveWorkspace* run, const Grasp& grasp, const Wrench& wrench,
   AddOutwardNormalsWarning(run->problem.model, &s->warnings);
   if (run->problem.model.rank() < 6) {
     Fail(Status::kInfeasibleWrench, RankMessage(run->problem), s);
+    if (options.report_quality) {
+      // So that a planner ranks these with the rest. No force balances a
+      // wrench off G's range: the quality's floor, -1, exactly. In the range
+      // the grasp is refused all the same, and -1 is then a lower bound.
+      s->max_margin = -1.0;
+      s->max_margin_certified = run->problem.model.RangeResidual(run->problem.fe) > 1e-9;
+    }
     return;
   }
   run->quality.reset();

@@ -104,6 +104,24 @@ TEST(RandomGrasps, WrenchOutsideTheRange) {
   const SolveSummary s = Solve(g, w, SolverOptions());
   EXPECT_EQ(s.status, Status::kInfeasibleWrench);
   EXPECT_NE(s.message.find("not in the range of G"), std::string::npos) << s.message;
+  EXPECT_FALSE(s.max_margin.has_value());
+  // With the quality asked for it ranks with the rest: -1 (no force balances
+  // this wrench at all), certified.
+  SolverOptions ranked;
+  ranked.report_quality = true;
+  const SolveSummary q = Solve(g, w, ranked);
+  EXPECT_EQ(q.status, Status::kInfeasibleWrench);
+  ASSERT_TRUE(q.max_margin.has_value());
+  EXPECT_EQ(*q.max_margin, -1.0);
+  EXPECT_TRUE(q.max_margin_certified);
+  // A wrench in the range of a rank-deficient G is refused all the same;
+  // -1 is then only a lower bound.
+  w.force = {0, 0, -1};
+  const SolveSummary in_range = Solve(g, w, ranked);
+  EXPECT_EQ(in_range.status, Status::kInfeasibleWrench);
+  ASSERT_TRUE(in_range.max_margin.has_value());
+  EXPECT_EQ(*in_range.max_margin, -1.0);
+  EXPECT_FALSE(in_range.max_margin_certified);
 }
 
 }  // namespace

@@ -121,6 +121,23 @@ def test_a_refused_item_without_forces_is_a_solution():
     assert Solution.from_proto(pb.SolveResponse(status=pb.INVALID_INPUT)).quality is None
 
 
+def test_infeasible_wrench_items_rank_with_the_rest(graspd):
+    # Three frictionless contacts: G has rank 3, so no force balances a
+    # sideways pull; with the quality asked for the item still has one (-1,
+    # certified), and a planner sorts the whole batch by it.
+    line = Grasp(positions=[[10, 0, -20], [-10, 10, -20], [-10, -10, -20]],
+                 normals=[[0, 0, 1]] * 3, friction=0.5, model="frictionless")
+    grasps = [line] + box_grasps(3)
+    forces = [[5, 0, 0]] + [[0, 0, -5]] * 3
+    with GraspClient(graspd) as client:
+        with skip_if_unimplemented("SolveBatch"):
+            batch = client.solve_many(grasps, forces, options={"reportQuality": True})
+    assert batch[0].status == "INFEASIBLE_WRENCH" and not batch[0].safe
+    assert batch[0].quality.max_margin == -1.0 and batch[0].quality.certified
+    ranked = sorted(batch, key=lambda s: s.quality.max_margin, reverse=True)
+    assert ranked[-1].quality.max_margin == batch[0].quality.max_margin
+
+
 def test_mixed_items_in_one_batch_match_solve_one_by_one(graspd):
     paper, force, torque, _ = load_case("paper_gravity_margin0.json")
     bad = load_case("paper_gravity_margin0.json")[0]
