@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from typing import Dict, Iterable, Iterator, List, NamedTuple, Optional, Sequence, Tuple, Union
 
@@ -52,8 +53,19 @@ def _per_contact(value, k: int, name: str) -> Union[float, np.ndarray]:
 def _vectors(value, k: int, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (k, 3):
-        raise ValueError(f"{name} must have shape ({k}, 3), got {arr.shape}")
+        # positions set k (their length); the others must match them
+        expected = "(k, 3)" if name == "positions" else f"({k}, 3), as positions"
+        raise ValueError(f"{name} must have shape {expected}, one row per contact; "
+                         f"got {arr.shape}")
     return arr
+
+
+def _vector3(value, name: str) -> List[float]:
+    """A 3-vector of floats, or a ValueError naming the argument."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (3,):
+        raise ValueError(f"{name} must have 3 entries (x, y, z), got shape {arr.shape}")
+    return arr.tolist()
 
 
 @dataclasses.dataclass
@@ -368,8 +380,8 @@ def solve_request(grasp: Grasp, force, torque, options: Options,
     request = pb.SolveRequest() if out is None else out
     grasp.to_proto(request.grasp)
     f, t = request.wrench.force, request.wrench.torque
-    f.x, f.y, f.z = (float(c) for c in force)
-    t.x, t.y, t.z = (float(c) for c in torque)
+    f.x, f.y, f.z = _vector3(force, "force")
+    t.x, t.y, t.z = _vector3(torque, "torque")
     request.options.CopyFrom(_options(options))
     return request
 
@@ -460,7 +472,13 @@ def _batch_items(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
                  batch_limit: int) -> _BatchItems:
     """solve_many's arguments checked and broadcast to one entry per item."""
     if isinstance(grasps, Grasp):
-        n = np.asarray(forces, dtype=float).reshape(-1, 3).shape[0]
+        shape = np.shape(forces)
+        if shape == (3,):
+            n = 1
+        elif len(shape) == 2 and shape[1] == 3:
+            n = shape[0]
+        else:
+            raise ValueError(f"forces must have shape (n, 3) (or (3,) for one), got {shape}")
         grasps = [grasps] * n
     else:
         grasps = list(grasps)
@@ -517,8 +535,11 @@ def batch_requests(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
     solve_many sends encoded_batches, the same messages already serialized.
     """
     items = _batch_items(grasps, forces, torques, options, batch_limit)
-    requests = [solve_request(g, f, t, o) for g, f, t, o in
-                zip(items.grasps, items.forces.tolist(), items.torques.tolist(), items.options)]
+    requests = []
+    for i, (g, f, t, o) in enumerate(zip(items.grasps, items.forces.tolist(),
+                                         items.torques.tolist(), items.options)):
+        with _naming_item(i):
+            requests.append(solve_request(g, f, t, o))
     batches = []
     for chunk in _chunks([r.ByteSize() + _ITEM_FRAMING for r in requests], batch_limit,
                          batch_bytes):
@@ -526,6 +547,17 @@ def batch_requests(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
         batch.requests.extend(requests[chunk.start:chunk.stop])
         batches.append(batch)
     return batches
+
+
+@contextlib.contextmanager
+def _naming_item(index: int):
+    """A malformed grasp's ValueError or TypeError, prefixed with its index
+    in solve_many's grasps (the batch is not sent)."""
+    try:
+        yield
+    except (ValueError, TypeError) as e:
+        kind = TypeError if isinstance(e, TypeError) else ValueError
+        raise kind(f"grasps[{index}]: {e}") from None
 
 
 class EncodedBatch(NamedTuple):
@@ -555,10 +587,11 @@ def encoded_batches(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
     # one grasp under many wrenches, one options message for every item.
     checked = {}
     contacts, ids = [], []
-    for g in items.grasps:
+    for i, g in enumerate(items.grasps):
         known = checked.get(id(g))
         if known is None:
-            known = checked[id(g)] = (g.contacts(), _id_bytes(g.id))
+            with _naming_item(i):
+                known = checked[id(g)] = (g.contacts(), _id_bytes(g.id))
         contacts.append(known[0])
         ids.append(known[1])
     serialized = {}

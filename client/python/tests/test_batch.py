@@ -92,9 +92,20 @@ def test_bad_batch_arguments_are_caught_before_sending():
             client.solve_many([grasps[0], "box", grasps[2]], [0, 0, -5])
         with pytest.raises(ValueError, match="options"):
             client.solve_many(grasps, [0, 0, -5], options=[None, None])
-        with pytest.raises(ValueError, match="friction is required"):
+        with pytest.raises(ValueError, match=r"grasps\[0\]: friction is required"):
             client.solve_many([Grasp(np.eye(3), np.eye(3), friction=None, model="hard")],
                               [0, 0, -5])
+        # A malformed candidate is named by its index (it used to be anonymous).
+        bad = Grasp(positions=np.zeros((3, 3)), normals=np.zeros((4, 3)), friction=0.5,
+                    torsional_friction=1.0)
+        with pytest.raises(ValueError, match=r"grasps\[1\]: normals must have shape \(3, 3\)"):
+            client.solve_many([grasps[0], bad, grasps[2]], [0, 0, -5])
+        with pytest.raises(ValueError, match=r"forces must have shape \(n, 3\)"):
+            client.solve_many(grasps[0], np.zeros(7))
+        with pytest.raises(ValueError, match="force must have 3 entries"):
+            client.solve(grasps[0], [0, -5])
+        with pytest.raises(ValueError, match="torque must have 3 entries"):
+            client.solve(grasps[0], [0, 0, -5], [[0, 0, 0]])
         # The call itself fails (nothing listens): one GraspError.
         with pytest.raises(GraspError) as e:
             client.solve_many(grasps, [0, 0, -5])
