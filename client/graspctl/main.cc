@@ -131,7 +131,7 @@ class CommandLine {
         ->option_text("F")
         ->transform(grasp::cli::Number(0.0, 1.0, "a fraction in [0, 1]"));
     watch->add_flag("--jsonl", a->jsonl, "print every TraceEvent as one JSON line");
-    Remote(watch, a);
+    Remote(watch, a, /*deadline=*/false);
 
     CLI::App* health = Command("health", "grpc.health.v1 Check; exit 0 when SERVING");
     health->add_option("--service", a->service, "the service asked about (default: the server)")
@@ -207,18 +207,22 @@ class CommandLine {
     c->add_flag("--cold-start", a->cold_start,
                 "set options.coldStart: no warm start from graspd's cache");
   }
-  static void Remote(CLI::App* c, Args* a) {
+  // `deadline`: the command's calls have one (watch's call has none: it
+  // runs until a signal, so --timeout would do nothing there).
+  static void Remote(CLI::App* c, Args* a, bool deadline = true) {
     graspctl::RemoteOptions& r = a->remote;
     const char* group = "remote flags";
     c->add_option("--server", r.server, "graspd address, e.g. 127.0.0.1:50051")
         ->option_text("ADDR")
         ->group(group);
-    c->add_option("--timeout", r.timeout_seconds, "deadline of the call")
-        ->option_text("SECONDS")
-        ->group(group)
-        ->transform(grasp::cli::Number(std::numeric_limits<double>::min(),
-                                       std::numeric_limits<double>::max(),
-                                       "a positive number of seconds"));
+    if (deadline) {
+      c->add_option("--timeout", r.timeout_seconds, "deadline of the call")
+          ->option_text("SECONDS")
+          ->group(group)
+          ->transform(grasp::cli::Number(std::numeric_limits<double>::min(),
+                                         std::numeric_limits<double>::max(),
+                                         "a positive number of seconds"));
+    }
     c->add_flag("--tls", r.tls, "use TLS with the system's root certificates")->group(group);
     c->add_option("--tls-ca", r.tls_ca, "use TLS with these PEM root certificates")
         ->option_text("FILE")

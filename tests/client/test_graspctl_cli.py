@@ -62,6 +62,8 @@ def test_every_command_has_its_help(graspctl, command):
         assert out.stdout.startswith(f"usage: graspctl {command} [flags]"), out.stdout
         assert f"\n  {command}  " in out.stdout
         assert ("--cold-start" in out.stdout) == (command in REQUEST_COMMANDS), out.stdout
+        # watch's call has no deadline: it offers no --timeout that would do nothing.
+        assert ("--timeout" in out.stdout) == (command != "watch"), out.stdout
         others = [c for c in COMMANDS if c != command]
         assert not any(f"\n  {c}  " in out.stdout for c in others), out.stdout
     assert "exit status" in run(graspctl, command, "--help").stdout
@@ -78,6 +80,9 @@ def test_help_and_unknown_commands(graspctl):
     # A flag of another command is unknown here.
     out = run(graspctl, "health", "--server", "127.0.0.1:1", "--cold-start")
     assert out.returncode == 2 and "--cold-start" in out.stderr
+    # Named in the command line's order (it read "does not take 3 --ids 5 --rate").
+    out = run(graspctl, "solve", "--local", "--rate", "5", "--ids", "3")
+    assert out.returncode == 2 and "does not take --rate 5 --ids 3 (" in out.stderr, out.stderr
     # A missing value names the flag.
     out = run(graspctl, "solve", "--local", "--request")
     assert out.returncode == 2 and "--request" in out.stderr

@@ -212,7 +212,15 @@ inline std::string ParseErrorMessage(const CLI::ParseError& e, const std::string
   std::string why = e.what();
   if (dynamic_cast<const CLI::ExtrasError*>(&e) != nullptr) {
     const std::size_t colon = why.find(": ");
-    const std::string extras = colon == std::string::npos ? why : why.substr(colon + 2);
+    const std::string listed = colon == std::string::npos ? why : why.substr(colon + 2);
+    // CLI11 lists the arguments it did not take last first ("1 --warmup"
+    // for "--warmup 1"): put them back in the command line's order.
+    std::vector<std::string> words;
+    std::istringstream in(listed);
+    for (std::string w; in >> w;) words.push_back(w);
+    std::string extras;
+    for (auto w = words.rbegin(); w != words.rend(); ++w)
+      extras += (extras.empty() ? "" : " ") + *w;
     return "'" + command + "' does not take " + extras + " (" + command +
            " --help lists what it takes)";
   }
