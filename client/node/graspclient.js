@@ -23,6 +23,40 @@ const definition = protoLoader.loadSync(PROTO, {
 });
 const grasp = grpc.loadPackageDefinition(definition).grasp.v1;
 
+// protobuf's encoder drops fields it does not know, so a typo such as
+// options.marginFlor would be solved under the default floor (and a
+// misspelt frictionConvention under Coulomb's): requests are checked
+// against the proto's fields first, and an unknown one is a TypeError
+// naming it (as Python's json_format and graspctl refuse it).
+const camel = (name) => name.replace(/_([a-z0-9])/g, (_, c) => c.toUpperCase());
+
+function checkFields(value, typeName, where) {
+  if (value === null || value === undefined || typeof value !== 'object') return;
+  const type = definition[`grasp.v1.${typeName}`];
+  if (!type || !type.type || !Array.isArray(type.type.field)) return;
+  const fields = type.type.field;
+  for (const [key, v] of Object.entries(value)) {
+    const field = fields.find((f) => camel(f.name) === key || f.name === key);
+    if (!field) {
+      const known = fields.map((f) => camel(f.name)).join(', ');
+      throw new TypeError(`${where}: unknown field '${key}' (${typeName} has ${known})`);
+    }
+    if (field.type !== 'TYPE_MESSAGE') continue;
+    if (field.label === 'LABEL_REPEATED' && Array.isArray(v)) {
+      v.forEach((item, i) => checkFields(item, field.typeName, `${where}.${key}[${i}]`));
+    } else {
+      checkFields(v, field.typeName, `${where}.${key}`);
+    }
+  }
+}
+
+function checkRequest(request, where) {
+  if (request === null || typeof request !== 'object') {
+    throw new TypeError(`${where} must be a SolveRequest object, not ${request === null ? 'null' : typeof request}`);
+  }
+  checkFields(request, 'SolveRequest', where);
+}
+
 // graspd's item limit per SolveBatch call (graspd --help): solveMany sends
 // longer lists in several calls.
 const DEFAULT_BATCH_LIMIT = 1000;
@@ -89,6 +123,7 @@ class GraspClient {
 
   // Resolves with the SolveResponse (plain object), rejects with GraspError.
   async solve(request) {
+    checkRequest(request, 'request');
     return markSafety(await this.unary('Solve', request, request));
   }
 
@@ -99,6 +134,7 @@ class GraspClient {
   // only when a call fails (unreachable, authentication, draining, limits).
   async solveMany(requests) {
     if (!Array.isArray(requests)) throw new TypeError('solveMany takes an array of SolveRequests');
+    requests.forEach((r, i) => checkRequest(r, `requests[${i}]`));
     const answers = [];
     for (let start = 0; start < requests.length; start += this.batchLimit) {
       const chunk = requests.slice(start, start + this.batchLimit);
@@ -136,7 +172,9 @@ class GraspClient {
     // graspd answers them one at a time.
     (async () => {
       try {
+        let index = 0;
         for await (const request of requests) {
+          checkRequest(request, `solveStream request ${index++}`);
           if (!call.write(request)) await new Promise((resolve) => call.once('drain', resolve));
         }
         call.end();
@@ -159,6 +197,7 @@ class GraspClient {
   // Calls onIteration(iteration) per streamed iterate; resolves with the
   // final SolveResponse.
   streamIterations(request, onIteration) {
+    checkRequest(request, 'request');
     return new Promise((resolve, reject) => {
       const call = this.stub.StreamIterations(request, this.metadata(request),
         { deadline: this.deadline() });

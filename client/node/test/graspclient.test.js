@@ -192,6 +192,25 @@ test('solveMany validates its arguments and its batch limit', async () => {
   client.close();
 });
 
+// protobuf's encoder drops unknown fields: a misspelt option used to be
+// solved under the default (marginFlor: the default floor).
+test('an unknown field is a TypeError naming it, before any call', async () => {
+  const client = new GraspClient('127.0.0.1:1', { timeoutMs: 2000 });
+  const request = load('paper_gravity_margin0.json');
+  const typo = { ...request, options: { ...request.options, marginFlor: 0.3 } };
+  await assert.rejects(client.solve(typo), (err) => err instanceof TypeError &&
+    /request\.options: unknown field 'marginFlor' \(SolveOptions has .*marginFloor/.test(err.message));
+  const contact = { ...request.grasp.contacts[1], frition: 0.5 };
+  const bad = { ...request, grasp: { ...request.grasp, contacts: [request.grasp.contacts[0], contact] } };
+  await assert.rejects(client.solveMany([request, bad]), (err) => err instanceof TypeError &&
+    /requests\[1\]\.grasp\.contacts\[1\]: unknown field 'frition'/.test(err.message));
+  await assert.rejects(client.solveMany([request, null]), /requests\[1\] must be a SolveRequest/);
+  assert.throws(() => client.streamIterations(typo, () => {}), /unknown field 'marginFlor'/);
+  const stream = client.solveStream([typo]);
+  await assert.rejects(stream.next(), /solveStream request 0\.options: unknown field 'marginFlor'/);
+  client.close();
+});
+
 test('TLS: rootCerts trusts graspd\'s certificate; plaintext does not get through', { skip: !binary }, async () => {
   const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'graspd-tls-'));
   const key = path.join(dir, 'tls.key');
