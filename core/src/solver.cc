@@ -297,8 +297,8 @@ bool Prepare(const Grasp& grasp, const Wrench& wrench, const SolverOptions& opti
 
 // Inward normals point into the object. The point nearest (least squares) to
 // every contact's normal line is inside it for any convex-ish grasp and does
-// not depend on the normals' signs; most normals pointing away from it is a
-// likely sign error.
+// not depend on the normals' signs; most normals pointing away from it, or
+// one pointing right away, is a likely sign error.
 void AddOutwardNormalsWarning(const GraspModel& model, std::vector<std::string>* warnings) {
   const int k = model.contact_count();
   if (k < 2) return;
@@ -316,20 +316,35 @@ void AddOutwardNormalsWarning(const GraspModel& model, std::vector<std::string>*
     b += off * f.position;
   }
   const Eigen::Vector3d inside = a.ldlt().solve(b);
-  const auto away = [&](int i) {
+  // The cosine of the angle between a normal and the way to the interior.
+  const auto towards = [&](int i) {
     const ContactFrame& f = model.frame(i);
-    return f.normal.dot(inside - f.position) < 0.0;
+    const Eigen::Vector3d to = inside - f.position;
+    const double length = to.norm();
+    return length > 0.0 ? f.normal.dot(to) / length : 1.0;
   };
-  int outward = 0;
-  for (int i = 0; i < k; ++i) outward += away(i);
-  if (2 * outward <= k) return;
+  // Most normals away from the interior, or one turned right round (over
+  // 120 degrees off: one flipped normal of four on the paper's sphere was
+  // solved OPTIMAL at 98 times the load, that finger pulling the surface).
+  constexpr double kTurnedRound = -0.5;
+  int outward = 0, turned = 0;
+  for (int i = 0; i < k; ++i) {
+    const double c = towards(i);
+    outward += c < 0.0;
+    turned += c < kTurnedRound;
+  }
+  const bool most = 2 * outward > k;
+  if (!most && turned == 0) return;
+  const auto away = [&](int i) { return most ? towards(i) < 0.0 : towards(i) < kTurnedRound; };
   // Only a warning formats (and allocates).
   std::ostringstream out;
-  out << "normals of contacts ";
-  for (int i = 0, listed = 0; i < k; ++i) {
-    if (away(i)) out << (listed++ ? ", " : "") << i;
+  const int listed = most ? outward : turned;
+  out << (listed == 1 ? "the normal of contact " : "normals of contacts ");
+  for (int i = 0, n = 0; i < k; ++i) {
+    if (away(i)) out << (n++ ? ", " : "") << i;
   }
-  out << " point away from the grasp's interior (the point nearest every normal line); "
+  out << (listed == 1 ? " points" : " point")
+      << " away from the grasp's interior (the point nearest every normal line); "
          "normals must point into the object";
   warnings->push_back(out.str());
 }

@@ -648,6 +648,34 @@ TEST(RobotAnswers, OutwardNormalsAreWarned) {
   EXPECT_EQ(flipped, 60);
 }
 
+// One normal turned round among inward ones: on the paper's sphere (contact
+// 1 flipped) the solve was OPTIMAL at 98 times the load with no warning, the
+// flipped finger pulling the surface.
+TEST(RobotAnswers, OneNormalTurnedRoundIsWarnedByIndex) {
+  Grasp sphere = testing::PaperGrasp();
+  for (Contact& c : sphere.contacts) c.tangent.reset(), c.bitangent.reset();
+  sphere.contacts[1].normal = -sphere.contacts[1].normal;
+  const SolveSummary s = Solve(sphere, testing::PaperGravity(), SolverOptions());
+  bool named = false;
+  for (const std::string& w : s.warnings) {
+    named |= w.find("the normal of contact 1 points away") != std::string::npos;
+  }
+  EXPECT_TRUE(named) << StatusName(s.status);
+  // And on random grasps, whichever contact is flipped.
+  int flips = 0, warned = 0;
+  for (const Case& c : RandomCases(60, 53)) {
+    const int i = flips % static_cast<int>(c.grasp.contacts.size());
+    Grasp one = c.grasp;
+    one.contacts[i].normal = -one.contacts[i].normal;
+    ++flips;
+    const SolveSummary r = Solve(one, c.wrench, SolverOptions());
+    for (const std::string& w : r.warnings) {
+      if (w.find("contact " + std::to_string(i) + " points away") != std::string::npos) ++warned;
+    }
+  }
+  EXPECT_GE(warned, flips * 9 / 10);  // 60 of 60 when written
+}
+
 TEST(RobotAnswers, AnExplicitFloorIsNeverLowered) {
   // Find a grasp whose largest margin is below the default floor.
   for (const Case& c : RandomCases(300, 61)) {
