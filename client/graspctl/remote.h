@@ -31,7 +31,10 @@ class Remote {
   explicit Remote(const RemoteOptions& options);
 
   // Each returns a gRPC status; output goes to out.
-  grpc::Status Solve(const grasp::v1::SolveRequest& request, grasp::v1::SolveResponse* response);
+  // On a refusal (an error status) *refused gets graspd's answer from its
+  // trailer, when it sent one, and *has_refused says so.
+  grpc::Status Solve(const grasp::v1::SolveRequest& request, grasp::v1::SolveResponse* response,
+                     grasp::v1::SolveResponse* refused = nullptr, bool* has_refused = nullptr);
   // Calls on_event for every SolveEvent; stops early if it returns false.
   grpc::Status Stream(const grasp::v1::SolveRequest& request,
                       const std::function<bool(const grasp::v1::SolveEvent&)>& on_event);

@@ -61,13 +61,30 @@ function checkRequest(request, where) {
 // longer lists in several calls.
 const DEFAULT_BATCH_LIMIT = 1000;
 
-// Errors carry the gRPC code (number and name) and the server's message.
+// The trailer in which graspd returns a refused Solve's answer (a serialized
+// SolveResponse without frames, timings or initial values).
+const REFUSED_ANSWER_KEY = 'grasp-response-bin';
+
+// Errors carry the gRPC code (number and name) and the server's message; a
+// refused solve (INVALID_INPUT, INFEASIBLE_WRENCH, MARGIN_UNREACHABLE, ...)
+// also its answer as `solution` (status, message, quality when asked for,
+// minMargin, warnings; no forces), else null.
 class GraspError extends Error {
   constructor(err) {
     super(`${grpc.status[err.code]}: ${err.details}`);
     this.code = err.code;
     this.codeName = grpc.status[err.code];
     this.details = err.details;
+    this.solution = null;
+    const trailer = err.metadata && typeof err.metadata.get === 'function'
+      ? err.metadata.get(REFUSED_ANSWER_KEY) : [];
+    if (trailer.length > 0 && Buffer.isBuffer(trailer[0])) {
+      try {
+        this.solution = markSafety(definition['grasp.v1.SolveResponse'].deserialize(trailer[0]));
+      } catch (_) {
+        this.solution = null; // a trailer that does not parse is no answer
+      }
+    }
   }
 }
 

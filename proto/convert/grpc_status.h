@@ -8,4 +8,10 @@ namespace grasp::convert {
 
 const char* GrpcCodeName(grpc::StatusCode code);
 
+// The trailer in which graspd returns a refused Solve's answer: a serialized
+// SolveResponse (status, message, quality, min_margin, warnings) without
+// frames, timings or initial values. Its error status alone would leave the
+// quality of a refused candidate in the message text.
+inline constexpr char kRefusedAnswerTrailer[] = "grasp-response-bin";
+
 }  // namespace grasp::convert

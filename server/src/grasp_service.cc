@@ -236,7 +236,30 @@ void GraspService::End(PendingCall* call, Outcome outcome, grasp::v1::SolveRespo
   call->ticket.reset();
   const grpc::Status status = Finish(call->info, call->start, outcome);
   if (status.ok() && answer != nullptr) *answer = std::move(outcome.response);
+  if (!status.ok() && outcome.refusal == Refusal::kNone && call->context != nullptr) {
+    AddRefusedAnswer(outcome.response, call->context);
+  }
   call->reactor->Finish(status);
+}
+
+void AddRefusedAnswer(const grasp::v1::SolveResponse& response,
+                      grpc::CallbackServerContext* context) {
+  // A refused solve's answer is small: no forces or trace. Frames (9
+  // doubles a contact), timings and initial values are left out.
+  grasp::v1::SolveResponse refused = response;
+  refused.clear_frames();
+  refused.clear_timings();
+  refused.clear_initial();
+  std::string bytes = refused.SerializeAsString();
+  if (bytes.size() > kMaxRefusedAnswerBytes) {
+    refused.clear_warnings();
+    refused.clear_violations();
+    refused.set_message(refused.message().substr(0, 1024));
+    bytes = refused.SerializeAsString();
+  }
+  if (bytes.size() <= kMaxRefusedAnswerBytes) {
+    context->AddTrailingMetadata(grasp::convert::kRefusedAnswerTrailer, bytes);
+  }
 }
 
 grpc::ServerUnaryReactor* GraspService::Solve(grpc::CallbackServerContext* context,
@@ -245,6 +268,7 @@ grpc::ServerUnaryReactor* GraspService::Solve(grpc::CallbackServerContext* conte
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   auto call = std::make_shared<UnaryCall>(service_->metrics(), reactor, response);
   call->info = FromContext("Solve", context);
+  call->context = context;
   if (!ParseBytes(*bytes, &call->request)) {
     End(call.get(), Undecodable(context, *bytes, call->request), nullptr);
     return reactor;

@@ -30,6 +30,16 @@
 
 namespace graspd {
 
+// A refused Solve (INVALID_INPUT, INFEASIBLE_WRENCH, MARGIN_UNREACHABLE, ...)
+// ends with an error status, and its answer goes back in the trailer
+// grasp::convert::kRefusedAnswerTrailer, so that a planner calling Solve
+// reads the quality of a refused candidate without parsing the message.
+// Left out when over kMaxRefusedAnswerBytes (gRPC's clients refuse
+// metadata over 8 KiB by default).
+inline constexpr size_t kMaxRefusedAnswerBytes = 4096;
+void AddRefusedAnswer(const grasp::v1::SolveResponse& response,
+                      grpc::CallbackServerContext* context);
+
 class GraspService final : public grpc::Service {
  public:
   explicit GraspService(SolveService* service);
@@ -78,6 +88,8 @@ class GraspService final : public grpc::Service {
     const std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
     InflightScope inflight;
     grpc::ServerUnaryReactor* const reactor;
+    // Solve's context: a refused answer goes back in its trailers.
+    grpc::CallbackServerContext* context = nullptr;
     CallInfo info;
     std::optional<Admission::Ticket> ticket;
   };

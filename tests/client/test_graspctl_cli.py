@@ -176,3 +176,21 @@ def test_cold_start_shows_the_whole_run_of_a_warm_grasp(graspctl, graspd):
     out = run(graspctl, "solve", "--server", graspd.address, "--request", request, "--json",
               "--cold-start")
     assert json.loads(out.stdout)["warmStarted"] is False
+
+
+def test_a_refused_solve_reads_as_locally(graspctl, graspd, tmp_path):
+    # A margin the grasp cannot reach, with its quality asked for: graspd
+    # refuses the Solve (FAILED_PRECONDITION) and sends the answer in its
+    # trailer, so that --server prints what --local prints, quality included.
+    request = case(CASES[0])
+    request["options"] = {"initialMargin": 0.99, "reportQuality": True}
+    path = tmp_path / "unreachable.json"
+    path.write_text(json.dumps(request))
+    local = run(graspctl, "solve", "--local", "--request", str(path), "--json")
+    remote = run(graspctl, "solve", "--server", graspd.address, "--request", str(path), "--json")
+    assert local.returncode == remote.returncode == 3, remote.stderr
+    a, b = json.loads(local.stdout), json.loads(remote.stdout)
+    assert a["status"] == b["status"] == "MARGIN_UNREACHABLE"
+    assert a["message"] == b["message"] and a["quality"] == b["quality"]
+    assert "quality" in b and b["quality"]["maxMargin"] > 0
+    assert "MARGIN_UNREACHABLE: " in remote.stderr

@@ -356,14 +356,26 @@ TEST(GraspdStream, AStreamWithoutRequestsIsEndedAfterTheIdleTimeout) {
   EXPECT_FALSE(idle->Read(&answer));  // until graspd ends it
   // Ended by graspd (CANCELLED), not by the client's deadline.
   EXPECT_EQ(idle->Finish().error_code(), grpc::CANCELLED);
-  grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + 30s);
-  auto next = server.stub()->SolveStream(&context);
-  ASSERT_TRUE(next->Write(Feasible("after")));
-  ASSERT_TRUE(next->Read(&answer));
-  EXPECT_EQ(answer.status(), grasp::v1::OPTIMAL);
-  ASSERT_TRUE(next->WritesDone());
-  EXPECT_TRUE(next->Finish().ok());
+  // Its place is free once graspd's handler has returned, which can be a
+  // moment after the client saw the cancel: a refusal at capacity is
+  // retried for up to 5 s.
+  bool answered = false;
+  for (int attempt = 0; attempt < 250 && !answered; ++attempt) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + 30s);
+    auto next = server.stub()->SolveStream(&context);
+    if (next->Write(Feasible("after")) && next->Read(&answer)) {
+      EXPECT_EQ(answer.status(), grasp::v1::OPTIMAL);
+      ASSERT_TRUE(next->WritesDone());
+      EXPECT_TRUE(next->Finish().ok());
+      answered = true;
+    } else {
+      const grpc::Status refused = next->Finish();
+      ASSERT_EQ(refused.error_code(), grpc::RESOURCE_EXHAUSTED) << refused.error_message();
+      std::this_thread::sleep_for(20ms);
+    }
+  }
+  EXPECT_TRUE(answered);
   EXPECT_NE(server.process().Log().find("no request for 0.5 s (--stream-idle-timeout)"),
             std::string::npos)
       << server.process().Log();

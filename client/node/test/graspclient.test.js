@@ -120,6 +120,11 @@ test('solveMany: statuses are data, in order, like Solve one by one', { skip: !b
       assert.ok(err.details.includes(answers[i].message), `${i}: ${err.details}`);
       assert.equal(answers[i].safe, false);
       assert.equal(answers[i].forces.length, 0);
+      // The refused answer itself comes with the error (graspd's trailer).
+      assert.ok(err.solution, `${i}: no solution on the error`);
+      assert.equal(err.solution.status, answers[i].status);
+      assert.equal(err.solution.safe, false);
+      assert.deepEqual(err.solution.quality, answers[i].quality);
       continue;
     }
     assert.equal(answers[i].status, one.status);

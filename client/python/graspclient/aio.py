@@ -73,7 +73,7 @@ class GraspClient(ClientBase):
             response = await self._stub.Solve(request, timeout=timeout or self._timeout,
                                               metadata=call_metadata(self._token, grasp.id))
         except grpc.RpcError as e:
-            raise GraspError(e.code(), e.details()) from None
+            raise GraspError.from_rpc(e) from None
         return Solution.from_proto(response)
 
     async def solve_many(self, grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
@@ -87,7 +87,7 @@ class GraspClient(ClientBase):
                 response = await self._solve_batch(batch.data, timeout=timeout or self._timeout,
                                                    metadata=call_metadata(self._token))
             except grpc.RpcError as e:
-                raise GraspError(e.code(), e.details()) from None
+                raise GraspError.from_rpc(e) from None
             solutions.extend(batch_solutions(batch.items, response))
         return solutions
 
@@ -103,7 +103,7 @@ class GraspClient(ClientBase):
             async for response in call:
                 yield Solution.lazy(response)
         except grpc.RpcError as e:
-            raise GraspError(e.code(), e.details()) from None
+            raise GraspError.from_rpc(e) from None
         finally:
             call.cancel()
         requests.raise_failure()
@@ -120,7 +120,7 @@ class GraspClient(ClientBase):
             async for event in call:
                 yield iteration_or_solution(event)
         except grpc.RpcError as e:
-            raise GraspError(e.code(), e.details()) from None
+            raise GraspError.from_rpc(e) from None
         finally:
             call.cancel()
 
@@ -129,5 +129,5 @@ class GraspClient(ClientBase):
         try:
             r = await self._health.Check(health_request(service), timeout=self._timeout)
         except grpc.RpcError as e:
-            raise GraspError(e.code(), e.details()) from None
+            raise GraspError.from_rpc(e) from None
         return health_name(r)

@@ -28,13 +28,36 @@ _METHODS = {
 }
 
 
-class GraspError(Exception):
-    """A failed call: the gRPC status code and the server's message."""
+# The trailer in which graspd returns a refused Solve's answer (a serialized
+# SolveResponse without frames, timings or initial values).
+REFUSED_ANSWER_KEY = "grasp-response-bin"
 
-    def __init__(self, code: grpc.StatusCode, message: str):
+
+class GraspError(Exception):
+    """A failed call: the gRPC status code and the server's message. A
+    refused solve (INVALID_INPUT, INFEASIBLE_WRENCH, MARGIN_UNREACHABLE, ...)
+    also has .solution: its answer as a Solution (status, message, quality
+    when asked for, min_margin, warnings; no forces), else None."""
+
+    def __init__(self, code: grpc.StatusCode, message: str,
+                 solution: Optional["Solution"] = None):
         super().__init__(f"{code.name}: {message}")
         self.code = code
         self.message = message
+        self.solution = solution
+
+    @classmethod
+    def from_rpc(cls, error: grpc.RpcError) -> "GraspError":
+        """The error of a failed call, with the refused answer graspd sent."""
+        solution = None
+        trailers = getattr(error, "trailing_metadata", None)
+        for key, value in (trailers() if callable(trailers) else None) or ():
+            if key == REFUSED_ANSWER_KEY and isinstance(value, bytes):
+                try:
+                    solution = Solution.from_proto(pb.SolveResponse.FromString(value))
+                except Exception:  # a trailer that does not parse is no answer
+                    solution = None
+        return cls(error.code(), error.details(), solution)
 
 
 def _per_contact(value, k: int, name: str) -> Union[float, np.ndarray]:
@@ -721,7 +744,7 @@ class GraspClient(ClientBase):
             response = self._stub.Solve(request, timeout=timeout or self._timeout,
                                         metadata=call_metadata(self._token, grasp.id))
         except grpc.RpcError as e:
-            raise GraspError(e.code(), e.details()) from None
+            raise GraspError.from_rpc(e) from None
         return Solution.from_proto(response)
 
     def solve_many(self, grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
@@ -742,7 +765,7 @@ class GraspClient(ClientBase):
                 response = self._solve_batch(batch.data, timeout=timeout or self._timeout,
                                              metadata=call_metadata(self._token))
             except grpc.RpcError as e:
-                raise GraspError(e.code(), e.details()) from None
+                raise GraspError.from_rpc(e) from None
             solutions.extend(batch_solutions(batch.items, response))
         return solutions
 
@@ -769,7 +792,7 @@ class GraspClient(ClientBase):
             for response in call:
                 yield Solution.lazy(response)
         except grpc.RpcError as e:
-            raise GraspError(e.code(), e.details()) from None
+            raise GraspError.from_rpc(e) from None
         finally:
             call.cancel()
         requests.raise_failure()
@@ -785,7 +808,7 @@ class GraspClient(ClientBase):
             for event in call:
                 yield iteration_or_solution(event)
         except grpc.RpcError as e:
-            raise GraspError(e.code(), e.details()) from None
+            raise GraspError.from_rpc(e) from None
         finally:
             call.cancel()
 
@@ -794,5 +817,5 @@ class GraspClient(ClientBase):
         try:
             r = self._health.Check(health_request(service), timeout=self._timeout)
         except grpc.RpcError as e:
-            raise GraspError(e.code(), e.details()) from None
+            raise GraspError.from_rpc(e) from None
         return health_name(r)

@@ -179,6 +179,11 @@ def test_mixed_items_in_one_batch_match_solve_one_by_one(graspd):
                 assert b.message in e.message, (b.message, e.message)
                 assert b.status in REFUSALS[e.code], (b.status, e.code)
                 assert b.forces.shape == (0, 4) and not b.safe
+                # ... with its answer (from graspd's trailer): the quality too.
+                assert e.solution is not None and e.solution.status == b.status
+                assert e.solution.message == b.message and not e.solution.safe
+                if b.quality is not None:
+                    assert e.solution.quality == b.quality
                 continue
             assert (b.status, b.safe) == (one.status, one.safe)
             np.testing.assert_allclose(b.forces, one.forces, rtol=1e-9, atol=1e-12)
@@ -288,3 +293,25 @@ def test_rank_candidates_example(graspd):
     assert f"{uncertain} not certified to 1e-4" in out.stdout
     assert sum(1 for s in solutions if s.quality.max_margin < 0) > 0  # some cannot hold it
     assert f"OPTIMAL {sum(s.status == 'OPTIMAL' for s in solutions)}" in out.stdout
+
+
+def test_a_refused_solve_carries_its_answer_within_the_trailer_bound(graspd):
+    # 1 024 frictionless contacts on a circle, normals outward: G has rank 2
+    # (INFEASIBLE_WRENCH for gravity) and the outward-normals warning lists
+    # every contact, ~5 KB. The refused answer rides in a trailer, and
+    # gRPC's clients refuse metadata over 8 KiB: graspd drops the warnings
+    # past 4 KiB, so the call still ends with its own status and answer.
+    a = np.linspace(0, 2 * np.pi, 1024, endpoint=False)
+    d = np.stack([np.cos(a), np.sin(a), 0 * a], axis=1)
+    circle = Grasp(positions=30 * d, normals=d, friction=0.5, model="frictionless")
+    with GraspClient(graspd, timeout=60) as client:
+        with pytest.raises(GraspError) as e:
+            client.solve(circle, [0, 0, -5], options={"reportQuality": True})
+        assert e.value.code == grpc.StatusCode.FAILED_PRECONDITION, e.value
+        assert e.value.solution.status == "INFEASIBLE_WRENCH"
+        assert e.value.solution.quality == Quality(-1.0, True)
+        assert e.value.solution.warnings == []  # over the trailer's bound
+        # In a batch the same item keeps its warnings (no trailer there).
+        with skip_if_unimplemented("SolveBatch"):
+            [item] = client.solve_many([circle], [0, 0, -5], options={"reportQuality": True})
+        assert item.status == "INFEASIBLE_WRENCH" and len(" ".join(item.warnings)) > 4096
