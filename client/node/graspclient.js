@@ -58,8 +58,33 @@ function checkRequest(request, where) {
 }
 
 // graspd's item limit per SolveBatch call (graspd --help): solveMany sends
-// longer lists in several calls.
+// longer lists in several calls, each also within DEFAULT_BATCH_BYTES
+// serialized bytes (graspd's --max-message-bytes is 4 MiB by default).
 const DEFAULT_BATCH_LIMIT = 1000;
+const DEFAULT_BATCH_BYTES = 4000000;
+// A SolveBatchRequest.requests field's tag and length take at most this many
+// bytes besides the item's own.
+const ITEM_FRAMING = 6;
+
+// Consecutive requests, at most `limit` of them and `bytes` of their sizes a
+// chunk; a request larger than `bytes` goes alone.
+function chunks(requests, limit, bytes) {
+  const serialize = definition['grasp.v1.SolveRequest'].serialize;
+  const out = [];
+  let start = 0;
+  let size = 0;
+  requests.forEach((r, i) => {
+    const item = serialize(r).length + ITEM_FRAMING;
+    if (i > start && (i - start >= limit || size + item > bytes)) {
+      out.push(requests.slice(start, i));
+      start = i;
+      size = 0;
+    }
+    size += item;
+  });
+  if (requests.length > start) out.push(requests.slice(start));
+  return out;
+}
 
 // The trailer in which graspd returns a refused Solve's answer (a serialized
 // SolveResponse without frames, timings or initial values).
@@ -106,11 +131,18 @@ function credentials({ tls = false, rootCerts } = {}) {
 class GraspClient {
   // options: timeoutMs (deadline of each call, default 10000), token (bearer),
   // tls, rootCerts, batchLimit (items per SolveBatch call, default 1000),
+  // batchBytes (serialized bytes per SolveBatch call, default 4 000 000),
   // channelOptions (extra @grpc/grpc-js channel options).
   constructor(address = '127.0.0.1:50051', options = {}) {
-    const { timeoutMs = 10000, token, batchLimit = DEFAULT_BATCH_LIMIT, channelOptions = {} } = options;
+    const {
+      timeoutMs = 10000, token, batchLimit = DEFAULT_BATCH_LIMIT, batchBytes = DEFAULT_BATCH_BYTES,
+      channelOptions = {},
+    } = options;
     if (!Number.isInteger(batchLimit) || batchLimit < 1) {
       throw new RangeError(`batchLimit must be a positive integer, got ${batchLimit}`);
+    }
+    if (!Number.isInteger(batchBytes) || batchBytes < 1) {
+      throw new RangeError(`batchBytes must be a positive integer, got ${batchBytes}`);
     }
     // Answers can be larger than requests (forces, frames): no client cap.
     this.stub = new grasp.GraspForceOptimizer(address, credentials(options),
@@ -118,6 +150,7 @@ class GraspClient {
     this.timeoutMs = timeoutMs;
     this.token = token;
     this.batchLimit = batchLimit;
+    this.batchBytes = batchBytes;
   }
 
   metadata(request) {
@@ -144,7 +177,8 @@ class GraspClient {
     return markSafety(await this.unary('Solve', request, request));
   }
 
-  // Many SolveRequests, one SolveBatch call per batchLimit of them. Resolves
+  // Many SolveRequests, one SolveBatch call per batchLimit of them (and per
+  // batchBytes of their serialized sizes; a larger request goes alone). Resolves
   // with a SolveResponse per request, in order, each with its own status
   // and message (refusals are data: INVALID_INPUT, INFEASIBLE_WRENCH,
   // MARGIN_UNREACHABLE carry no forces) and `safe`. Rejects with GraspError
@@ -153,8 +187,7 @@ class GraspClient {
     if (!Array.isArray(requests)) throw new TypeError('solveMany takes an array of SolveRequests');
     requests.forEach((r, i) => checkRequest(r, `requests[${i}]`));
     const answers = [];
-    for (let start = 0; start < requests.length; start += this.batchLimit) {
-      const chunk = requests.slice(start, start + this.batchLimit);
+    for (const chunk of chunks(requests, this.batchLimit, this.batchBytes)) {
       const { responses } = await this.unary('SolveBatch', { requests: chunk }, null);
       if (responses.length !== chunk.length) {
         throw new Error(`SolveBatch answered ${responses.length} items for ${chunk.length} requests`);
@@ -233,4 +266,6 @@ class GraspClient {
   }
 }
 
-module.exports = { GraspClient, GraspError, grpc, markSafety, DEFAULT_BATCH_LIMIT, PROTO };
+module.exports = {
+  GraspClient, GraspError, grpc, markSafety, DEFAULT_BATCH_LIMIT, DEFAULT_BATCH_BYTES, PROTO,
+};

@@ -197,6 +197,27 @@ test('solveMany validates its arguments and its batch limit', async () => {
   client.close();
 });
 
+// solveMany splits by bytes too (it used to split by count only, and a
+// batch over graspd's --max-message-bytes was refused whole).
+test('solveMany keeps each SolveBatch call within batchBytes', { skip: !binary }, async (t) => {
+  const small = await startGraspd(['--max-message-bytes=65536']);
+  t.after(() => small.stop());
+  const request = load('paper_gravity_margin0.json');
+  const requests = Array.from({ length: 200 }, (_, i) => ({
+    ...request, grasp: { ...request.grasp, id: `bytes-${i}` },
+  }));
+  const whole = new GraspClient(small.address);
+  await assert.rejects(whole.solveMany(requests),
+    (err) => err.code === grpc.status.RESOURCE_EXHAUSTED);
+  whole.close();
+  const split = new GraspClient(small.address, { batchBytes: 60000 });
+  const answers = await split.solveMany(requests);
+  assert.deepEqual(answers.map((a) => a.graspId), requests.map((r) => r.grasp.id));
+  assert.ok(answers.every((a) => a.status === 'OPTIMAL'));
+  assert.throws(() => new GraspClient('127.0.0.1:1', { batchBytes: 0 }), /batchBytes/);
+  split.close();
+});
+
 // protobuf's encoder drops unknown fields: a misspelt option used to be
 // solved under the default (marginFlor: the default floor).
 test('an unknown field is a TypeError naming it, before any call', async () => {
