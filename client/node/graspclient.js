@@ -36,8 +36,11 @@ function checkFields(value, typeName, where) {
   if (!type || !type.type || !Array.isArray(type.type.field)) return;
   const fields = type.type.field;
   for (const [key, v] of Object.entries(value)) {
-    const field = fields.find((f) => camel(f.name) === key || f.name === key);
+    // lowerCamelCase only: the encoder drops snake_case keys as well.
+    const field = fields.find((f) => camel(f.name) === key);
     if (!field) {
+      const spelt = fields.find((f) => camel(f.name) === camel(key));
+      if (spelt) throw new TypeError(`${where}: '${key}' must be spelt '${camel(spelt.name)}'`);
       const known = fields.map((f) => camel(f.name)).join(', ');
       throw new TypeError(`${where}: unknown field '${key}' (${typeName} has ${known})`);
     }
