@@ -34,9 +34,11 @@ namespace graspd {
 // ends with an error status, and its answer goes back in the trailer
 // grasp::convert::kRefusedAnswerTrailer, so that a planner calling Solve
 // reads the quality of a refused candidate without parsing the message.
-// Left out when over kMaxRefusedAnswerBytes (gRPC's clients refuse
-// metadata over 8 KiB by default).
-inline constexpr size_t kMaxRefusedAnswerBytes = 4096;
+// Past kMaxRefusedAnswerBytes its warnings are dropped (the status message,
+// cut at kMaxRefusalMessageBytes, still lists them): gRPC's C-core clients
+// refuse more than 8 KiB of metadata, and binary metadata may travel in
+// base64 (4/3 of its size).
+inline constexpr size_t kMaxRefusedAnswerBytes = 3072;
 void AddRefusedAnswer(const grasp::v1::SolveResponse& response,
                       grpc::CallbackServerContext* context);
 

@@ -141,9 +141,18 @@ CallEnd SolveService::EndOf(const Outcome& outcome) {
   const grasp::convert::StatusRow& row = grasp::convert::RowOf(r.status());
   if (row.grpc_code != grpc::FAILED_PRECONDITION) return {row.grpc_code, r.message()};
   // The call carries no response: the status's name and warnings travel
-  // in the message.
+  // in the message (and the answer in Solve's trailer). Both are metadata,
+  // which gRPC's C-core clients refuse past 8 KiB together: the message is
+  // cut at kMaxRefusalMessageBytes (a refusal of 770 contacts' outward
+  // normals, ~4 KB of message beside a 4 KB trailer, came back as
+  // RESOURCE_EXHAUSTED "received initial metadata size exceeds limit").
   std::string message = grasp::v1::SolveStatus_Name(r.status()) + ": " + r.message();
   for (const std::string& w : r.warnings()) message += "; warning: " + w;
+  if (message.size() > kMaxRefusalMessageBytes) {
+    const char* cut = " ... (cut; a SolveBatch item keeps every warning)";
+    message.resize(kMaxRefusalMessageBytes - std::char_traits<char>::length(cut));
+    message += cut;
+  }
   return {row.grpc_code, message};
 }
 

@@ -40,6 +40,11 @@ struct CallInfo {
 
 // Why a call (or the rest of it) is not answered. The transports map each
 // to their own code.
+// A refused solve's gRPC status message (its status, message and warnings)
+// is cut to this many bytes; with Solve's trailer (kMaxRefusedAnswerBytes,
+// grasp_service.h) it stays inside the 8 KiB of metadata gRPC's clients take.
+inline constexpr size_t kMaxRefusalMessageBytes = 3072;
+
 enum class Refusal {
   kNone,             // answered: the response holds the answer and its status
   kDraining,         // graspd is shutting down

@@ -296,22 +296,28 @@ def test_rank_candidates_example(graspd):
 
 
 def test_a_refused_solve_carries_its_answer_within_the_trailer_bound(graspd):
-    # 1 024 frictionless contacts on a circle, normals outward: G has rank 2
+    # n frictionless contacts on a circle, normals outward: G has rank 2
     # (INFEASIBLE_WRENCH for gravity) and the outward-normals warning lists
-    # every contact, ~5 KB. The refused answer rides in a trailer, and
-    # gRPC's clients refuse metadata over 8 KiB: graspd drops the warnings
-    # past 4 KiB, so the call still ends with its own status and answer.
-    a = np.linspace(0, 2 * np.pi, 1024, endpoint=False)
-    d = np.stack([np.cos(a), np.sin(a), 0 * a], axis=1)
-    circle = Grasp(positions=30 * d, normals=d, friction=0.5, model="frictionless")
+    # every contact (~5 bytes each). The warnings travel in the status
+    # message and the answer in a trailer, and gRPC's clients refuse more
+    # than 8 KiB of metadata in all: graspd cuts the message at 3 KiB and
+    # drops the trailer's warnings past 3 KiB, so the call still ends with
+    # its own status and answer. (770 contacts, ~4 KB of each, came back as
+    # RESOURCE_EXHAUSTED "received initial metadata size exceeds limit".)
     with GraspClient(graspd, timeout=60) as client:
-        with pytest.raises(GraspError) as e:
-            client.solve(circle, [0, 0, -5], options={"reportQuality": True})
-        assert e.value.code == grpc.StatusCode.FAILED_PRECONDITION, e.value
-        assert e.value.solution.status == "INFEASIBLE_WRENCH"
-        assert e.value.solution.quality == Quality(-1.0, True)
-        assert e.value.solution.warnings == []  # over the trailer's bound
-        # In a batch the same item keeps its warnings (no trailer there).
+        for n in (300, 600, 770, 1024):
+            a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+            d = np.stack([np.cos(a), np.sin(a), 0 * a], axis=1)
+            circle = Grasp(positions=30 * d, normals=d, friction=0.5, model="frictionless")
+            with pytest.raises(GraspError) as e:
+                client.solve(circle, [0, 0, -5], options={"reportQuality": True})
+            assert e.value.code == grpc.StatusCode.FAILED_PRECONDITION, (n, e.value)
+            assert len(e.value.message) <= 3072
+            assert e.value.solution.status == "INFEASIBLE_WRENCH"
+            assert e.value.solution.quality == Quality(-1.0, True)
+            if n == 300:  # small enough to keep its warnings
+                assert any("point away" in w for w in e.value.solution.warnings)
+        # In a batch the same item keeps its warnings (no metadata there).
         with skip_if_unimplemented("SolveBatch"):
             [item] = client.solve_many([circle], [0, 0, -5], options={"reportQuality": True})
         assert item.status == "INFEASIBLE_WRENCH" and len(" ".join(item.warnings)) > 4096
