@@ -295,37 +295,29 @@ bool Prepare(const Grasp& grasp, const Wrench& wrench, const SolverOptions& opti
   return true;
 }
 
-// Inward normals point into the object. The point nearest (least squares) to
-// every contact's normal line is inside it for any convex-ish grasp and does
-// not depend on the normals' signs; most normals pointing away from it, or
-// one pointing right away, is a likely sign error.
+// Inward normals point into the object: on a convex object every inward
+// normal n at p has n . (c - p) >= 0 for any point c of it, the contacts'
+// centroid included (which does not depend on the normals' signs). Most
+// normals pointing away from the centroid, or one turned right round from
+// it, is a likely sign error, and never so on a convex grasp. (The point
+// nearest every normal line, used before, lies outside thin objects, far
+// along a pinch's two lines: it warned inward grasps on ellipsoids.)
 void AddOutwardNormalsWarning(const GraspModel& model, std::vector<std::string>* warnings) {
   const int k = model.contact_count();
   if (k < 2) return;
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
   for (const ContactFrame& f : model.frames()) centroid += f.position;
   centroid /= k;
-  // Parallel normals leave the lines' nearest point free along them: a small
-  // pull towards the centroid fixes it.
-  const double pull = 1e-3 * k;
-  Eigen::Matrix3d a = pull * Eigen::Matrix3d::Identity();
-  Eigen::Vector3d b = pull * centroid;
-  for (const ContactFrame& f : model.frames()) {
-    const Eigen::Matrix3d off = Eigen::Matrix3d::Identity() - f.normal * f.normal.transpose();
-    a += off;
-    b += off * f.position;
-  }
-  const Eigen::Vector3d inside = a.ldlt().solve(b);
-  // The cosine of the angle between a normal and the way to the interior.
+  // n . (c - p) / |c - p|: the cosine of a normal's angle to the centroid.
   const auto towards = [&](int i) {
     const ContactFrame& f = model.frame(i);
-    const Eigen::Vector3d to = inside - f.position;
+    const Eigen::Vector3d to = centroid - f.position;
     const double length = to.norm();
-    return length > 0.0 ? f.normal.dot(to) / length : 1.0;
+    return length > 0.0 ? f.normal.dot(to) / length : 0.0;
   };
-  // Most normals away from the interior, or one turned right round (over
-  // 120 degrees off: one flipped normal of four on the paper's sphere was
-  // solved OPTIMAL at 98 times the load, that finger pulling the surface).
+  // Over 120 degrees off: one flipped normal of four on the paper's sphere
+  // was solved OPTIMAL at 98 times the load, unwarned, that finger pulling
+  // the surface.
   constexpr double kTurnedRound = -0.5;
   int outward = 0, turned = 0;
   for (int i = 0; i < k; ++i) {
@@ -335,17 +327,16 @@ void AddOutwardNormalsWarning(const GraspModel& model, std::vector<std::string>*
   }
   const bool most = 2 * outward > k;
   if (!most && turned == 0) return;
-  const auto away = [&](int i) { return most ? towards(i) < 0.0 : towards(i) < kTurnedRound; };
+  const double bound = most ? 0.0 : kTurnedRound;
   // Only a warning formats (and allocates).
   std::ostringstream out;
   const int listed = most ? outward : turned;
   out << (listed == 1 ? "the normal of contact " : "normals of contacts ");
   for (int i = 0, n = 0; i < k; ++i) {
-    if (away(i)) out << (n++ ? ", " : "") << i;
+    if (towards(i) < bound) out << (n++ ? ", " : "") << i;
   }
   out << (listed == 1 ? " points" : " point")
-      << " away from the grasp's interior (the point nearest every normal line); "
-         "normals must point into the object";
+      << " away from the contacts' centroid; normals must point into the object";
   warnings->push_back(out.str());
 }
 

@@ -674,6 +674,38 @@ TEST(RobotAnswers, OneNormalTurnedRoundIsWarnedByIndex) {
     }
   }
   EXPECT_GE(warned, flips * 9 / 10);  // 60 of 60 when written
+  // Inward normals on thin convex objects are never warned: measured from
+  // the lines' nearest point (far along a pinch's two lines, outside the
+  // object) this rule warned 6-13 % of grasps on 3:1 and 10:1 ellipsoids.
+  std::mt19937 rng(7);
+  std::normal_distribution<double> normal;
+  int grasps = 0;
+  for (const Eigen::Vector3d axes :
+       {Eigen::Vector3d(30, 10, 10), Eigen::Vector3d(100, 10, 10), Eigen::Vector3d(100, 30, 3)}) {
+    for (int trial = 0; trial < 100; ++trial) {
+      Grasp g;
+      const int k = 2 + trial % 5;
+      for (int i = 0; i < k; ++i) {
+        Eigen::Vector3d u(normal(rng), normal(rng), normal(rng));
+        const Eigen::Vector3d p = axes.cwiseProduct(u.normalized());
+        Contact c;
+        c.position = p;
+        c.normal = -p.cwiseQuotient(axes.cwiseProduct(axes)).normalized();  // inward
+        c.friction = 0.5;
+        c.torsional_friction = 1.0;
+        g.contacts.push_back(c);
+      }
+      SolverOptions o;
+      o.method = Method::kInitialOnly;
+      const SolveSummary r = Solve(g, testing::PaperGravity(), o);
+      ++grasps;
+      for (const std::string& w : r.warnings) {
+        EXPECT_EQ(w.find("into the object"), std::string::npos)
+            << "axes " << axes.transpose() << ": " << w;
+      }
+    }
+  }
+  EXPECT_EQ(grasps, 300);
 }
 
 TEST(RobotAnswers, AnExplicitFloorIsNeverLowered) {
