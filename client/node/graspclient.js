@@ -30,12 +30,29 @@ const grasp = grpc.loadPackageDefinition(definition).grasp.v1;
 // naming it (as Python's json_format and graspctl refuse it).
 const camel = (name) => name.replace(/_([a-z0-9])/g, (_, c) => c.toUpperCase());
 
+// An enum given by name must be one of its values' names (the encoder
+// turns any other string into the UNSPECIFIED default: model 'FRICTIONLES'
+// was solved as a soft finger); numbers pass as they are.
+function checkEnum(value, typeName, where) {
+  if (typeof value !== 'string') return;
+  const type = definition[`grasp.v1.${typeName}`];
+  if (!type || !type.type || !Array.isArray(type.type.value)) return;
+  const names = type.type.value.map((v) => v.name);
+  if (!names.includes(value)) {
+    throw new TypeError(`${where}: '${value}' is not a ${typeName} (one of ${names.join(', ')})`);
+  }
+}
+
 function checkFields(value, typeName, where) {
   if (value === null || value === undefined || typeof value !== 'object') return;
   const type = definition[`grasp.v1.${typeName}`];
   if (!type || !type.type || !Array.isArray(type.type.field)) return;
   const fields = type.type.field;
+  // Decoded messages carry a key per oneof (proto3 optional fields'
+  // synthetic '_tangent', '_marginFloor', ...), which the encoder ignores.
+  const oneofs = (type.type.oneofDecl || []).map((o) => o.name);
   for (const [key, v] of Object.entries(value)) {
+    if (oneofs.includes(key)) continue;
     // lowerCamelCase only: the encoder drops snake_case keys as well.
     const field = fields.find((f) => camel(f.name) === key);
     if (!field) {
@@ -43,6 +60,11 @@ function checkFields(value, typeName, where) {
       if (spelt) throw new TypeError(`${where}: '${key}' must be spelt '${camel(spelt.name)}'`);
       const known = fields.map((f) => camel(f.name)).join(', ');
       throw new TypeError(`${where}: unknown field '${key}' (${typeName} has ${known})`);
+    }
+    if (field.type === 'TYPE_ENUM') {
+      if (Array.isArray(v)) v.forEach((e, i) => checkEnum(e, field.typeName, `${where}.${key}[${i}]`));
+      else checkEnum(v, field.typeName, `${where}.${key}`);
+      continue;
     }
     if (field.type !== 'TYPE_MESSAGE') continue;
     if (field.label === 'LABEL_REPEATED' && Array.isArray(v)) {

@@ -7,7 +7,7 @@ const fs = require('node:fs');
 const os = require('node:os');
 const path = require('node:path');
 const { test, before, after } = require('node:test');
-const { GraspClient, grpc } = require('../graspclient');
+const { GraspClient, grpc, PROTO } = require('../graspclient');
 const { available, startGraspd, skipIfUnimplemented } = require('../support/graspd');
 
 const DATA = path.join(__dirname, '..', '..', '..', 'tests', 'data');
@@ -231,6 +231,20 @@ test('an unknown field is a TypeError naming it, before any call', async () => {
   await assert.rejects(client.solveMany([request, bad]), (err) => err instanceof TypeError &&
     /requests\[1\]\.grasp\.contacts\[1\]: unknown field 'frition'/.test(err.message));
   await assert.rejects(client.solveMany([request, null]), /requests\[1\] must be a SolveRequest/);
+  // A misspelt enum name was encoded as the UNSPECIFIED default.
+  const frictionless = { ...request.grasp.contacts[0], model: 'FRICTIONLES' };
+  const enumTypo = { ...request, grasp: { ...request.grasp, contacts: [frictionless] } };
+  await assert.rejects(client.solve(enumTypo),
+    /request\.grasp\.contacts\[0\]\.model: 'FRICTIONLES' is not a ContactModel \(one of .*FRICTIONLESS/);
+  await assert.rejects(client.solve({ ...request, options: { frictionConvention: 'PAPPER' } }),
+    /'PAPPER' is not a FrictionConvention/);
+  // What the client's own decoder gives back (with its oneof keys) passes.
+  const T = require('@grpc/proto-loader').loadSync(PROTO, {
+    keepCase: false, enums: String, longs: Number, defaults: true, oneofs: true,
+  })['grasp.v1.SolveRequest'];
+  const decoded = T.deserialize(T.serialize({ ...request, options: { marginFloor: 0.2 } }));
+  assert.ok('_marginFloor' in decoded.options);
+  await assert.rejects(client.solve(decoded), (err) => err.code === grpc.status.UNAVAILABLE);
   // snake_case is dropped by the encoder too: named with its spelling.
   const snake = { ...request, options: { margin_floor: 0.3 } };
   await assert.rejects(client.solve(snake), /request\.options: 'margin_floor' must be spelt 'marginFloor'/);
