@@ -245,7 +245,7 @@ bool Parse(int argc, char** argv, CommandLine* line, Args* a, std::string* error
   } catch (const CLI::CallForHelp&) {
     throw;
   } catch (const CLI::ParseError& e) {
-    *error = grasp::cli::ParseErrorMessage(e, "graspctl " + a->command);
+    *error = grasp::cli::ParseErrorMessage(e, line->app(), "graspctl " + a->command);
     return false;
   }
   if (!a->token_file.empty()) {

@@ -227,7 +227,7 @@ bool ParseConfig(int argc, char** argv, Config* config, bool* exit_now, std::str
     return true;
   } catch (const CLI::ParseError& e) {
     *error = dynamic_cast<const CLI::ExtrasError*>(&e) != nullptr
-                 ? grasp::cli::ParseErrorMessage(e, "graspd")
+                 ? grasp::cli::ParseErrorMessage(e, app, "graspd")
                  : std::string(e.what()) + " (see --help)";
     return false;
   }

@@ -83,6 +83,8 @@ def test_help_and_unknown_commands(graspctl):
     # Named in the command line's order (it read "does not take 3 --ids 5 --rate").
     out = run(graspctl, "solve", "--local", "--rate", "5", "--ids", "3")
     assert out.returncode == 2 and "does not take --rate 5 --ids 3 (" in out.stderr, out.stderr
+    out = run(graspctl, "solve", "--local", "foo bar", "baz")  # one argument with a space
+    assert out.returncode == 2 and "does not take 'foo bar' baz (" in out.stderr, out.stderr
     # A missing value names the flag.
     out = run(graspctl, "solve", "--local", "--request")
     assert out.returncode == 2 and "--request" in out.stderr

@@ -207,20 +207,22 @@ inline bool ApplyEnvironment(const Formatter& formatter, std::string* error) {
 
 // A parse error in the project's words. CLI11 says "The following
 // arguments were not expected: x --bogus" for anything a command does not
-// take; this names the command and where its flags are listed.
-inline std::string ParseErrorMessage(const CLI::ParseError& e, const std::string& command) {
+// take, last first ("1 --warmup" for "--warmup 1"); this names them in the
+// command line's order (from the app's remaining arguments, each quoted
+// when it has a space), the command, and where its flags are listed.
+inline std::string ParseErrorMessage(const CLI::ParseError& e, const CLI::App& app,
+                                     const std::string& command) {
   std::string why = e.what();
   if (dynamic_cast<const CLI::ExtrasError*>(&e) != nullptr) {
-    const std::size_t colon = why.find(": ");
-    const std::string listed = colon == std::string::npos ? why : why.substr(colon + 2);
-    // CLI11 lists the arguments it did not take last first ("1 --warmup"
-    // for "--warmup 1"): put them back in the command line's order.
-    std::vector<std::string> words;
-    std::istringstream in(listed);
-    for (std::string w; in >> w;) words.push_back(w);
     std::string extras;
-    for (auto w = words.rbegin(); w != words.rend(); ++w)
-      extras += (extras.empty() ? "" : " ") + *w;
+    for (const std::string& arg : app.remaining(/*recurse=*/true)) {
+      if (!extras.empty()) extras += " ";
+      extras += arg.find(' ') == std::string::npos ? arg : "'" + arg + "'";
+    }
+    if (extras.empty()) {  // (not expected: CLI11 keeps them) its own list
+      const std::size_t colon = why.find(": ");
+      extras = colon == std::string::npos ? why : why.substr(colon + 2);
+    }
     return "'" + command + "' does not take " + extras + " (" + command +
            " --help lists what it takes)";
   }
