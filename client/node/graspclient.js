@@ -272,7 +272,12 @@ class GraspClient {
   // Calls onIteration(iteration) per streamed iterate; resolves with the
   // final SolveResponse.
   streamIterations(request, onIteration) {
-    checkRequest(request, 'request');
+    // A bad request rejects, as solve's does (it does not throw).
+    try {
+      checkRequest(request, 'request');
+    } catch (err) {
+      return Promise.reject(err);
+    }
     return new Promise((resolve, reject) => {
       const call = this.stub.StreamIterations(request, this.metadata(request),
         { deadline: this.deadline() });

@@ -299,7 +299,7 @@ grpc::ServerUnaryReactor* GraspService::Solve(grpc::CallbackServerContext* conte
     refused.refusal = Refusal::kAtCapacity;
     refused.label = "rejected";
     refused.message = "server at capacity (" + std::to_string(pool_.capacity()) +
-                      " solver tasks queued, --max-inflight)";
+                      " solver tasks queued, --max-inflight and --max-batches)";
     End(call.get(), std::move(refused), nullptr);
   }
   return reactor;
@@ -425,7 +425,7 @@ grpc::ServerUnaryReactor* GraspService::SolveBatch(grpc::CallbackServerContext* 
     out.refusal = Refusal::kAtCapacity;
     out.label = "rejected";
     out.message = "server at capacity (" + std::to_string(pool_.capacity()) +
-                  " solver tasks queued, --max-inflight)";
+                  " solver tasks queued, --max-inflight and --max-batches)";
     End(call.get(), std::move(out), nullptr);
     return reactor;
   }

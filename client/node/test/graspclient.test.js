@@ -248,7 +248,7 @@ test('an unknown field is a TypeError naming it, before any call', async () => {
   // snake_case is dropped by the encoder too: named with its spelling.
   const snake = { ...request, options: { margin_floor: 0.3 } };
   await assert.rejects(client.solve(snake), /request\.options: 'margin_floor' must be spelt 'marginFloor'/);
-  assert.throws(() => client.streamIterations(typo, () => {}), /unknown field 'marginFlor'/);
+  await assert.rejects(client.streamIterations(typo, () => {}), /unknown field 'marginFlor'/);
   const stream = client.solveStream([typo]);
   await assert.rejects(stream.next(), /solveStream request 0\.options: unknown field 'marginFlor'/);
   client.close();
