@@ -205,9 +205,7 @@ grpc::Status GraspService::WatchTraces(grpc::ServerContext* context, const grpc:
       return finish(grpc::Status(grpc::UNAVAILABLE, "graspd is draining; watch elsewhere"));
     }
     for (const TraceHub::EventPtr& e : events) {
-      watch.WaitStarting();
-      reading = writer->Write(*e);
-      watch.WaitDone();
+      reading = watch.Timed([&] { return writer->Write(*e); });
       if (!reading) break;
     }
   }
@@ -228,6 +226,13 @@ bool GraspService::RunsInline(const grasp::v1::SolveRequest& request) {
           o.method() == grasp::v1::INITIAL_ONLY) &&
          !o.report_quality() && o.max_iterations() == 0 && o.max_initial_iterations() == 0 &&
          request.grasp().contacts_size() <= kInlineMaxContacts;
+}
+
+void GraspService::RefuseAtPoolCapacity(Outcome* out) const {
+  out->refusal = Refusal::kAtCapacity;
+  out->label = "rejected";
+  out->message = "server at capacity (" + std::to_string(pool_.capacity()) +
+                 " solver tasks queued, --max-inflight and --max-batches)";
 }
 
 void GraspService::End(PendingCall* call, Outcome outcome, grasp::v1::SolveResponse* answer) {
@@ -296,10 +301,7 @@ grpc::ServerUnaryReactor* GraspService::Solve(grpc::CallbackServerContext* conte
   if (queued) {
     service_->metrics()->CountUnarySolve(false);
   } else {
-    refused.refusal = Refusal::kAtCapacity;
-    refused.label = "rejected";
-    refused.message = "server at capacity (" + std::to_string(pool_.capacity()) +
-                      " solver tasks queued, --max-inflight and --max-batches)";
+    RefuseAtPoolCapacity(&refused);
     End(call.get(), std::move(refused), nullptr);
   }
   return reactor;
@@ -319,10 +321,7 @@ grpc::Status GraspService::StreamIterations(grpc::ServerContext* context,
   StallWatchdog::Watch watch(&watchdog_, [context] { context->TryCancel(); });
   call.stalled = [&watch] { return watch.stalled(); };
   const EventSink sink = [writer, &watch](const grasp::v1::SolveEvent& e) {
-    watch.WaitStarting();
-    const bool ok = writer->Write(e);
-    watch.WaitDone();
-    return ok;
+    return watch.Timed([&] { return writer->Write(e); });
   };
   Outcome out = service_->Serve(call, request, &sink);
   if (out.refusal == Refusal::kNone &&
@@ -422,10 +421,7 @@ grpc::ServerUnaryReactor* GraspService::SolveBatch(grpc::CallbackServerContext* 
   if (queued == 0) {
     // Nothing runs the batch: refused as a full pool (admission should
     // have refused it first).
-    out.refusal = Refusal::kAtCapacity;
-    out.label = "rejected";
-    out.message = "server at capacity (" + std::to_string(pool_.capacity()) +
-                  " solver tasks queued, --max-inflight and --max-batches)";
+    RefuseAtPoolCapacity(&out);
     End(call.get(), std::move(out), nullptr);
     return reactor;
   }
@@ -452,10 +448,7 @@ grpc::Status GraspService::SolveStream(
   // --stream-idle-timeout the stream is ended.
   StallWatchdog::Watch idle(&idle_watchdog_, [context] { context->TryCancel(); });
   const auto next_request = [&](grpc::ByteBuffer* bytes) {
-    idle.WaitStarting();
-    const bool read = stream->Read(bytes);
-    idle.WaitDone();
-    return read;
+    return idle.Timed([&] { return stream->Read(bytes); });
   };
   Metrics* metrics = service_->metrics();
   int index = 0;
@@ -480,9 +473,7 @@ grpc::Status GraspService::SolveStream(
     // is answered. (Checked after the write, a drain that a client started
     // on reading the answer could end the stream before its next request.)
     const bool drain_seen = service_->draining();
-    watch.WaitStarting();
-    const bool written = stream->Write(item.response);
-    watch.WaitDone();
+    const bool written = watch.Timed([&] { return stream->Write(item.response); });
     if (!written) break;
     if (drain_seen) {
       out.refusal = Refusal::kDraining;

@@ -129,6 +129,8 @@ class GraspService final : public grpc::Service {
   // Counts and logs the call, and returns its status.
   grpc::Status Finish(const CallInfo& call, std::chrono::steady_clock::time_point start,
                       const Outcome& outcome);
+  // The solver pool's queue is full (admission should have refused first).
+  void RefuseAtPoolCapacity(Outcome* out) const;
   void BatchLane(const std::shared_ptr<BatchCall>& call);
   void EndBatch(BatchCall* call);
 

@@ -38,6 +38,14 @@ class StallWatchdog {
     Watch& operator=(const Watch&) = delete;
     void WaitStarting();
     void WaitDone();
+    // wait() (a write to the client or a read from it) timed as one wait.
+    template <class Wait>
+    bool Timed(Wait&& wait) {
+      WaitStarting();
+      const bool done = wait();
+      WaitDone();
+      return done;
+    }
     // Whether the watchdog ended this stream.
     bool stalled() const;
 
