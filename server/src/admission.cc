@@ -3,19 +3,7 @@
 namespace graspd {
 
 Admission::Admission(int max_unary, int max_streams, int max_batches)
-    : max_unary_(max_unary), max_streams_(max_streams), max_batches_(max_batches) {}
-
-int Admission::limit(Pool pool) const {
-  switch (pool) {
-    case Pool::kUnary:
-      return max_unary_;
-    case Pool::kStream:
-      return max_streams_;
-    case Pool::kBatch:
-      return max_batches_;
-  }
-  return 0;
-}
+    : limits_{max_unary, max_streams, max_batches} {}
 
 Admission::Ticket::~Ticket() {
   if (count_ == nullptr) return;
@@ -25,9 +13,7 @@ Admission::Ticket::~Ticket() {
 
 Admission::Ticket Admission::Admit(Pool pool) {
   if (draining_) return {};
-  std::atomic<int>* count = pool == Pool::kUnary    ? &unary_
-                            : pool == Pool::kStream ? &streams_
-                                                    : &batches_;
+  std::atomic<int>* count = &counts_[Index(pool)];
   // Counted before the check so that concurrent callers never overshoot.
   if (count->fetch_add(1) >= limit(pool)) {
     count->fetch_sub(1);

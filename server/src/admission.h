@@ -5,13 +5,14 @@
 // refused at once (never queued), and once draining every new call is.
 #pragma once
 
+#include <array>
 #include <atomic>
 
 namespace graspd {
 
 class Admission {
  public:
-  enum class Pool { kUnary, kStream, kBatch };
+  enum class Pool { kUnary, kStream, kBatch };  // (indexes limits_ and counts_)
 
   Admission(int max_unary, int max_streams, int max_batches);
 
@@ -35,7 +36,7 @@ class Admission {
 
   // A ticket, or an empty one when the pool is full or graspd is draining.
   Ticket Admit(Pool pool);
-  int limit(Pool pool) const;
+  int limit(Pool pool) const { return limits_[Index(pool)]; }
 
   // From now on every call is refused; admitted calls finish.
   void StartDraining() { draining_ = true; }
@@ -44,12 +45,10 @@ class Admission {
   int admitted() const { return admitted_.load(); }
 
  private:
-  const int max_unary_;
-  const int max_streams_;
-  const int max_batches_;
-  std::atomic<int> unary_{0};
-  std::atomic<int> streams_{0};
-  std::atomic<int> batches_{0};
+  static constexpr int kPools = 3;
+  static int Index(Pool pool) { return static_cast<int>(pool); }
+  const std::array<int, kPools> limits_;
+  std::array<std::atomic<int>, kPools> counts_{};  // calls holding a place, per pool
   std::atomic<int> admitted_{0};
   std::atomic<bool> draining_{false};
 };
