@@ -105,10 +105,9 @@ bool NewtonStep(const OptimizeContext& c, NewtonWorkspace* w, const Eigen::Vecto
   // The exact step has -g . d = d^T H d (up to g's round-off); elimination
   // that lost its digits (see NullSpaceStep) breaks it.
   const bool solved = w->solver.Solve(p, step);
-  if (solved &&
-      std::abs(-projected.dot(step->dh) - step->decrement_squared) <=
-          1e-6 * step->decrement_squared + 1e-12 * projected.norm() * step->dh.norm() &&
-      Descends(projected, w, step)) {
+  if (solved && Descends(projected, w, step) &&
+      std::abs(w->slope - step->decrement_squared) <=
+          1e-6 * step->decrement_squared + 1e-12 * projected.norm() * step->dh.norm()) {
     return true;
   }
   // Past here a step that lost its digits may come with d^T H d <= 0 (near
