@@ -313,12 +313,12 @@ int ReportRpcError(const Args& args, const grpc::Status& status) {
 int SolveCommand(const Args& args, const grasp::v1::SolveRequest& request) {
   if (args.local) return Report(SolveLocally(request, {}), args.json);
   graspctl::Remote remote(args.remote);
-  grasp::v1::SolveResponse response, refused;
-  bool has_refused = false;
-  const grpc::Status status = remote.Solve(request, &response, &refused, &has_refused);
+  grasp::v1::SolveResponse response;
+  std::optional<grasp::v1::SolveResponse> refused;
+  const grpc::Status status = remote.Solve(request, &response, &refused);
   // A refused solve is reported as --local reports it (its answer, and the
   // exit status of its own status), from graspd's trailer.
-  if (!status.ok() && has_refused) return Report(refused, args.json);
+  if (refused) return Report(*refused, args.json);
   if (!status.ok()) return ReportRpcError(args, status);
   return Report(response, args.json);
 }

@@ -35,21 +35,21 @@ void Remote::Prepare(grpc::ClientContext* context) const {
 }
 
 grpc::Status Remote::Solve(const grasp::v1::SolveRequest& request,
-                           grasp::v1::SolveResponse* response, grasp::v1::SolveResponse* refused,
-                           bool* has_refused) {
+                           grasp::v1::SolveResponse* response,
+                           std::optional<grasp::v1::SolveResponse>* refused) {
   grpc::ClientContext context;
   Prepare(&context);
   if (!request.grasp().id().empty()) context.AddMetadata("x-grasp-id", request.grasp().id());
   const grpc::Status status =
       grasp::v1::GraspForceOptimizer::NewStub(channel_)->Solve(&context, request, response);
-  if (has_refused != nullptr) *has_refused = false;
-  if (!status.ok() && refused != nullptr && has_refused != nullptr) {
-    const auto& trailers = context.GetServerTrailingMetadata();
-    const auto it = trailers.find(grasp::convert::kRefusedAnswerTrailer);
-    if (it != trailers.end()) {
-      *has_refused =
-          refused->ParseFromArray(it->second.data(), static_cast<int>(it->second.size()));
-    }
+  if (refused == nullptr) return status;
+  refused->reset();
+  if (status.ok()) return status;
+  const auto& trailers = context.GetServerTrailingMetadata();
+  const auto it = trailers.find(grasp::convert::kRefusedAnswerTrailer);
+  if (it != trailers.end() &&
+      !refused->emplace().ParseFromArray(it->second.data(), static_cast<int>(it->second.size()))) {
+    refused->reset();
   }
   return status;
 }

@@ -7,6 +7,7 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <ostream>
 #include <string>
 
@@ -32,9 +33,9 @@ class Remote {
 
   // Each returns a gRPC status; output goes to out.
   // On a refusal (an error status) *refused gets graspd's answer from its
-  // trailer, when it sent one, and *has_refused says so.
+  // trailer, when it sent one that parses.
   grpc::Status Solve(const grasp::v1::SolveRequest& request, grasp::v1::SolveResponse* response,
-                     grasp::v1::SolveResponse* refused = nullptr, bool* has_refused = nullptr);
+                     std::optional<grasp::v1::SolveResponse>* refused = nullptr);
   // Calls on_event for every SolveEvent; stops early if it returns false.
   grpc::Status Stream(const grasp::v1::SolveRequest& request,
                       const std::function<bool(const grasp::v1::SolveEvent&)>& on_event);
