@@ -419,14 +419,9 @@ def stream_request(index: int, item: StreamItem,
     if not isinstance(item, tuple) or len(item) not in (2, 3) or not isinstance(item[0], Grasp):
         raise TypeError(f"solve_stream item {index} must be (grasp, force) or "
                         f"(grasp, force, torque), not {type(item).__name__}")
-    vectors = []
-    for name, value in zip(("force", "torque"), (item[1], item[2] if len(item) == 3 else (0, 0, 0))):
-        arr = np.asarray(value, dtype=float)
-        if arr.shape != (3,):
-            raise ValueError(f"solve_stream item {index}: {name} must have 3 entries, "
-                             f"got shape {arr.shape}")
-        vectors.append(arr.tolist())
-    return solve_request(item[0], vectors[0], vectors[1], options)
+    torque = item[2] if len(item) == 3 else (0, 0, 0)
+    with _naming(f"solve_stream item {index}"):
+        return solve_request(item[0], item[1], torque, options)
 
 
 class StreamRequests:
@@ -561,7 +556,7 @@ def batch_requests(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
     requests = []
     for i, (g, f, t, o) in enumerate(zip(items.grasps, items.forces.tolist(),
                                          items.torques.tolist(), items.options)):
-        with _naming_item(i):
+        with _naming(f"grasps[{i}]"):
             requests.append(solve_request(g, f, t, o))
     batches = []
     for chunk in _chunks([r.ByteSize() + _ITEM_FRAMING for r in requests], batch_limit,
@@ -573,14 +568,14 @@ def batch_requests(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
 
 
 @contextlib.contextmanager
-def _naming_item(index: int):
-    """A malformed grasp's ValueError or TypeError, prefixed with its index
-    in solve_many's grasps (the batch is not sent)."""
+def _naming(item: str):
+    """A malformed item's ValueError or TypeError, prefixed with the item
+    ("grasps[3]", "solve_stream item 2"); nothing of it is sent."""
     try:
         yield
     except (ValueError, TypeError) as e:
         kind = TypeError if isinstance(e, TypeError) else ValueError
-        raise kind(f"grasps[{index}]: {e}") from None
+        raise kind(f"{item}: {e}") from None
 
 
 class EncodedBatch(NamedTuple):
@@ -613,7 +608,7 @@ def encoded_batches(grasps: Union[Grasp, Sequence[Grasp]], forces: ArrayLike,
     for i, g in enumerate(items.grasps):
         known = checked.get(id(g))
         if known is None:
-            with _naming_item(i):
+            with _naming(f"grasps[{i}]"):
                 known = checked[id(g)] = (g.contacts(), _id_bytes(g.id))
         contacts.append(known[0])
         ids.append(known[1])
