@@ -61,16 +61,12 @@ function checkFields(value, typeName, where) {
       const known = fields.map((f) => camel(f.name)).join(', ');
       throw new TypeError(`${where}: unknown field '${key}' (${typeName} has ${known})`);
     }
-    if (field.type === 'TYPE_ENUM') {
-      if (Array.isArray(v)) v.forEach((e, i) => checkEnum(e, field.typeName, `${where}.${key}[${i}]`));
-      else checkEnum(v, field.typeName, `${where}.${key}`);
-      continue;
-    }
-    if (field.type !== 'TYPE_MESSAGE') continue;
+    const check = { TYPE_ENUM: checkEnum, TYPE_MESSAGE: checkFields }[field.type];
+    if (!check) continue;
     if (field.label === 'LABEL_REPEATED' && Array.isArray(v)) {
-      v.forEach((item, i) => checkFields(item, field.typeName, `${where}.${key}[${i}]`));
+      v.forEach((item, i) => check(item, field.typeName, `${where}.${key}[${i}]`));
     } else {
-      checkFields(v, field.typeName, `${where}.${key}`);
+      check(v, field.typeName, `${where}.${key}`);
     }
   }
 }
