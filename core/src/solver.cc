@@ -640,6 +640,21 @@ void BlendWarmStart(SolveWorkspace* run, double clearance, Eigen::VectorXd* x, S
   }
 }
 
+// The first contact pressed by less than 1e-9 of the largest normal force.
+// Where the equilibrium pins a contact's force at 0 (seen on a box held by
+// frictionless contacts and one hard finger: only the finger's friction
+// could balance that contact, and nothing balances the finger's torque),
+// both starts leave it at ~1e-31 of the load, psi's barrier there is ~1e27
+// times the rest, and Newton, lifting such a contact ~2x per step, stalls.
+std::optional<int> NearlyUnpressedContact(const Eigen::VectorXd& f) {
+  const auto normals = internal::ForceRows(f).col(internal::kNormalSlot);
+  const double largest = normals.maxCoeff();
+  for (int i = 0; i < normals.size(); ++i) {
+    if (!(normals[i] >= 1e-9 * largest)) return i;
+  }
+  return std::nullopt;
+}
+
 // Step 3: optimise from run->result.x; sets the status.
 void Optimize(SolveWorkspace* run, SolveSummary* s) {
   const SolverOptions& o = run->problem.options;
@@ -663,6 +678,15 @@ void Optimize(SolveWorkspace* run, SolveSummary* s) {
       s->message = "stopped at max_iterations before the Newton certificate";
     } else {
       s->message = r.message;
+    }
+    if (const std::optional<int> i = NearlyUnpressedContact(r.x)) {
+      const auto normals = internal::ForceRows(r.x).col(internal::kNormalSlot);
+      std::ostringstream out;
+      out << "; contact " << *i << " is pressed by only "
+          << Format(normals[*i] / normals.maxCoeff())
+          << " of the largest normal force and Newton cannot lift it: the equilibrium likely "
+             "pins its force at 0 (no balancing force presses it), and psi then has no minimum";
+      s->message += out.str();
     }
   }
 }

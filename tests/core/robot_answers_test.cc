@@ -473,6 +473,47 @@ TEST(RobotAnswers, NearTheConesEdgeTheCertificateHoldsInAnyUnit) {
   }
 }
 
+// A box held by four frictionless contacts and one hard finger: only the
+// finger's friction could balance contact 0's push along x, and nothing
+// balances the torque about z that pair would make, so every equilibrium
+// leaves contact 0 unpressed. Both starts press it with ~1e-31 of the load
+// and Newton cannot lift it: the answer is no certificate, and its message
+// names the contact instead of a bare "line search stalled".
+TEST(RobotAnswers, AContactTheEquilibriumLeavesUnpressedIsNamed) {
+  const ContactModel bare = ContactModel::kFrictionless;
+  const struct {
+    double px, py, pz, nz;
+    ContactModel model;
+  } rows[] = {
+      {24.4418075119844, -41.58620931799579, 17.616454200726153, -1, bare},
+      {7.602909941965208, -18.469481138825607, -17.616454200726153, 1, bare},
+      {44.4928311664622, -7.232519485519823, -17.616454200726153, 1, bare},
+      {45.832837287804956, 29.64813744924387, -17.616454200726153, 1, ContactModel::kHardFinger}};
+  Grasp g;
+  Contact pushing;
+  pushing.position = Eigen::Vector3d(54.979582163912106, -32.56536011460513, 7.68594313439765);
+  pushing.normal = Eigen::Vector3d(-1, 0, 0);
+  pushing.model = bare;
+  g.contacts.push_back(pushing);
+  for (const auto& r : rows) {
+    Contact c;
+    c.position = Eigen::Vector3d(r.px, r.py, r.pz);
+    c.normal = Eigen::Vector3d(0, 0, r.nz);
+    c.model = r.model;
+    c.friction = 0.2913247507011277;
+    g.contacts.push_back(c);
+  }
+  Wrench w;
+  w.force = Eigen::Vector3d(0, 0, -5);
+  SolverOptions o;
+  o.margin_floor = 0.0;
+  const SolveSummary s = Solve(g, w, o);
+  EXPECT_EQ(s.status, Status::kIterationLimit) << s.message;
+  EXPECT_NE(s.message.find("contact 0 is pressed by only"), std::string::npos) << s.message;
+  EXPECT_NE(s.message.find("pins its force at 0"), std::string::npos) << s.message;
+  EXPECT_LT(s.forces(0, 2), 1e-20);
+}
+
 // A planner that asks for the quality it was told, less its resolution:
 // floors 1e-4 below certified qualities (the tightened cones a sliver that
 // thin) reach the certificate. Before Newton's far steps were taken back
