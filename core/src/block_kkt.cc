@@ -28,24 +28,47 @@ class Eliminated {
   using Both = Eigen::Matrix<double, C, 1>;
 
   // z_i = H_i^-1 b_i and block i's share of s_, for b_i whose columns
-  // before First are zero (their z and s entries are exactly zero).
+  // before First are zero (their z and s entries are exactly zero) and, with
+  // a unit slot >= 0, whose last column is that slot's unit vector (the
+  // phase-I's normalisation row, sum f3 + s = 1): its z column is a column of
+  // H_i^-1 and its entries of s are z's entries in that slot, b_j . H^-1 e_q
+  // = (H^-1 b_j)_q, with no products.
   template <int First>
-  void AddBlock(int i) {
+  void AddBlock(int i, int unit) {
     const Columns& b = columns_[i];
     Columns& z = z_[i];
-    if constexpr (First > 0) {
-      z.template leftCols<First>().setZero();
-      z.template rightCols<C - First>().noalias() = inverse_[i] * b.template rightCols<C - First>();
+    constexpr int kMiddle = C - First - 1;
+    if constexpr (First > 0) z.template leftCols<First>().setZero();
+    z.template middleCols<kMiddle>(First).noalias() =
+        inverse_[i] * b.template middleCols<kMiddle>(First);
+    const int last = unit >= 0 ? C - 1 : C;
+    if (unit >= 0) {
+      z.col(C - 1) = inverse_[i].col(unit);
     } else {
-      z.noalias() = inverse_[i] * b;
+      z.col(C - 1).noalias() = inverse_[i] * b.col(C - 1);
     }
     // The upper triangle only (s is symmetric), coefficient-wise: at
     // 9 x 4 x 9 (phase-I) Eigen's operator* would take its general matrix
     // product, packing and all, for every block.
 #pragma GCC unroll 16
-    for (int l = First; l < C; ++l) {
+    for (int l = First; l < last; ++l) {
       for (int j = First; j <= l; ++j) s_(j, l) += b.col(j).dot(z.col(l));
     }
+    if (unit >= 0) {
+      for (int j = First; j < C; ++j) s_(j, C - 1) += z(unit, j);
+    }
+  }
+
+  // The slot q where b's last column is the unit vector e_q, or -1.
+  static int UnitSlot(const Columns& b) {
+    int q = -1;
+    for (int r = 0; r < 4; ++r) {
+      const double v = b(r, C - 1);
+      if (v == 0.0) continue;
+      if (v != 1.0 || q >= 0) return -1;
+      q = r;
+    }
+    return q;
   }
 
   // s_ = [C, A_h^T]^T H^-1 [C, A_h^T], with H^-1 and H^-1 [C, A_h^T] per
@@ -76,11 +99,11 @@ class Eliminated {
       // skipped, which changes no sum.
       if constexpr (M > 0) {
         if (columns_[i].col(0).isZero(0.0)) {
-          AddBlock<1>(i);
+          AddBlock<1>(i, UnitSlot(columns_[i]));
           continue;
         }
       }
-      AddBlock<0>(i);
+      AddBlock<0>(i, UnitSlot(columns_[i]));
     }
     s_.template triangularView<Eigen::StrictlyLower>() = s_.transpose();
     return true;
