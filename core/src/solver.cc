@@ -3,6 +3,7 @@
 #include "grasp/core/solver.h"
 
 #include <Eigen/Cholesky>
+#include <Eigen/Geometry>  // the load scale's cross product
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -176,8 +177,28 @@ std::string Format(double v) {
 }
 
 // The load scale F (see SolverOptions): forces are solved as multiples of it.
+// The torque is taken about the contacts' centroid c and divided by their
+// RMS distance from it, so that F (and with it the default barrier weight)
+// is the same wherever the caller puts the origin: about the origin, moving
+// a grasp 200 mm changed F from 10 to 5.6 and a contact's force by 44 %.
 double LoadScale(const GraspModel& model, const Wrench& wrench) {
-  const double f = std::max(wrench.force.norm(), wrench.torque.norm() / model.length_scale());
+  const int k = model.contact_count();
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (int i = 0; i < k; ++i) c += model.frame(i).position;
+  c /= std::max(k, 1);
+  double sum_r2 = 0.0, sum_p2 = 0.0;
+  for (int i = 0; i < k; ++i) {
+    sum_r2 += (model.frame(i).position - c).squaredNorm();
+    sum_p2 += model.frame(i).position.squaredNorm();
+  }
+  const double spread = std::sqrt(sum_r2 / std::max(k, 1));
+  const double force = wrench.force.norm();
+  double f = force;
+  if (spread > 1e-9 * std::sqrt(sum_p2 / std::max(k, 1))) {
+    f = std::max(force, (wrench.torque - c.cross(wrench.force)).norm() / spread);
+  } else if (force == 0.0) {
+    f = wrench.torque.norm();  // (coincident contacts under a pure torque: no length to use)
+  }
   return f > 0.0 && std::isfinite(f) ? f : 1.0;
 }
 

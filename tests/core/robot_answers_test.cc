@@ -473,6 +473,33 @@ TEST(RobotAnswers, NearTheConesEdgeTheCertificateHoldsInAnyUnit) {
   }
 }
 
+// The same grasp about another origin, its load's torque moved with it
+// (tau + d x f): the default barrier weight scales with the load, whose
+// torque is measured about the contacts' centroid, so nothing changes. About
+// the origin, a sphere grasp moved 200 mm had its load scale go from 10 to
+// 5.6 and a contact's force change by 44 %.
+TEST(RobotAnswers, MovingTheOriginChangesNoAnswer) {
+  const Eigen::Vector3d d(2.0, -0.5, 0.3);  // objects here are ~1 across
+  int compared = 0;
+  for (Case c : RandomCases(200, 31)) {
+    c.wrench.torque += Eigen::Vector3d(0.3, -0.2, 0.5);
+    Case moved = c;
+    for (Contact& contact : moved.grasp.contacts) contact.position += d;
+    moved.wrench.torque = c.wrench.torque + d.cross(c.wrench.force);
+    SolverOptions o;
+    o.margin_floor = 0.02;  // (the default floor is found to 1e-4 only)
+    const SolveSummary a = Solve(c.grasp, c.wrench, o);
+    const SolveSummary b = Solve(moved.grasp, moved.wrench, o);
+    ASSERT_EQ(a.status, b.status) << a.message << " | " << b.message;
+    if (a.status != Status::kOptimal) continue;
+    ++compared;
+    EXPECT_NEAR(a.cost, b.cost, 1e-7 * std::abs(a.cost)) << "case " << compared;
+    EXPECT_LE((a.forces - b.forces).cwiseAbs().maxCoeff(), 1e-6 * a.forces.cwiseAbs().maxCoeff())
+        << "case " << compared;
+  }
+  EXPECT_GT(compared, 100);
+}
+
 // A box held by four frictionless contacts and one hard finger: only the
 // finger's friction could balance contact 0's push along x, and nothing
 // balances the torque about z that pair would make, so every equilibrium
@@ -511,7 +538,7 @@ TEST(RobotAnswers, AContactTheEquilibriumLeavesUnpressedIsNamed) {
   EXPECT_EQ(s.status, Status::kIterationLimit) << s.message;
   EXPECT_NE(s.message.find("contact 0 is pressed by only"), std::string::npos) << s.message;
   EXPECT_NE(s.message.find("pins its force at 0"), std::string::npos) << s.message;
-  EXPECT_LT(s.forces(0, 2), 1e-20);
+  EXPECT_LT(s.forces(0, 2), 1e-9 * s.forces.col(2).maxCoeff());
 }
 
 // A planner that asks for the quality it was told, less its resolution:

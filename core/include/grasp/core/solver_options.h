@@ -40,8 +40,10 @@ constexpr double kDefaultRelativeBarrierWeight = 4e-5;
 constexpr double kDefaultRelativeDelta0 = 0.004;
 constexpr double kDefaultRelativeStep = 0.01;
 
-// The load scale F of a request: max(|f_e force|, |f_e torque| / L), L the
-// RMS distance of the contacts from the object origin; 1 for a zero wrench.
+// The load scale F of a request: max(|f_e force|, |f_e torque about c| / L),
+// c the contacts' centroid and L their RMS distance from it (so F does not
+// depend on where the caller puts the origin); |f_e force| alone where the
+// contacts coincide; 1 for a zero wrench.
 // Defaults that carry a force unit are multiples of F, so that a request's
 // answer does not depend on the caller's units.
 struct SolverOptions {
