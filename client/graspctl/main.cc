@@ -100,6 +100,13 @@ class CommandLine {
     solve->add_flag("--json", a->json, "print the SolveResponse as JSON");
     ColdStart(solve, a);
     Remote(solve, a);
+    solve
+        ->add_option("--retries", a->remote.retries,
+                     "times a call graspd refused at capacity (RESOURCE_EXHAUSTED) is sent "
+                     "again, after gRPC's backoff with jitter (0 to 4; default 4)")
+        ->option_text("N")
+        ->group("remote flags")
+        ->transform(grasp::cli::Number(0, 4));
 
     CLI::App* stream = Command("stream",
                                "a SolveRequest (--request) with --local or against "

@@ -21,8 +21,39 @@ std::shared_ptr<grpc::ChannelCredentials> ChannelCredentials(const RemoteOptions
   return grpc::SslCredentials(ssl);
 }
 
+namespace {
+
+// gRPC's retry policy for Solve and SolveBatch refused at capacity: backoff
+// with jitter inside the call's deadline, throttled per channel. The same as
+// the Python and Node clients'.
+grpc::ChannelArguments RetryArguments(int retries) {
+  grpc::ChannelArguments args;
+  if (retries == 0) {
+    args.SetInt(GRPC_ARG_ENABLE_RETRIES, 0);
+    return args;
+  }
+  const std::string service = "\"grasp.v1.GraspForceOptimizer\"";
+  args.SetServiceConfigJSON(
+      "{\"methodConfig\": [{\"name\": [{\"service\": " + service +
+      ", \"method\": \"Solve\"}, {\"service\": " + service +
+      ", \"method\": \"SolveBatch\"}], \"retryPolicy\": {\"maxAttempts\": " +
+      std::to_string(retries + 1) +
+      ", \"initialBackoff\": \"0.05s\", \"maxBackoff\": \"1s\", \"backoffMultiplier\": 2, "
+      "\"retryableStatusCodes\": [\"RESOURCE_EXHAUSTED\"]}}], "
+      "\"retryThrottling\": {\"maxTokens\": 10, \"tokenRatio\": 0.1}}");
+  // A retried call's request is kept until answered: room for a batch of
+  // 4 MB (gRPC's default, 256 KiB, holds ~600 items), and no more than
+  // graspd's default --max-message-bytes, so that gRPC's own size refusal
+  // (which graspd cannot mark "do not retry") is never resent.
+  args.SetInt(GRPC_ARG_PER_RPC_RETRY_BUFFER_SIZE, 4 << 20);
+  return args;
+}
+
+}  // namespace
+
 Remote::Remote(const RemoteOptions& options) : options_(options) {
-  channel_ = grpc::CreateChannel(options.server, ChannelCredentials(options));
+  channel_ = grpc::CreateCustomChannel(options.server, ChannelCredentials(options),
+                                       RetryArguments(options.retries));
 }
 
 void Remote::Prepare(grpc::ClientContext* context) const {

@@ -21,6 +21,9 @@ struct RemoteOptions {
   bool tls = false;    // TLS with the system's roots (or tls_ca)
   std::string tls_ca;  // PEM roots file; implies tls
   std::string token;   // bearer token; empty: none
+  // Solve and SolveBatch calls refused at capacity are sent again this many
+  // times (gRPC's retry policy; graspd marks refusals that would fail again).
+  int retries = 4;
 };
 
 // The channel credentials these options ask for: TLS with the system's

@@ -83,6 +83,45 @@ function checkRequest(request, where) {
 // serialized bytes (graspd's --max-message-bytes is 4 MiB by default).
 const DEFAULT_BATCH_LIMIT = 1000;
 const DEFAULT_BATCH_BYTES = 4000000;
+
+// Retries of a Solve or SolveBatch that graspd refused at capacity
+// (RESOURCE_EXHAUSTED), by gRPC's own retry policy: exponential backoff with
+// jitter inside each call's deadline, throttled per channel. graspd marks
+// the refusals that would fail again (a batch over --max-batch-items, a
+// solve over --max-solve-seconds) "do not retry". As the Python client's.
+const DEFAULT_RETRIES = 4;
+// A retried call's request is kept until it is answered: room for a batch
+// of DEFAULT_BATCH_BYTES (gRPC's default, 256 KiB, holds ~600 items), and
+// no more than graspd's default --max-message-bytes, so that gRPC's own size
+// refusal (which graspd cannot mark "do not retry") is never resent.
+const RETRY_BUFFER_BYTES = 4 << 20;
+
+function retryOptions(retries) {
+  if (!Number.isInteger(retries) || retries < 0 || retries > 4) {
+    throw new RangeError(
+      `retries must be an integer from 0 to 4 (gRPC makes at most 5 attempts), got ${retries}`);
+  }
+  if (retries === 0) return { 'grpc.enable_retries': 0 };
+  const service = 'grasp.v1.GraspForceOptimizer';
+  const config = {
+    methodConfig: [{
+      name: [{ service, method: 'Solve' }, { service, method: 'SolveBatch' }],
+      retryPolicy: {
+        maxAttempts: retries + 1,
+        initialBackoff: '0.05s',
+        maxBackoff: '1s',
+        backoffMultiplier: 2,
+        retryableStatusCodes: ['RESOURCE_EXHAUSTED'],
+      },
+    }],
+    retryThrottling: { maxTokens: 10, tokenRatio: 0.1 },
+  };
+  return {
+    'grpc.enable_retries': 1,
+    'grpc.service_config': JSON.stringify(config),
+    'grpc.per_rpc_retry_buffer_size': RETRY_BUFFER_BYTES,
+  };
+}
 // A SolveBatchRequest.requests field's tag and length take at most this many
 // bytes besides the item's own.
 const ITEM_FRAMING = 6;
@@ -153,11 +192,12 @@ class GraspClient {
   // options: timeoutMs (deadline of each call, default 10000), token (bearer),
   // tls, rootCerts, batchLimit (items per SolveBatch call, default 1000),
   // batchBytes (serialized bytes per SolveBatch call, default 4 000 000),
+  // retries (of a Solve or SolveBatch refused at capacity, 0 to 4, default 4),
   // channelOptions (extra @grpc/grpc-js channel options).
   constructor(address = '127.0.0.1:50051', options = {}) {
     const {
       timeoutMs = 10000, token, batchLimit = DEFAULT_BATCH_LIMIT, batchBytes = DEFAULT_BATCH_BYTES,
-      channelOptions = {},
+      retries = DEFAULT_RETRIES, channelOptions = {},
     } = options;
     if (!Number.isInteger(batchLimit) || batchLimit < 1) {
       throw new RangeError(`batchLimit must be a positive integer, got ${batchLimit}`);
@@ -167,7 +207,7 @@ class GraspClient {
     }
     // Answers can be larger than requests (forces, frames): no client cap.
     this.stub = new grasp.GraspForceOptimizer(address, credentials(options),
-      { 'grpc.max_receive_message_length': -1, ...channelOptions });
+      { 'grpc.max_receive_message_length': -1, ...retryOptions(retries), ...channelOptions });
     this.timeoutMs = timeoutMs;
     this.token = token;
     this.batchLimit = batchLimit;
@@ -293,5 +333,6 @@ class GraspClient {
 }
 
 module.exports = {
-  GraspClient, GraspError, grpc, markSafety, DEFAULT_BATCH_LIMIT, DEFAULT_BATCH_BYTES, PROTO,
+  GraspClient, GraspError, grpc, markSafety, DEFAULT_BATCH_LIMIT, DEFAULT_BATCH_BYTES,
+  DEFAULT_RETRIES, PROTO,
 };

@@ -241,8 +241,16 @@ void GraspService::End(PendingCall* call, Outcome outcome, grasp::v1::SolveRespo
   call->ticket.reset();
   const grpc::Status status = Finish(call->info, call->start, outcome);
   if (status.ok() && answer != nullptr) *answer = std::move(outcome.response);
-  if (!status.ok() && outcome.refusal == Refusal::kNone && call->context != nullptr) {
-    AddRefusedAnswer(outcome.response, call->context);
+  if (call->context != nullptr) {
+    // (Solve's answer is given; a batch's items travel in its response.)
+    if (!status.ok() && outcome.refusal == Refusal::kNone && answer != nullptr) {
+      AddRefusedAnswer(outcome.response, call->context);
+    }
+    if (status.error_code() == grpc::RESOURCE_EXHAUSTED &&
+        outcome.refusal != Refusal::kAtCapacity) {
+      call->context->AddTrailingMetadata(grasp::convert::kRetryPushbackTrailer,
+                                         grasp::convert::kDoNotRetry);
+    }
   }
   call->reactor->Finish(status);
 }
@@ -389,6 +397,7 @@ grpc::ServerUnaryReactor* GraspService::SolveBatch(grpc::CallbackServerContext* 
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   auto call = std::make_shared<BatchCall>(service_->metrics(), reactor, response);
   call->info = FromContext("SolveBatch", context);
+  call->context = context;
   if (!ParseBytes(*bytes, &call->batch)) {
     End(call.get(), Undecodable(context, *bytes, call->batch), nullptr);
     return reactor;

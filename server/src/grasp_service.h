@@ -90,7 +90,8 @@ class GraspService final : public grpc::Service {
     const std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
     InflightScope inflight;
     grpc::ServerUnaryReactor* const reactor;
-    // Solve's context: a refused answer goes back in its trailers.
+    // The call's context: a refused Solve's answer and retry pushback go
+    // back in its trailers.
     grpc::CallbackServerContext* context = nullptr;
     CallInfo info;
     std::optional<Admission::Ticket> ticket;

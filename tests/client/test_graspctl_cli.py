@@ -196,3 +196,28 @@ def test_a_refused_solve_reads_as_locally(graspctl, graspd, tmp_path):
     assert a["message"] == b["message"] and a["quality"] == b["quality"]
     assert "quality" in b and b["quality"]["maxMargin"] > 0
     assert "MARGIN_UNREACHABLE: " in remote.stderr
+
+
+# Calls graspd refused at capacity are sent again (--retries, default 4),
+# against a stand-in that refuses on cue; bench, a load generator, counts
+# refusals instead (no retries).
+def test_solve_sends_a_call_refused_at_capacity_again(graspctl, tmp_path):
+    from refusing_server import RefusingServer  # needs the Python client's stubs
+    request = os.path.join(DATA, CASES[0])
+    with RefusingServer(refusals=2) as server:
+        out = run(graspctl, "solve", "--server", server.address, "--request", request, "--json")
+        assert out.returncode == 0, out.stderr
+        assert json.loads(out.stdout)["status"] == "OPTIMAL"
+        lines = tmp_path / "two.jsonl"
+        lines.write_text(open(request).read().replace("\n", " ") + "\n")
+        out = run(graspctl, "solve", "--server", server.address, "--requests", str(lines))
+        assert out.returncode == 0, out.stderr
+        assert server.attempts == {"Solve": 3, "SolveBatch": 3}
+    with RefusingServer(refusals=1) as server:
+        out = run(graspctl, "solve", "--server", server.address, "--request", request,
+                  "--retries", "0")
+        assert out.returncode != 0
+        assert "RESOURCE_EXHAUSTED" in out.stderr and "at capacity" in out.stderr, out.stderr
+        assert server.attempts["Solve"] == 1
+    out = run(graspctl, "solve", "--retries", "5", "--server", "127.0.0.1:1", "--request", request)
+    assert out.returncode == 2 and "--retries" in out.stderr, out.stderr

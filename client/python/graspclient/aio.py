@@ -23,6 +23,7 @@ import grpc.aio
 from graspclient.client import (
     DEFAULT_BATCH_BYTES,
     DEFAULT_BATCH_LIMIT,
+    DEFAULT_RETRIES,
     ArrayLike,
     ClientBase,
     Grasp,
@@ -51,9 +52,9 @@ class GraspClient(ClientBase):
                  token: Optional[str] = None, tls: bool = False,
                  root_certificates: Optional[bytes] = None,
                  batch_limit: int = DEFAULT_BATCH_LIMIT,
-                 batch_bytes: int = DEFAULT_BATCH_BYTES):
+                 batch_bytes: int = DEFAULT_BATCH_BYTES, retries: int = DEFAULT_RETRIES):
         self._connect(grpc.aio, address, timeout, token, tls, root_certificates, batch_limit,
-                      batch_bytes)
+                      batch_bytes, retries)
 
     async def __aenter__(self) -> "GraspClient":
         return self

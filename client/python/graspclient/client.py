@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 from typing import Dict, Iterable, Iterator, List, NamedTuple, Optional, Sequence, Tuple, Union
 
 import grpc
@@ -206,6 +207,49 @@ DEFAULT_BATCH_LIMIT = 1000
 DEFAULT_BATCH_BYTES = 4_000_000
 # Answers can be larger than requests (forces, frames): no client-side cap.
 CHANNEL_OPTIONS = [("grpc.max_receive_message_length", -1)]
+# Retries of a Solve or SolveBatch graspd refused at capacity
+# (RESOURCE_EXHAUSTED), by gRPC's own retry policy: exponential backoff with
+# jitter, inside each call's deadline, and throttled per channel (past ~5
+# failures more than successes allow, no retry until successes refill the
+# bucket). graspd marks the refusals that would fail again (a batch over
+# --max-batch-items, a solve over --max-solve-seconds) "do not retry".
+DEFAULT_RETRIES = 4
+# A retried call's request is kept until it is answered: room for a batch of
+# DEFAULT_BATCH_BYTES (gRPC's default, 256 KiB, holds ~600 items), and no
+# more than graspd's default --max-message-bytes, so that gRPC's own
+# size refusal (which graspd cannot mark "do not retry") is never resent.
+RETRY_BUFFER_BYTES = 4 << 20
+
+
+def check_retries(value: int) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 4:
+        raise ValueError(f"retries must be an integer from 0 to 4 (gRPC makes at most 5 "
+                         f"attempts), got {value!r}")
+    return value
+
+
+def channel_options(retries: int) -> List[Tuple[str, object]]:
+    """CHANNEL_OPTIONS, with the retry policy for `retries` retries."""
+    if retries == 0:
+        return CHANNEL_OPTIONS + [("grpc.enable_retries", 0)]
+    service = pb.DESCRIPTOR.services_by_name["GraspForceOptimizer"].full_name
+    config = {
+        "methodConfig": [{
+            "name": [{"service": service, "method": "Solve"},
+                     {"service": service, "method": "SolveBatch"}],
+            "retryPolicy": {
+                "maxAttempts": retries + 1,
+                "initialBackoff": "0.05s",
+                "maxBackoff": "1s",
+                "backoffMultiplier": 2,
+                "retryableStatusCodes": ["RESOURCE_EXHAUSTED"],
+            },
+        }],
+        "retryThrottling": {"maxTokens": 10, "tokenRatio": 0.1},
+    }
+    return CHANNEL_OPTIONS + [("grpc.enable_retries", 1),
+                              ("grpc.service_config", json.dumps(config)),
+                              ("grpc.per_rpc_retry_buffer_size", RETRY_BUFFER_BYTES)]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -680,12 +724,14 @@ class ClientBase:
     grpc or grpc.aio), the stubs, the deadline, the token, the batch limits."""
 
     def _connect(self, channels, address: str, timeout: float, token: Optional[str], tls: bool,
-                 root_certificates: Optional[bytes], batch_limit: int, batch_bytes: int) -> None:
+                 root_certificates: Optional[bytes], batch_limit: int, batch_bytes: int,
+                 retries: int) -> None:
         credentials = channel_credentials(tls, root_certificates)
+        options = channel_options(check_retries(retries))
         if credentials is not None:
-            self._channel = channels.secure_channel(address, credentials, options=CHANNEL_OPTIONS)
+            self._channel = channels.secure_channel(address, credentials, options=options)
         else:
-            self._channel = channels.insecure_channel(address, options=CHANNEL_OPTIONS)
+            self._channel = channels.insecure_channel(address, options=options)
         self._stub = pb_grpc.GraspForceOptimizerStub(self._channel)
         # SolveBatch on requests already serialized (encoded_batches): with
         # no serializer grpc sends the bytes as they are.
@@ -708,15 +754,20 @@ class GraspClient(ClientBase):
     batch_limit, batch_bytes: the most items and serialized bytes that
     solve_many sends in one SolveBatch call (graspd's limits per batch;
     defaults 1000 and 4 000 000).
+
+    retries: how many times a Solve or SolveBatch that graspd refused at
+    capacity (RESOURCE_EXHAUSTED) is sent again, after 0-50 ms, 0-100 ms, ...
+    (gRPC's backoff with jitter, within the call's timeout); 0 to 4,
+    default 4. Refusals that would fail again are not retried.
     """
 
     def __init__(self, address: str = "127.0.0.1:50051", *, timeout: float = 10.0,
                  token: Optional[str] = None, tls: bool = False,
                  root_certificates: Optional[bytes] = None,
                  batch_limit: int = DEFAULT_BATCH_LIMIT,
-                 batch_bytes: int = DEFAULT_BATCH_BYTES):
+                 batch_bytes: int = DEFAULT_BATCH_BYTES, retries: int = DEFAULT_RETRIES):
         self._connect(grpc, address, timeout, token, tls, root_certificates, batch_limit,
-                      batch_bytes)
+                      batch_bytes, retries)
 
     def __enter__(self) -> "GraspClient":
         return self
