@@ -575,8 +575,11 @@ bool FindStart(SolveWorkspace* run, Eigen::VectorXd* x, SolveSummary* s) {
     Fail(Status::kInitialLimit, out.str(), s);
     return false;
   }
+  // (Only a floor above the best margin is lowered: a search that found a
+  // margin above the floor but no start, as under max_normal_force limits
+  // too small for the load, was "lowered" to a floor above the default.)
   if (!mm.found && p.floor_is_default && !mm.best_is_negative && mm.best_margin > 0.0 &&
-      p.target < 0.5 * mm.best_margin) {
+      mm.best_margin <= target_of() && p.target < 0.5 * mm.best_margin) {
     const double lowered = 0.5 * mm.best_margin;
     std::ostringstream w;
     w << "the default margin floor " << Format(run->floor);
@@ -782,9 +785,15 @@ void Summarize(const SolveWorkspace& run, const Eigen::VectorXd& x, SolveSummary
     const int outside = FirstOutsideCone(model, x, s->margins);
     if (outside >= 0 && s->status != Status::kCancelled) {
       std::ostringstream out;
-      out << "contact " << outside << " ends outside its friction cone (f3 = "
-          << Format(s->forces(outside, internal::kNormalSlot)) << ", margin "
-          << Format(s->margins[outside]) << "): not safe to apply";
+      const double f3 = s->forces(outside, internal::kNormalSlot);
+      const double limit = model.frame(outside).max_normal_force * scale;
+      if (limit > 0.0 && f3 > limit && s->margins[outside] >= 0.0) {
+        out << "contact " << outside << " ends above its max_normal_force (f3 = " << Format(f3)
+            << " > " << Format(limit) << "): not safe to apply";
+      } else {
+        out << "contact " << outside << " ends outside its friction cone (f3 = " << Format(f3)
+            << ", margin " << Format(s->margins[outside]) << "): not safe to apply";
+      }
       if (!s->message.empty()) out << "; " << s->message;
       s->status = Status::kConeViolated;
       s->message = out.str();

@@ -500,6 +500,37 @@ TEST(RobotAnswers, MovingTheOriginChangesNoAnswer) {
   EXPECT_GT(compared, 100);
 }
 
+// max_normal_force limits far below the load: the margins are not what
+// fails, the limits are. Before, the search's margin above the default
+// floor (0.30) was read as the floor "not reached", and the floor was
+// "lowered" to 0.15, above the default 0.1, with a warning saying so.
+TEST(RobotAnswers, LimitsTooSmallForTheLoadAreNotReadAsAFloorNotReached) {
+  Grasp g = testing::PaperGrasp();
+  for (Contact& c : g.contacts) c.max_normal_force = 1e-3;
+  SolverOptions o;
+  o.report_quality = true;
+  const SolveSummary s = Solve(g, testing::PaperGravity(), o);
+  EXPECT_EQ(s.status, Status::kMarginUnreachable);
+  EXPECT_NE(s.message.find("above 0.1 "), std::string::npos) << s.message;
+  EXPECT_NE(s.message.find("max_normal_force"), std::string::npos) << s.message;
+  for (const std::string& w : s.warnings) EXPECT_EQ(w.find("lowered"), std::string::npos) << w;
+  for (const std::string& w : s.warnings) EXPECT_EQ(w.find("half of it"), std::string::npos) << w;
+}
+
+// A start above a contact's max_normal_force but inside its cone is unsafe
+// for the limit, and the message says so (it named the friction cone).
+TEST(RobotAnswers, AForceAboveItsLimitIsNamedAsSuch) {
+  Grasp g = testing::PaperGrasp();
+  g.contacts[0].max_normal_force = 1.0;  // the paper's start presses it with 5.498
+  SolverOptions o = testing::PaperOptions();
+  o.method = Method::kInitialOnly;
+  const SolveSummary s = Solve(g, testing::PaperGravity(), o);
+  EXPECT_EQ(s.status, Status::kConeViolated);
+  EXPECT_NE(s.message.find("contact 0 ends above its max_normal_force (f3 = 5.498 > 1)"),
+            std::string::npos)
+      << s.message;
+}
+
 // A box held by four frictionless contacts and one hard finger: only the
 // finger's friction could balance contact 0's push along x, and nothing
 // balances the torque about z that pair would make, so every equilibrium
