@@ -449,6 +449,15 @@ void RunNewton(const OptimizeContext& c, OptimizeResult* result) {
   // regime the path following is for.
   constexpr int kPatience = 30;
   OptimizeResult& r = *result;
+  if (c.model->internal_force_dimension() == 0) {
+    // One force balances the load (as many active slots as G's rank):
+    // nothing to optimise and no direction to certify against. Newton's
+    // systems, all constraint, came back "singular" or with damped steps
+    // that never certify (ITERATION_LIMIT at a decrement of 6e-42).
+    ResetResult(&r);
+    r.converged = true;
+    return;
+  }
   PlainNewton(c, w, max_iterations, kPatience, 0, &r);
   if (r.stalled && !r.cancelled) {
     Eigen::VectorXd& y = w.path_start;

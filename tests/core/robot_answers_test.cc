@@ -500,6 +500,41 @@ TEST(RobotAnswers, MovingTheOriginChangesNoAnswer) {
   EXPECT_GT(compared, 100);
 }
 
+// Two frictionless contacts and a soft finger: six force slots, G of rank
+// six, so one force balances the load and there is nothing to optimise.
+// It came back ITERATION_LIMIT ("Newton system is singular" after 0 steps;
+// on a like grasp "Newton converges slowly" at a decrement of 6e-42).
+TEST(RobotAnswers, OneBalancingForceIsTheOptimum) {
+  const Eigen::Vector3d p[3] = {{-0.0085596625504728, 0.038008948937496345, -0.03757414250947654},
+                                {0.007367932371491703, -0.05269950870916233, 0.00991158726015521},
+                                {-0.05068398213137679, 0.015895566585161097, -0.01040332282862607}};
+  const Eigen::Vector3d n[3] = {{0.15813948102664507, -0.702214067891253, 0.6941810335901165},
+                                {-0.13612230559284808, 0.9736216712381682, -0.18311624508896956},
+                                {0.9363848847262035, -0.29367006416193453, 0.19220104336714794}};
+  Grasp g;
+  for (int i = 0; i < 3; ++i) {
+    Contact c;
+    c.position = p[i];
+    c.normal = n[i];
+    c.model = i < 2 ? ContactModel::kFrictionless : ContactModel::kSoftFinger;
+    c.friction = i < 2 ? 0.75 : 0.3188741902348424;
+    c.torsional_friction = 0.005888849941371012;
+    g.contacts.push_back(c);
+  }
+  Wrench w;
+  w.force = Eigen::Vector3d(-2.365025691756681, -0.35644044598120944, -1.184983483896597);
+  w.torque = Eigen::Vector3d(-0.008104365967829898, -0.026351060217582222, -0.03459758970434294);
+  SolverOptions o;
+  o.report_quality = true;
+  const SolveSummary s = Solve(g, w, o);
+  ASSERT_EQ(s.status, Status::kOptimal) << s.message;
+  EXPECT_EQ(s.iterations, 0);
+  EXPECT_LT(s.equilibrium_residual, 1e-12 * w.force.norm());
+  // The one force's own margin is the grasp's quality.
+  ASSERT_TRUE(s.max_margin.has_value());
+  EXPECT_NEAR(*s.max_margin, s.min_margin, 1e-4);
+}
+
 // max_normal_force limits far below the load: the margins are not what
 // fails, the limits are. Before, the search's margin above the default
 // floor (0.30) was read as the floor "not reached", and the floor was

@@ -50,6 +50,9 @@ class GraspModel {
   // G of eq. (5): 6 x 4k, inactive columns zero.
   const Eigen::Matrix<double, 6, Eigen::Dynamic>& matrix() const { return g_; }
   int rank() const { return rank_; }
+  // The dimension of {f : G f = 0} over the active slots (the internal
+  // forces): 0 where equilibrium leaves one force.
+  int internal_force_dimension() const { return static_cast<int>(active_.sum()) - rank_; }
 
   // G f.
   Vector6d Apply(const Eigen::VectorXd& f) const;
