@@ -742,7 +742,7 @@ void AddSqueezeWarning(const SolveWorkspace& run, const Eigen::VectorXd& x, Solv
   std::ostringstream out;
   out << "contact " << largest << "'s normal force " << Format(ratio * p.force_scale) << " is "
       << Format(ratio) << " times the load (" << Format(p.force_scale)
-      << ", the larger of |force| and |torque| / the grasp's size): ";
+      << ", the larger of |force| and |torque about the contacts' centroid| / their spread): ";
   if (p.options.method == Method::kInitialOnly) {
     out << "the initial values squeeze that hard; optimising may lower them";
   } else if (s->status != Status::kOptimal) {
