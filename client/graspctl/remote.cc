@@ -157,6 +157,10 @@ std::string DescribeError(const std::string& server, const grpc::Status& status)
                      status.error_message();
   switch (status.error_code()) {
     case grpc::UNAVAILABLE:
+      // graspd's own refusal while it shuts down, or no graspd there.
+      if (status.error_message().find("graspd is draining") != std::string::npos) {
+        return "graspd at " + server + " is shutting down (" + line + ")";
+      }
       return "cannot reach graspd at " + server + " (" + line + ")";
     case grpc::DEADLINE_EXCEEDED:
       return "no answer from " + server + " before the deadline (" + line + ")";

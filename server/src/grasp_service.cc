@@ -457,7 +457,10 @@ grpc::Status GraspService::SolveStream(
   // --stream-idle-timeout the stream is ended.
   StallWatchdog::Watch idle(&idle_watchdog_, [context] { context->TryCancel(); });
   const auto next_request = [&](grpc::ByteBuffer* bytes) {
-    return idle.Timed([&] { return stream->Read(bytes); });
+    ++idle_streams_;
+    const bool read = idle.Timed([&] { return stream->Read(bytes); });
+    --idle_streams_;
+    return read;
   };
   Metrics* metrics = service_->metrics();
   int index = 0;
@@ -474,6 +477,7 @@ grpc::Status GraspService::SolveStream(
     }
     if (EndsTheCall(item.refusal)) {
       item.method = "stream";
+      metrics->ObserveBatch(call.rpc, index);  // (the requests answered)
       return Finish(call, start, item);
     }
     metrics->CountItem(call.rpc, grasp::v1::SolveStatus_Name(item.response.status()));
@@ -485,6 +489,7 @@ grpc::Status GraspService::SolveStream(
     const bool written = watch.Timed([&] { return stream->Write(item.response); });
     if (!written) break;
     if (drain_seen) {
+      metrics->ObserveBatch(call.rpc, index + 1);
       out.refusal = Refusal::kDraining;
       out.label = "rejected";
       out.message = "graspd is draining; reopen the stream elsewhere (" +
@@ -502,6 +507,13 @@ grpc::Status GraspService::SolveStream(
     out.message = fmt::format("no request for {:g} s (--stream-idle-timeout); stream ended",
                               service_->config().stream_idle_seconds);
     out.label = "idle";
+  } else if (context->IsCancelled() && service_->draining()) {
+    // Idle when the drain began: the server's shutdown ended it, and the
+    // client got UNAVAILABLE.
+    out.refusal = Refusal::kDraining;
+    out.label = "rejected";
+    out.message = "graspd is draining; the stream was idle and is ended (" + std::to_string(index) +
+                  " requests answered)";
   } else if (context->IsCancelled()) {
     out.refusal = Refusal::kCancelled;
     out.message = "cancelled by the client";

@@ -66,6 +66,11 @@ class GraspService final : public grpc::Service {
   void StartDraining() { service_->StartDraining(); }
   // Calls admitted and not yet finished (refused ones never count).
   int admitted() const { return service_->admitted(); }
+  // Admitted calls that hold work: all but SolveStreams waiting for their
+  // next request. The drain waits for these only; an idle stream (a
+  // controller between ticks) held every shutdown to --drain-timeout, and is
+  // ended by the server's shutdown (UNAVAILABLE) instead.
+  int busy() const { return admitted() - idle_streams_.load(); }
 
   // Whether a Solve of this request may run on gRPC's callback thread: one
   // whose work is short and bounded (a Newton solve or the initial values
@@ -140,6 +145,7 @@ class GraspService final : public grpc::Service {
   // The same watch over a SolveStream's wait for its next request
   // (--stream-idle-timeout): a stream that sends nothing frees its place.
   StallWatchdog idle_watchdog_;
+  std::atomic<int> idle_streams_{0};  // SolveStreams waiting in Read
   // Unary calls' solves off gRPC's threads; admission bounds its queue (a
   // Solve queues one task, a batch one per lane).
   SolverPool pool_;

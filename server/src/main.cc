@@ -225,14 +225,16 @@ int Run(const graspd::Config& config) {
     // no time worth waiting for: they never hold the drain.
     const auto grace_end = std::chrono::system_clock::now() + std::chrono::milliseconds(100);
     while (std::chrono::system_clock::now() < deadline) {
-      if (service.admitted() == 0 && std::chrono::system_clock::now() >= grace_end) break;
+      if (service.busy() == 0 && std::chrono::system_clock::now() >= grace_end) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
-    // Every handler has returned: what is left is a call whose last
-    // messages a client does not read (a watcher that stopped reading, say),
-    // which would hold Shutdown to the deadline. It gets one second.
+    // No handler holds work: what is left is a SolveStream waiting for its
+    // next request, or a call whose last messages a client does not read
+    // (a watcher that stopped reading, say), which would hold Shutdown to
+    // the deadline. They get one second; then Shutdown cancels them
+    // (UNAVAILABLE at the client).
     auto shutdown_deadline = deadline;
-    if (service.admitted() == 0) {
+    if (service.busy() == 0) {
       shutdown_deadline =
           std::min(deadline, std::chrono::system_clock::now() + std::chrono::seconds(1));
     }

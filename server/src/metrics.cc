@@ -73,7 +73,8 @@ Metrics::Metrics()
                       .Register(*registry_)),
       min_margin_(prometheus::BuildHistogram()
                       .Name("graspd_answer_min_margin")
-                      .Help("Smallest safety margin rho of each successful answer")
+                      .Help("Smallest safety margin rho of each answer with forces (OPTIMAL, "
+                            "ITERATION_LIMIT, and CONE_VIOLATED: the unsafe ones below 0)")
                       .Register(*registry_)),
       requests_(prometheus::BuildCounter()
                     .Name("graspd_requests_total")

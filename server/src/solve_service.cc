@@ -53,8 +53,9 @@ const char* RefusalLabel(Refusal r) {
     case Refusal::kTooLarge:
       return "error";
     case Refusal::kCancelled:
-    case Refusal::kDeadline:
       return "cancelled";
+    case Refusal::kDeadline:
+      return "deadline";
     case Refusal::kStalled:
       return "stalled";
     case Refusal::kOverBudget:
@@ -291,7 +292,7 @@ Outcome SolveService::Answer(const CallInfo& call, const grasp::v1::SolveRequest
   const bool cacheable = !id.empty() && config_.cache_capacity > 0 && !call.read_only;
   const uint64_t fingerprint = cacheable ? Fingerprint(core.grasp) : 0;
   grasp::ForceMatrix warm;
-  bool have_warm = false;
+  bool have_warm = false, missed = false;
   if (cacheable && !request.options().cold_start() && WarmStartable(core.options.method)) {
     switch (cache_->Get(id, fingerprint, &warm)) {
       case WarmStartCache::Lookup::kHit:
@@ -299,7 +300,7 @@ Outcome SolveService::Answer(const CallInfo& call, const grasp::v1::SolveRequest
         break;
       case WarmStartCache::Lookup::kMiss:
       case WarmStartCache::Lookup::kStale:
-        metrics_->CountWarmStart("miss");
+        missed = true;
         break;
     }
   }
@@ -349,7 +350,12 @@ Outcome SolveService::Answer(const CallInfo& call, const grasp::v1::SolveRequest
     warm_start_used = false;
   }
   slot.Release();
-  if (have_warm) metrics_->CountWarmStart(warm_start_used ? "hit" : "rejected");
+  // (A request the core refuses as invalid was never a cache lookup's
+  // business: five of them counted five misses.)
+  if (summary.status != grasp::Status::kInvalidInput) {
+    if (have_warm) metrics_->CountWarmStart(warm_start_used ? "hit" : "rejected");
+    if (missed) metrics_->CountWarmStart("miss");
+  }
   if (summary.status == grasp::Status::kCancelled) return stopped("during the solve", write_failed);
 
   // Step 4: the answer, and the cache for the next call with this id.

@@ -105,7 +105,9 @@ def test_watch_lines_then_drain_ends_it(graspctl):
         assert server.proc.wait(timeout=30) == 0
         server.stopped_by_test = True
         assert watch.proc.wait(timeout=30) == 4
-        assert "draining" in watch.proc.stderr.read()
+        err = watch.proc.stderr.read()
+        assert "is shutting down (UNAVAILABLE: graspd is draining" in err, err
+        assert "cannot reach" not in err, err
 
 
 def test_watch_honours_tls_and_the_token(graspctl, tmp_path):

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <fstream>
 #include <future>
+#include <iostream>
 #include <memory>
 #include <string>
 #include <thread>
@@ -283,6 +284,34 @@ TEST(GraspdBatch, DeadlineMidBatchEndsTheCallAndFreesTheWorkers) {
     if (ended != 1) std::this_thread::sleep_for(100ms);
   }
   EXPECT_EQ(ended, 1);
+  // The latency histogram tells a deadline from a client's cancel.
+  const std::string metrics = HttpGet(server.process().metrics_port(), "/metrics");
+  EXPECT_EQ(MetricValue(metrics,
+                        "graspd_solve_duration_seconds_count{method=\"batch\",outcome=\"deadline\","
+                        "rpc=\"SolveBatch\"}"),
+            1)
+      << metrics;
+}
+
+// Requests the core refuses as invalid are never cache lookups: they count
+// no warm-start miss (five of them counted five).
+TEST(GraspdBatch, InvalidRequestsCountNoWarmStartMiss) {
+  Server server;
+  ASSERT_TRUE(server.started());
+  SolveBatchRequest batch;
+  for (int i = 0; i < 5; ++i) {
+    SolveRequest bad = Invalid("bad-" + std::to_string(i));
+    bad.mutable_options()->set_cold_start(false);  // (a lookup, were it valid)
+    *batch.add_requests() = bad;
+  }
+  SolveRequest fresh = Feasible("fresh");
+  fresh.mutable_options()->set_cold_start(false);
+  *batch.add_requests() = fresh;
+  SolveBatchResponse response;
+  ASSERT_TRUE(server.Batch(batch, &response).ok());
+  ASSERT_EQ(response.responses(0).status(), grasp::v1::INVALID_INPUT);
+  const std::string metrics = HttpGet(server.process().metrics_port(), "/metrics");
+  EXPECT_EQ(MetricValue(metrics, "graspd_warm_starts_total{result=\"miss\"}"), 1) << metrics;
 }
 
 // An item past --max-solve-seconds is data, as an infeasible one is: its
@@ -590,6 +619,80 @@ TEST(GraspdBatchAndStream, DrainRefusesNewCallsAndEndsOpenStreams) {
   EXPECT_EQ(end.error_code(), grpc::UNAVAILABLE);
   EXPECT_NE(end.error_message().find("draining"), std::string::npos) << end.error_message();
   EXPECT_EQ(exit_code.get(), 0);
+}
+
+// A SolveStream waiting for its next request when the drain begins (a
+// controller between ticks) holds no work: graspd's exit does not wait
+// --drain-timeout for it (it did, and then logged the stream as cancelled
+// by the client); the server's shutdown ends it, UNAVAILABLE at the client,
+// and the log says why.
+TEST(GraspdBatchAndStream, AnIdleStreamDoesNotHoldTheDrain) {
+  Server server({"--drain-timeout=30"});
+  ASSERT_TRUE(server.started());
+  grpc::ClientContext context;
+  auto stream = server.stub()->SolveStream(&context);
+  ASSERT_TRUE(stream->Write(Feasible("tick")));
+  SolveResponse answer;
+  ASSERT_TRUE(stream->Read(&answer));
+  const auto start = std::chrono::steady_clock::now();
+  EXPECT_EQ(server.process().Terminate(60.0), 0);
+  std::cout << "exit with an idle stream: "
+            << std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()
+            << " s (--drain-timeout 30)\n";
+  EXPECT_FALSE(stream->Read(&answer));
+  EXPECT_EQ(stream->Finish().error_code(), grpc::UNAVAILABLE);
+  const std::string log = server.process().Log();
+  EXPECT_NE(log.find("the stream was idle and is ended (1 requests answered)"), std::string::npos)
+      << log;
+}
+
+// A stream that ends during an item (here its client cancels a long one)
+// still counts the requests it answered in the per-stream histogram, as
+// graspd_batch_items_total does (the stream was left out of it).
+TEST(GraspdStream, AStreamEndedDuringAnItemCountsTheRequestsItAnswered) {
+  Server server({"--max-solve-seconds=0"});
+  ASSERT_TRUE(server.started());
+  grpc::ClientContext context;
+  auto stream = server.stub()->SolveStream(&context);
+  SolveResponse answer;
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_TRUE(stream->Write(Feasible("s" + std::to_string(i))));
+    ASSERT_TRUE(stream->Read(&answer));
+  }
+  // Seconds of flow steps on 200 contacts (a cancelled one ends the call).
+  SolveRequest slow = Feasible("slow");
+  auto* contacts = slow.mutable_grasp()->mutable_contacts();
+  const grasp::v1::Contact soft = contacts->Get(0);
+  contacts->Clear();
+  for (int i = 0; i < 200; ++i) {
+    const double th = 2.399963 * i, z = 1.0 - (2.0 * i + 1.0) / 200.0;
+    const double r = std::sqrt(1.0 - z * z);
+    grasp::v1::Contact* c = contacts->Add();
+    *c = soft;
+    c->clear_tangent();
+    c->clear_bitangent();
+    c->mutable_position()->set_x(50 * r * std::cos(th));
+    c->mutable_position()->set_y(50 * r * std::sin(th));
+    c->mutable_position()->set_z(50 * z);
+    c->mutable_normal()->set_x(-r * std::cos(th));
+    c->mutable_normal()->set_y(-r * std::sin(th));
+    c->mutable_normal()->set_z(-z);
+  }
+  slow.mutable_options()->set_method(grasp::v1::GRADIENT_FLOW);
+  slow.mutable_options()->set_max_iterations(1000000);
+  ASSERT_TRUE(stream->Write(slow));
+  std::this_thread::sleep_for(300ms);  // into the slow item
+  context.TryCancel();
+  stream->Finish();
+  const std::string count = "graspd_batch_items_count{rpc=\"SolveStream\"}";
+  double observed = 0;
+  for (int i = 0; i < 300 && observed != 1; ++i) {
+    observed = MetricValue(HttpGet(server.process().metrics_port(), "/metrics"), count);
+    if (observed != 1) std::this_thread::sleep_for(100ms);
+  }
+  const std::string metrics = HttpGet(server.process().metrics_port(), "/metrics");
+  EXPECT_EQ(MetricValue(metrics, count), 1) << metrics;
+  EXPECT_EQ(MetricValue(metrics, "graspd_batch_items_sum{rpc=\"SolveStream\"}"), 3) << metrics;
 }
 
 }  // namespace
