@@ -14,7 +14,7 @@ AffinityClient spreads grasp ids over several replicas, each id on one
 replica (its warm starts), failing over when a replica is lost.
 """
 
-__version__ = "0.4.0"
+__version__ = "0.5.0"
 
 from graspclient.affinity import AffinityClient  # noqa: E402
 from graspclient.client import (  # noqa: E402
