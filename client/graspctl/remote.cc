@@ -24,8 +24,8 @@ std::shared_ptr<grpc::ChannelCredentials> ChannelCredentials(const RemoteOptions
 namespace {
 
 // gRPC's retry policy for Solve and SolveBatch refused at capacity: backoff
-// with jitter inside the call's deadline, throttled per channel. The same as
-// the Python and Node clients'.
+// with jitter inside the call's deadline, throttled per server address. The
+// same as the Python and Node clients'.
 grpc::ChannelArguments RetryArguments(int retries) {
   grpc::ChannelArguments args;
   if (retries == 0) {
@@ -157,8 +157,10 @@ std::string DescribeError(const std::string& server, const grpc::Status& status)
                      status.error_message();
   switch (status.error_code()) {
     case grpc::UNAVAILABLE:
-      // graspd's own refusal while it shuts down, or no graspd there.
-      if (status.error_message().find("graspd is draining") != std::string::npos) {
+      // graspd's own refusal while it shuts down, gRPC's as the shutdown
+      // ends a call ("Cancelling all calls"), or no graspd there.
+      if (status.error_message().find("graspd is draining") != std::string::npos ||
+          status.error_message() == "Cancelling all calls") {
         return "graspd at " + server + " is shutting down (" + line + ")";
       }
       return "cannot reach graspd at " + server + " (" + line + ")";

@@ -86,13 +86,13 @@ const DEFAULT_BATCH_BYTES = 4000000;
 
 // Retries of a Solve or SolveBatch that graspd refused at capacity
 // (RESOURCE_EXHAUSTED), by gRPC's own retry policy: exponential backoff with
-// jitter inside each call's deadline, throttled per channel. graspd marks
+// jitter inside each call's deadline, throttled per server address. graspd marks
 // the refusals that would fail again (a batch over --max-batch-items, a
 // solve over --max-solve-seconds) "do not retry". As the Python client's.
 const DEFAULT_RETRIES = 4;
 // A retried call's request is kept until it is answered: room for a batch
-// of DEFAULT_BATCH_BYTES (gRPC's default, 256 KiB, holds ~600 items), and
-// no more than graspd's default --max-message-bytes, so that gRPC's own size
+// of DEFAULT_BATCH_BYTES (grpc-js's default is 1 MiB per call), and no more
+// than graspd's default --max-message-bytes, so that gRPC's own size
 // refusal (which graspd cannot mark "do not retry") is never resent.
 const RETRY_BUFFER_BYTES = 4 << 20;
 

@@ -703,7 +703,9 @@ void Optimize(SolveWorkspace* run, SolveSummary* s) {
     } else {
       s->message = r.message;
     }
-    if (const std::optional<int> i = NearlyUnpressedContact(r.x)) {
+    const std::optional<int> i =
+        o.method == Method::kNewton ? NearlyUnpressedContact(r.x) : std::nullopt;
+    if (i) {
       const auto normals = internal::ForceRows(r.x).col(internal::kNormalSlot);
       std::ostringstream out;
       out << "; contact " << *i << " is pressed by only "

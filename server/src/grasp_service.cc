@@ -467,6 +467,19 @@ grpc::Status GraspService::SolveStream(
   // Flow control: one request read, answered and written at a time, so a
   // client that stops reading stops its own stream only.
   for (grpc::ByteBuffer bytes; next_request(&bytes); ++index) {
+    if (service_->draining()) {
+      // A request read once the drain began starts no solve, so that an
+      // idle stream never holds the drain (nor has a solve cut off by the
+      // shutdown): the client sends it again elsewhere.
+      metrics->ObserveBatch(call.rpc, index);
+      out.refusal = Refusal::kDraining;
+      out.label = "rejected";
+      out.message =
+          "graspd is draining; this request was not answered: reopen the stream "
+          "elsewhere and send it again (" +
+          std::to_string(index) + " requests answered)";
+      return Finish(call, start, out);
+    }
     grasp::v1::SolveRequest request;
     Outcome item;
     if (ParseBytes(bytes, &request)) {
@@ -507,8 +520,8 @@ grpc::Status GraspService::SolveStream(
     out.message = fmt::format("no request for {:g} s (--stream-idle-timeout); stream ended",
                               service_->config().stream_idle_seconds);
     out.label = "idle";
-  } else if (context->IsCancelled() && service_->draining()) {
-    // Idle when the drain began: the server's shutdown ended it, and the
+  } else if (context->IsCancelled() && closing_) {
+    // Idle through the drain: the server's shutdown ended it, and the
     // client got UNAVAILABLE.
     out.refusal = Refusal::kDraining;
     out.label = "rejected";

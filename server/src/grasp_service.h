@@ -71,6 +71,9 @@ class GraspService final : public grpc::Service {
   // controller between ticks) held every shutdown to --drain-timeout, and is
   // ended by the server's shutdown (UNAVAILABLE) instead.
   int busy() const { return admitted() - idle_streams_.load(); }
+  // The drain is over and gRPC's Shutdown begins: a stream cancelled from
+  // now on was ended by it (not by its client).
+  void StartClosing() { closing_ = true; }
 
   // Whether a Solve of this request may run on gRPC's callback thread: one
   // whose work is short and bounded (a Newton solve or the initial values
@@ -146,6 +149,7 @@ class GraspService final : public grpc::Service {
   // (--stream-idle-timeout): a stream that sends nothing frees its place.
   StallWatchdog idle_watchdog_;
   std::atomic<int> idle_streams_{0};  // SolveStreams waiting in Read
+  std::atomic<bool> closing_{false};
   // Unary calls' solves off gRPC's threads; admission bounds its queue (a
   // Solve queues one task, a batch one per lane).
   SolverPool pool_;

@@ -219,10 +219,12 @@ int Run(const graspd::Config& config) {
     const auto deadline = std::chrono::system_clock::now() +
                           std::chrono::duration_cast<std::chrono::system_clock::duration>(
                               std::chrono::duration<double>(config.drain_timeout_seconds));
-    // Wait until no admitted call is left, and at least 100 ms, so that a
-    // call already in the transport reaches the handler and gets a clean
-    // UNAVAILABLE instead of being cancelled by Shutdown. Refused calls take
-    // no time worth waiting for: they never hold the drain.
+    // Wait until no admitted call holds work (streams waiting for a request
+    // hold none: they never start another solve once the drain began), and
+    // at least 100 ms, so that a call already in the transport reaches the
+    // handler and gets a clean UNAVAILABLE instead of being cancelled by
+    // Shutdown. Refused calls take no time worth waiting for: they never
+    // hold the drain.
     const auto grace_end = std::chrono::system_clock::now() + std::chrono::milliseconds(100);
     while (std::chrono::system_clock::now() < deadline) {
       if (service.busy() == 0 && std::chrono::system_clock::now() >= grace_end) break;
@@ -238,6 +240,7 @@ int Run(const graspd::Config& config) {
       shutdown_deadline =
           std::min(deadline, std::chrono::system_clock::now() + std::chrono::seconds(1));
     }
+    service.StartClosing();
     server->Shutdown(shutdown_deadline);
   });
   server->Wait();

@@ -82,7 +82,8 @@ Metrics::Metrics()
                     .Register(*registry_)),
       warm_starts_(prometheus::BuildCounter()
                        .Name("graspd_warm_starts_total")
-                       .Help("Warm-start cache lookups by result (hit, miss, rejected)")
+                       .Help("Warm-start cache lookups of requests the solver took, by result "
+                             "(hit, miss, rejected)")
                        .Register(*registry_)),
       batch_items_(prometheus::BuildHistogram()
                        .Name("graspd_batch_items")

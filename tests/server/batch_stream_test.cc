@@ -56,6 +56,31 @@ SolveRequest Unreachable(const std::string& id) {
   return r;
 }
 
+// A flow of seconds: a million steps on 200 contacts (a sphere).
+SolveRequest SlowFlow() {
+  SolveRequest slow = Feasible("slow");
+  auto* contacts = slow.mutable_grasp()->mutable_contacts();
+  const grasp::v1::Contact soft = contacts->Get(0);
+  contacts->Clear();
+  for (int i = 0; i < 200; ++i) {
+    const double th = 2.399963 * i, z = 1.0 - (2.0 * i + 1.0) / 200.0;
+    const double r = std::sqrt(1.0 - z * z);
+    grasp::v1::Contact* c = contacts->Add();
+    *c = soft;
+    c->clear_tangent();
+    c->clear_bitangent();
+    c->mutable_position()->set_x(50 * r * std::cos(th));
+    c->mutable_position()->set_y(50 * r * std::sin(th));
+    c->mutable_position()->set_z(50 * z);
+    c->mutable_normal()->set_x(-r * std::cos(th));
+    c->mutable_normal()->set_y(-r * std::sin(th));
+    c->mutable_normal()->set_z(-z);
+  }
+  slow.mutable_options()->set_method(grasp::v1::GRADIENT_FLOW);
+  slow.mutable_options()->set_max_iterations(1000000);
+  return slow;
+}
+
 class Server {
  public:
   explicit Server(std::vector<std::string> flags = {}) : process_(std::move(flags)) {
@@ -589,13 +614,26 @@ TEST(GraspdBatchAndStream, AuthIsRequired) {
 }
 
 TEST(GraspdBatchAndStream, DrainRefusesNewCallsAndEndsOpenStreams) {
-  Server server({"--drain-timeout=30"});
+  Server server({"--drain-timeout=30", "--max-solve-seconds=3"});
   ASSERT_TRUE(server.started());
   grpc::ClientContext context;
   auto stream = server.stub()->SolveStream(&context);
   ASSERT_TRUE(stream->Write(Feasible("before")));
   SolveResponse answer;
   ASSERT_TRUE(stream->Read(&answer));
+  // A solve in flight holds the drain (for its 3 s budget), so the stream
+  // below is still open when its next request arrives.
+  auto held = std::async(std::launch::async, [&server] {
+    grpc::ClientContext c;
+    c.set_deadline(std::chrono::system_clock::now() + 60s);
+    SolveResponse r;
+    return server.stub()->Solve(&c, SlowFlow(), &r).error_code();
+  });
+  for (int i = 0; i < 600 && MetricValue(HttpGet(server.process().metrics_port(), "/metrics"),
+                                         "graspd_inflight_requests") < 2;
+       ++i) {
+    std::this_thread::sleep_for(10ms);
+  }
   auto exit_code =
       std::async(std::launch::async, [&server] { return server.process().Terminate(60.0); });
   // Wait until graspd refuses new batches as draining.
@@ -610,14 +648,16 @@ TEST(GraspdBatchAndStream, DrainRefusesNewCallsAndEndsOpenStreams) {
   }
   EXPECT_EQ(refused.error_code(), grpc::UNAVAILABLE);
   EXPECT_NE(refused.error_message().find("draining"), std::string::npos) << refused.error_message();
-  // The open stream's next request is answered, then the stream ends.
+  // The open stream's next request starts no solve: the stream ends
+  // UNAVAILABLE, saying to send it again elsewhere.
   ASSERT_TRUE(stream->Write(Feasible("last")));
-  ASSERT_TRUE(stream->Read(&answer));
-  EXPECT_EQ(answer.status(), grasp::v1::OPTIMAL);
   EXPECT_FALSE(stream->Read(&answer));
   const grpc::Status end = stream->Finish();
   EXPECT_EQ(end.error_code(), grpc::UNAVAILABLE);
-  EXPECT_NE(end.error_message().find("draining"), std::string::npos) << end.error_message();
+  EXPECT_NE(end.error_message().find("this request was not answered: reopen the stream elsewhere"),
+            std::string::npos)
+      << end.error_message();
+  EXPECT_EQ(held.get(), grpc::RESOURCE_EXHAUSTED);  // (its budget, not the drain, ended it)
   EXPECT_EQ(exit_code.get(), 0);
 }
 
@@ -627,7 +667,8 @@ TEST(GraspdBatchAndStream, DrainRefusesNewCallsAndEndsOpenStreams) {
 // by the client); the server's shutdown ends it, UNAVAILABLE at the client,
 // and the log says why.
 TEST(GraspdBatchAndStream, AnIdleStreamDoesNotHoldTheDrain) {
-  Server server({"--drain-timeout=30"});
+  // Held to the drain timeout, graspd would outlast Terminate's 60 s.
+  Server server({"--drain-timeout=600"});
   ASSERT_TRUE(server.started());
   grpc::ClientContext context;
   auto stream = server.stub()->SolveStream(&context);
@@ -638,7 +679,7 @@ TEST(GraspdBatchAndStream, AnIdleStreamDoesNotHoldTheDrain) {
   EXPECT_EQ(server.process().Terminate(60.0), 0);
   std::cout << "exit with an idle stream: "
             << std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()
-            << " s (--drain-timeout 30)\n";
+            << " s (--drain-timeout 600)\n";
   EXPECT_FALSE(stream->Read(&answer));
   EXPECT_EQ(stream->Finish().error_code(), grpc::UNAVAILABLE);
   const std::string log = server.process().Log();
@@ -659,27 +700,7 @@ TEST(GraspdStream, AStreamEndedDuringAnItemCountsTheRequestsItAnswered) {
     ASSERT_TRUE(stream->Write(Feasible("s" + std::to_string(i))));
     ASSERT_TRUE(stream->Read(&answer));
   }
-  // Seconds of flow steps on 200 contacts (a cancelled one ends the call).
-  SolveRequest slow = Feasible("slow");
-  auto* contacts = slow.mutable_grasp()->mutable_contacts();
-  const grasp::v1::Contact soft = contacts->Get(0);
-  contacts->Clear();
-  for (int i = 0; i < 200; ++i) {
-    const double th = 2.399963 * i, z = 1.0 - (2.0 * i + 1.0) / 200.0;
-    const double r = std::sqrt(1.0 - z * z);
-    grasp::v1::Contact* c = contacts->Add();
-    *c = soft;
-    c->clear_tangent();
-    c->clear_bitangent();
-    c->mutable_position()->set_x(50 * r * std::cos(th));
-    c->mutable_position()->set_y(50 * r * std::sin(th));
-    c->mutable_position()->set_z(50 * z);
-    c->mutable_normal()->set_x(-r * std::cos(th));
-    c->mutable_normal()->set_y(-r * std::sin(th));
-    c->mutable_normal()->set_z(-z);
-  }
-  slow.mutable_options()->set_method(grasp::v1::GRADIENT_FLOW);
-  slow.mutable_options()->set_max_iterations(1000000);
+  const SolveRequest slow = SlowFlow();
   ASSERT_TRUE(stream->Write(slow));
   std::this_thread::sleep_for(300ms);  // into the slow item
   context.TryCancel();

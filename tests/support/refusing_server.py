@@ -5,13 +5,9 @@ not retry" pushback when `final` is set (graspd's mark on refusals that
 would fail again), then OPTIMAL. graspd itself cannot be made to refuse on
 cue: its capacity refusals depend on timing.
 
-In a Python test:  with RefusingServer(refusals=2) as s: ... s.address, s.attempts
-From another test:  /usr/bin/python3 refusing_server.py REFUSALS [final]
-                    (prints the port on one line, serves until stdin closes)
+    with RefusingServer(refusals=2) as s: ... s.address, s.attempts
 """
 
-import os
-import sys
 import threading
 from concurrent import futures
 
@@ -69,9 +65,3 @@ class RefusingServer:
     def __exit__(self, *exc):
         self._server.stop(grace=None)
 
-
-if __name__ == "__main__":
-    with RefusingServer(int(sys.argv[1]), len(sys.argv) > 2 and sys.argv[2] == "final") as s:
-        print(s.port, flush=True)
-        sys.stdin.read()  # until the test closes the pipe
-        os._exit(0)

@@ -209,9 +209,9 @@ DEFAULT_BATCH_BYTES = 4_000_000
 CHANNEL_OPTIONS = [("grpc.max_receive_message_length", -1)]
 # Retries of a Solve or SolveBatch graspd refused at capacity
 # (RESOURCE_EXHAUSTED), by gRPC's own retry policy: exponential backoff with
-# jitter, inside each call's deadline, and throttled per channel (past ~5
-# failures more than successes allow, no retry until successes refill the
-# bucket). graspd marks the refusals that would fail again (a batch over
+# jitter, inside each call's deadline, and throttled per server address in
+# the process (past ~5 failures more than successes allow, no retry until
+# successes refill the bucket). graspd marks the refusals that would fail again (a batch over
 # --max-batch-items, a solve over --max-solve-seconds) "do not retry".
 DEFAULT_RETRIES = 4
 # A retried call's request is kept until it is answered: room for a batch of
@@ -756,9 +756,9 @@ class GraspClient(ClientBase):
     defaults 1000 and 4 000 000).
 
     retries: how many times a Solve or SolveBatch that graspd refused at
-    capacity (RESOURCE_EXHAUSTED) is sent again, after 0-50 ms, 0-100 ms, ...
-    (gRPC's backoff with jitter, within the call's timeout); 0 to 4,
-    default 4. Refusals that would fail again are not retried.
+    capacity (RESOURCE_EXHAUSTED) is sent again, after about 50, 100, 200
+    and 400 ms (gRPC's backoff, +-20 % jitter, within the call's timeout);
+    0 to 4, default 4. Refusals that would fail again are not retried.
     """
 
     def __init__(self, address: str = "127.0.0.1:50051", *, timeout: float = 10.0,
