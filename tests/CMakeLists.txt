@@ -21,7 +21,8 @@ add_executable(core_tests
   core/robot_answers_test.cc
   core/dual_certificate_test.cc
   core/small_lu_test.cc
-  core/log_sum_test.cc)
+  core/log_sum_test.cc
+  core/block_kkt_test.cc)
 target_link_libraries(core_tests PRIVATE grasp_test_support GTest::gtest_main)
 # White-box tests of the core's internals.
 target_include_directories(core_tests PRIVATE ${CMAKE_SOURCE_DIR}/core/src)

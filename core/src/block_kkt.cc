@@ -6,6 +6,7 @@
 #include <memory>
 #include <vector>
 
+#include "friction_cone.h"  // kNormalSlot
 #include "newton_kkt.h"
 #include "small_lu.h"
 
@@ -34,13 +35,26 @@ class Eliminated {
   // H_i^-1 and its entries of s are z's entries in that slot, b_j . H^-1 e_q
   // = (H^-1 b_j)_q, with no products.
   template <int First>
-  void AddBlock(int i, int unit) {
+  void AddBlock(int i, int unit, const Eigen::Vector2d* hint) {
     const Columns& b = columns_[i];
     Columns& z = z_[i];
     constexpr int kMiddle = C - First - 1;
     if constexpr (First > 0) z.template leftCols<First>().setZero();
-    z.template middleCols<kMiddle>(First).noalias() =
-        inverse_[i] * b.template middleCols<kMiddle>(First);
+    // The last global's column (M - 1) from the hint: a column of H^-1.
+    const bool hinted = hint != nullptr && M > 0 && First <= M - 1;
+    if (hinted) {
+      constexpr int kRest = C - M - 1;  // between it and the unit column
+      z.col(M - 1) = (*hint)[1] * inverse_[i].col(kNormalSlot);
+      z(kNormalSlot, M - 1) += (*hint)[0];
+      z.template middleCols<kRest>(M).noalias() = inverse_[i] * b.template middleCols<kRest>(M);
+      if constexpr (First < M - 1) {
+        z.template middleCols<M - 1 - First>(First).noalias() =
+            inverse_[i] * b.template middleCols<M - 1 - First>(First);
+      }
+    } else {
+      z.template middleCols<kMiddle>(First).noalias() =
+          inverse_[i] * b.template middleCols<kMiddle>(First);
+    }
     const int last = unit >= 0 ? C - 1 : C;
     if (unit >= 0) {
       z.col(C - 1) = inverse_[i].col(unit);
@@ -49,14 +63,25 @@ class Eliminated {
     }
     // The upper triangle only (s is symmetric), coefficient-wise: at
     // 9 x 4 x 9 (phase-I) Eigen's operator* would take its general matrix
-    // product, packing and all, for every block.
+    // product, packing and all, for every block. The hinted column's row is
+    // b_l . H^-1 c = rho b(n, l) + eps z(n, l), and the unit column's
+    // entries z's entries in that slot: no dot products for either.
+    const int hinted_row = hinted ? M - 1 : -1;
 #pragma GCC unroll 16
     for (int l = First; l < last; ++l) {
-      for (int j = First; j <= l; ++j) s_(j, l) += b.col(j).dot(z.col(l));
+      for (int j = First; j <= l; ++j) {
+        s_(j, l) += j == hinted_row
+                        ? (*hint)[0] * b(kNormalSlot, l) + (*hint)[1] * z(kNormalSlot, l)
+                        : b.col(j).dot(z.col(l));
+      }
     }
     if (unit >= 0) {
       for (int j = First; j < C; ++j) s_(j, C - 1) += z(unit, j);
     }
+  }
+
+  static const Eigen::Vector2d* Hint(const BlockKktProblem& p, int i) {
+    return p.last_coupling != nullptr ? &(*p.last_coupling)[i] : nullptr;
   }
 
   // The slot q where b's last column is the unit vector e_q, or -1.
@@ -99,11 +124,11 @@ class Eliminated {
       // skipped, which changes no sum.
       if constexpr (M > 0) {
         if (columns_[i].col(0).isZero(0.0)) {
-          AddBlock<1>(i, UnitSlot(columns_[i]));
+          AddBlock<1>(i, UnitSlot(columns_[i]), Hint(p, i));
           continue;
         }
       }
-      AddBlock<0>(i, UnitSlot(columns_[i]));
+      AddBlock<0>(i, UnitSlot(columns_[i]), Hint(p, i));
     }
     s_.template triangularView<Eigen::StrictlyLower>() = s_.transpose();
     return true;

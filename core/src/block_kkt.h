@@ -19,7 +19,12 @@ struct BlockKktProblem {
   const std::vector<Eigen::Matrix4d>* blocks = nullptr;  // H, k blocks
   const Eigen::VectorXd* gradient = nullptr;             // g_h, 4k
   // Optional globals (m may be 0).
-  const Eigen::MatrixXd* coupling = nullptr;         // C, 4k x m
+  const Eigen::MatrixXd* coupling = nullptr;  // C, 4k x m
+  // Optional, per block: (rho, eps) with C's last column = rho H_i e_n +
+  // eps e_n (n the normal slot), as where the last global enters a block's
+  // barrier through its normal force only (the phase-I's u, the largest
+  // margin's kappa): H_i^-1 of it is rho e_n + eps H_i^-1 e_n, no product.
+  const std::vector<Eigen::Vector2d>* last_coupling = nullptr;
   const Eigen::MatrixXd* global_hessian = nullptr;   // E, m x m
   const Eigen::VectorXd* global_gradient = nullptr;  // g_g, m
   // Equality rows.

@@ -51,7 +51,9 @@ struct PhaseOneResult {
 struct BarrierSystem {
   Eigen::VectorXd g;  // gradient in h
   std::vector<Eigen::Matrix4d> blocks;
-  Eigen::MatrixXd c;   // coupling of h to the globals
+  Eigen::MatrixXd c;  // coupling of h to the globals
+  // Per block, C's last column as rho H e_n + eps e_n (BlockKktProblem).
+  std::vector<Eigen::Vector2d> last_coupling;
   Eigen::Matrix2d e;   // the globals' Hessian
   Eigen::Vector2d gg;  // the globals' gradient
   BlockKktStep step;
@@ -67,6 +69,7 @@ struct BarrierSystem {
     p.blocks = &blocks;
     p.gradient = &g;
     p.coupling = &c;
+    p.last_coupling = &last_coupling;
     p.global_hessian = &e_dynamic_;
     p.global_gradient = &gg_dynamic_;
     p.rows = &rows;
@@ -145,11 +148,15 @@ class PhaseOne {
     return -t_weight * u - logs.Value();
   }
 
+  // (u enters each block through w = h3 - u only: C's u column is
+  // -H e_n, plus the limit's curvature, which does not couple to u.)
   void Derivatives(const Eigen::VectorXd& h, double s, double u, double sigma, double t_weight,
                    Eigen::VectorXd* g, std::vector<Eigen::Matrix4d>* blocks, Eigen::MatrixXd* c,
-                   Eigen::Matrix2d* e, Eigen::Vector2d* gg) const {
+                   Eigen::Matrix2d* e, Eigen::Vector2d* gg,
+                   std::vector<Eigen::Vector2d>* last_coupling) const {
     g->setZero(4 * k_);
     blocks->assign(k_, Eigen::Matrix4d::Identity());
+    last_coupling->assign(k_, Eigen::Vector2d(-1.0, 0.0));
     c->setZero(4 * k_, 2);
     e->setZero();
     gg->setZero();
@@ -199,6 +206,7 @@ class PhaseOne {
         gi[a] += 1.0 / q;
         (*gg)[kS] += -f.max_normal_force / q;
         hb(a, a) += 1.0 / (q * q);
+        (*last_coupling)[i][1] = 1.0 / (q * q);
         (*c)(4 * i + a, kS) += -f.max_normal_force / (q * q);
         (*e)(kS, kS) += f.max_normal_force * f.max_normal_force / (q * q);
       }
@@ -234,7 +242,8 @@ class PhaseOne {
       // line search's last accepted trial.
       std::optional<double> value;
       for (int inner = 0; inner < 60; ++inner) {
-        Derivatives(h, s, u, sigma, t_weight, &sys.g, &sys.blocks, &sys.c, &sys.e, &sys.gg);
+        Derivatives(h, s, u, sigma, t_weight, &sys.g, &sys.blocks, &sys.c, &sys.e, &sys.gg,
+                    &sys.last_coupling);
         // The Hessian does not depend on the weight: a system singular here
         // is singular at every later weight, and the point no longer moves.
         if (!sys.Solve(rows_, global_rows_)) {
@@ -331,7 +340,8 @@ class PhaseOne {
     for (double t_weight = 10.0 * degree_ / std::max(kappa, 1e-3); !stop; t_weight *= growth) {
       std::optional<double> value;  // ValueK at (h, s, kappa), as in Run
       for (int inner = 0; inner < 50; ++inner) {
-        DerivativesK(h, s, kappa, t_weight, &sys.g, &sys.blocks, &sys.c, &sys.e, &sys.gg);
+        DerivativesK(h, s, kappa, t_weight, &sys.g, &sys.blocks, &sys.c, &sys.e, &sys.gg,
+                     &sys.last_coupling);
         bool solved = false;
         // Where the bilinear coupling makes the system indefinite, more
         // kappa-kappa curvature restores a descent step: once its own size.
@@ -429,13 +439,17 @@ class PhaseOne {
   }
 
   // Gradient and Hessian of ValueK: blocks in h, coupling to (s, kappa),
-  // and the 2x2 global part.
+  // and the 2x2 global part. (kappa enters each block through kappa h3
+  // only: C's kappa column is (h3 / kappa) H e_n - 2 kappa h3 / d e_n, less
+  // the limit's curvature, which does not couple to kappa.)
   void DerivativesK(const Eigen::VectorXd& h, double s, double kappa, double t_weight,
                     Eigen::VectorXd* g, std::vector<Eigen::Matrix4d>* blocks, Eigen::MatrixXd* c,
-                    Eigen::Matrix2d* e, Eigen::Vector2d* gg) const {
+                    Eigen::Matrix2d* e, Eigen::Vector2d* gg,
+                    std::vector<Eigen::Vector2d>* last_coupling) const {
     constexpr int kK = 1;
     g->setZero(4 * k_);
     blocks->assign(k_, Eigen::Matrix4d::Identity());
+    last_coupling->assign(k_, Eigen::Vector2d::Zero());
     c->setZero(4 * k_, 2);
     e->setZero();
     (*gg)[kK] = t_weight;
@@ -460,6 +474,7 @@ class PhaseOne {
         (*gg)[kK] += -2.0 * kappa * a * a * id;
         (*e)(kK, kK) += -2.0 * a * a * id + 4.0 * k2 * a * a * a * a * id2;
         (*c)(4 * i + a_slot, kK) = -4.0 * kappa * a * id + 4.0 * kappa * k2 * a * a * a * id2;
+        (*last_coupling)[i] = Eigen::Vector2d(a / kappa, -2.0 * kappa * a * id);
         const double factor[4] = {f.alpha, f.alpha, 0.0, f.beta};
         const int slots[3] = {0, 1, 3};
         for (int j : slots) {
@@ -480,6 +495,7 @@ class PhaseOne {
         gi[a_slot] += 1.0 / q;
         (*gg)[kS] += -f.max_normal_force / q;
         hb(a_slot, a_slot) += 1.0 / (q * q);
+        (*last_coupling)[i][1] -= (*last_coupling)[i][0] / (q * q);
         (*c)(4 * i + a_slot, kS) += -f.max_normal_force / (q * q);
         (*e)(kS, kS) += f.max_normal_force * f.max_normal_force / (q * q);
       }
