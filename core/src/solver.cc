@@ -626,6 +626,12 @@ bool FindStart(SolveWorkspace* run, Eigen::VectorXd* x, SolveSummary* s) {
     if (!mm.message.empty()) out << " (" << mm.message << ")";
     Fail(Status::kMarginUnreachable, out.str(), s);
     s->min_margin = mm.best_is_negative ? -1.0 : mm.best_margin;
+    // A best margin above the target that no start keeps is no margin of a
+    // balancing force within the limits (limits far below the load stated
+    // 0.29 where the quality is -1): the quality, where known, is.
+    if (mm.best_margin > target_of() && run->quality) {
+      s->min_margin = std::min(s->min_margin, run->quality->margin);
+    }
     return false;
   }
   *x = mm.forces;

@@ -550,6 +550,10 @@ TEST(RobotAnswers, LimitsTooSmallForTheLoadAreNotReadAsAFloorNotReached) {
   EXPECT_NE(s.message.find("max_normal_force"), std::string::npos) << s.message;
   for (const std::string& w : s.warnings) EXPECT_EQ(w.find("lowered"), std::string::npos) << w;
   for (const std::string& w : s.warnings) EXPECT_EQ(w.find("half of it"), std::string::npos) << w;
+  // No force within the limits balances the load: its margin is none found.
+  ASSERT_TRUE(s.max_margin.has_value());
+  EXPECT_EQ(*s.max_margin, -1.0);
+  EXPECT_EQ(s.min_margin, -1.0);
 }
 
 // A start above a contact's max_normal_force but inside its cone is unsafe
