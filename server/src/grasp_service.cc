@@ -463,6 +463,19 @@ grpc::Status GraspService::SolveStream(
     return read;
   };
   Metrics* metrics = service_->metrics();
+  // Every end past admission: the requests answered go to the per-stream
+  // histogram.
+  const auto end = [&](Outcome o, int answered) {
+    o.method = "stream";
+    metrics->ObserveBatch(call.rpc, answered);
+    return Finish(call, start, o);
+  };
+  const auto drained = [&](const std::string& what, int answered) {
+    return end(
+        service_->Refuse(Refusal::kDraining, "graspd is draining; " + what + " (" +
+                                                 std::to_string(answered) + " requests answered)"),
+        answered);
+  };
   int index = 0;
   // Flow control: one request read, answered and written at a time, so a
   // client that stops reading stops its own stream only.
@@ -471,14 +484,8 @@ grpc::Status GraspService::SolveStream(
       // A request read once the drain began starts no solve, so that an
       // idle stream never holds the drain (nor has a solve cut off by the
       // shutdown): the client sends it again elsewhere.
-      metrics->ObserveBatch(call.rpc, index);
-      out.refusal = Refusal::kDraining;
-      out.label = "rejected";
-      out.message =
-          "graspd is draining; this request was not answered: reopen the stream "
-          "elsewhere and send it again (" +
-          std::to_string(index) + " requests answered)";
-      return Finish(call, start, out);
+      return drained("this request was not answered: reopen the stream elsewhere and send it again",
+                     index);
     }
     grasp::v1::SolveRequest request;
     Outcome item;
@@ -488,29 +495,17 @@ grpc::Status GraspService::SolveStream(
       item.response.set_status(grasp::v1::INVALID_INPUT);
       item.response.set_message("message " + std::to_string(index) + ": " + Unparsable(request));
     }
-    if (EndsTheCall(item.refusal)) {
-      item.method = "stream";
-      metrics->ObserveBatch(call.rpc, index);  // (the requests answered)
-      return Finish(call, start, item);
-    }
+    if (EndsTheCall(item.refusal)) return end(std::move(item), index);
     metrics->CountItem(call.rpc, grasp::v1::SolveStatus_Name(item.response.status()));
     // A drain that began before this answer is written ends the stream after
     // it; one that begins later finds the stream idle, and its next request
-    // is answered. (Checked after the write, a drain that a client started
-    // on reading the answer could end the stream before its next request.)
+    // is refused above. (Checked after the write, a drain that a client
+    // started on reading the answer would end the stream with no word of it.)
     const bool drain_seen = service_->draining();
     const bool written = watch.Timed([&] { return stream->Write(item.response); });
     if (!written) break;
-    if (drain_seen) {
-      metrics->ObserveBatch(call.rpc, index + 1);
-      out.refusal = Refusal::kDraining;
-      out.label = "rejected";
-      out.message = "graspd is draining; reopen the stream elsewhere (" +
-                    std::to_string(index + 1) + " requests answered)";
-      return Finish(call, start, out);
-    }
+    if (drain_seen) return drained("reopen the stream elsewhere", index + 1);
   }
-  metrics->ObserveBatch(call.rpc, index);
   if (call.stalled()) {
     out.refusal = Refusal::kStalled;
     out.message = service_->StalledMessage();
@@ -523,10 +518,7 @@ grpc::Status GraspService::SolveStream(
   } else if (context->IsCancelled() && closing_) {
     // Idle through the drain: the server's shutdown ended it, and the
     // client got UNAVAILABLE.
-    out.refusal = Refusal::kDraining;
-    out.label = "rejected";
-    out.message = "graspd is draining; the stream was idle and is ended (" + std::to_string(index) +
-                  " requests answered)";
+    return drained("the stream was idle and is ended", index);
   } else if (context->IsCancelled()) {
     out.refusal = Refusal::kCancelled;
     out.message = "cancelled by the client";
@@ -535,7 +527,7 @@ grpc::Status GraspService::SolveStream(
     out.label = "ok";
     out.response.set_status(grasp::v1::OPTIMAL);
   }
-  return Finish(call, start, out);
+  return end(std::move(out), index);
 }
 
 }  // namespace graspd

@@ -150,9 +150,10 @@ class SolveService {
   const Config& config() const { return config_; }
   Metrics* metrics() const { return metrics_; }
   SolverSlots* slots() { return &slots_; }
+  // A refusal's outcome: the refusal, its message and its metrics label.
+  Outcome Refuse(Refusal refusal, std::string message) const;
 
  private:
-  Outcome Refuse(Refusal refusal, std::string message) const;
   // The limits of one item (grasp id, contacts): an INVALID_INPUT message,
   // or empty.
   std::string ItemLimitError(const grasp::v1::SolveRequest& request) const;
