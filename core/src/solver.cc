@@ -176,6 +176,13 @@ std::string Format(double v) {
   return out.str();
 }
 
+// The contacts' centroid (k > 0).
+Eigen::Vector3d Centroid(const GraspModel& model) {
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (const ContactFrame& f : model.frames()) c += f.position;
+  return c / model.contact_count();
+}
+
 // The load scale F (see SolverOptions): forces are solved as multiples of it.
 // The torque is taken about the contacts' centroid c and divided by their
 // RMS distance from it, so that F (and with it the default barrier weight)
@@ -183,9 +190,7 @@ std::string Format(double v) {
 // a grasp 200 mm changed F from 10 to 5.6 and a contact's force by 44 %.
 double LoadScale(const GraspModel& model, const Wrench& wrench) {
   const int k = model.contact_count();
-  Eigen::Vector3d c = Eigen::Vector3d::Zero();
-  for (int i = 0; i < k; ++i) c += model.frame(i).position;
-  c /= std::max(k, 1);
+  const Eigen::Vector3d c = k > 0 ? Centroid(model) : Eigen::Vector3d::Zero();
   double sum_r2 = 0.0, sum_p2 = 0.0;
   for (int i = 0; i < k; ++i) {
     sum_r2 += (model.frame(i).position - c).squaredNorm();
@@ -326,9 +331,7 @@ bool Prepare(const Grasp& grasp, const Wrench& wrench, const SolverOptions& opti
 void AddOutwardNormalsWarning(const GraspModel& model, std::vector<std::string>* warnings) {
   const int k = model.contact_count();
   if (k < 2) return;
-  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-  for (const ContactFrame& f : model.frames()) centroid += f.position;
-  centroid /= k;
+  const Eigen::Vector3d centroid = Centroid(model);
   // n . (c - p) / |c - p|: the cosine of a normal's angle to the centroid.
   const auto towards = [&](int i) {
     const ContactFrame& f = model.frame(i);
@@ -676,11 +679,15 @@ void BlendWarmStart(SolveWorkspace* run, double clearance, Eigen::VectorXd* x, S
 // could balance that contact, and nothing balances the finger's torque),
 // both starts leave it at ~1e-31 of the load, psi's barrier there is ~1e27
 // times the rest, and Newton, lifting such a contact ~2x per step, stalls.
-std::optional<int> NearlyUnpressedContact(const Eigen::VectorXd& f) {
+struct Unpressed {
+  int contact;
+  double share;  // its normal force over the largest
+};
+std::optional<Unpressed> NearlyUnpressedContact(const Eigen::VectorXd& f) {
   const auto normals = internal::ForceRows(f).col(internal::kNormalSlot);
   const double largest = normals.maxCoeff();
   for (int i = 0; i < normals.size(); ++i) {
-    if (!(normals[i] >= 1e-9 * largest)) return i;
+    if (!(normals[i] >= 1e-9 * largest)) return Unpressed{i, normals[i] / largest};
   }
   return std::nullopt;
 }
@@ -709,13 +716,12 @@ void Optimize(SolveWorkspace* run, SolveSummary* s) {
     } else {
       s->message = r.message;
     }
-    const std::optional<int> i =
+    const std::optional<Unpressed> unpressed =
         o.method == Method::kNewton ? NearlyUnpressedContact(r.x) : std::nullopt;
-    if (i) {
-      const auto normals = internal::ForceRows(r.x).col(internal::kNormalSlot);
+    if (unpressed) {
       std::ostringstream out;
-      out << "; contact " << *i << " is pressed by only "
-          << Format(normals[*i] / normals.maxCoeff())
+      out << "; contact " << unpressed->contact << " is pressed by only "
+          << Format(unpressed->share)
           << " of the largest normal force and Newton cannot lift it: the equilibrium likely "
              "pins its force at 0 (no balancing force presses it), and psi then has no minimum";
       s->message += out.str();

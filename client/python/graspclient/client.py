@@ -211,8 +211,9 @@ CHANNEL_OPTIONS = [("grpc.max_receive_message_length", -1)]
 # (RESOURCE_EXHAUSTED), by gRPC's own retry policy: exponential backoff with
 # jitter, inside each call's deadline, and throttled per server address in
 # the process (past ~5 failures more than successes allow, no retry until
-# successes refill the bucket). graspd marks the refusals that would fail again (a batch over
-# --max-batch-items, a solve over --max-solve-seconds) "do not retry".
+# successes refill the bucket). graspd marks the refusals that would fail
+# again (a batch over --max-batch-items, a solve over --max-solve-seconds)
+# "do not retry".
 DEFAULT_RETRIES = 4
 # A retried call's request is kept until it is answered: room for a batch of
 # DEFAULT_BATCH_BYTES (gRPC's default, 256 KiB, holds ~600 items), and no
