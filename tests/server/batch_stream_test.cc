@@ -56,6 +56,18 @@ SolveRequest Unreachable(const std::string& id) {
   return r;
 }
 
+// The metric `series` once it reads `value` (scraped every 100 ms for up
+// to 30 s: graspd records a call after its client has seen it end), else
+// its last reading.
+double MetricOnceItReads(GraspdProcess& process, const std::string& series, double value) {
+  double read = -1;
+  for (int i = 0; i < 300 && read != value; ++i) {
+    read = MetricValue(HttpGet(process.metrics_port(), "/metrics"), series);
+    if (read != value) std::this_thread::sleep_for(100ms);
+  }
+  return read;
+}
+
 // A flow of seconds: a million steps on 200 contacts (a sphere).
 SolveRequest SlowFlow() {
   SolveRequest slow = Feasible("slow");
@@ -302,13 +314,10 @@ TEST(GraspdBatch, DeadlineMidBatchEndsTheCallAndFreesTheWorkers) {
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + 30s);
   EXPECT_TRUE(server.stub()->Solve(&context, Feasible("after"), &ok).ok());
-  double ended = -1;
-  for (int i = 0; i < 300 && ended != 1; ++i) {
-    ended = MetricValue(HttpGet(server.process().metrics_port(), "/metrics"),
-                        "graspd_requests_total{code=\"DEADLINE_EXCEEDED\",rpc=\"SolveBatch\"}");
-    if (ended != 1) std::this_thread::sleep_for(100ms);
-  }
-  EXPECT_EQ(ended, 1);
+  EXPECT_EQ(
+      MetricOnceItReads(server.process(),
+                        "graspd_requests_total{code=\"DEADLINE_EXCEEDED\",rpc=\"SolveBatch\"}", 1),
+      1);
   // The latency histogram tells a deadline from a client's cancel.
   const std::string metrics = HttpGet(server.process().metrics_port(), "/metrics");
   EXPECT_EQ(MetricValue(metrics,
@@ -573,13 +582,9 @@ TEST(GraspdStream, CancelMidStreamStopsTheSolve) {
   grpc::ClientContext solve;
   solve.set_deadline(std::chrono::system_clock::now() + 30s);
   EXPECT_TRUE(server.stub()->Solve(&solve, Feasible("after"), &ok).ok());
-  double cancelled = -1;
-  for (int i = 0; i < 300 && cancelled != 1; ++i) {
-    cancelled = MetricValue(HttpGet(server.process().metrics_port(), "/metrics"),
-                            "graspd_requests_total{code=\"CANCELLED\",rpc=\"SolveStream\"}");
-    if (cancelled != 1) std::this_thread::sleep_for(100ms);
-  }
-  EXPECT_EQ(cancelled, 1);
+  EXPECT_EQ(MetricOnceItReads(server.process(),
+                              "graspd_requests_total{code=\"CANCELLED\",rpc=\"SolveStream\"}", 1),
+            1);
 }
 
 TEST(GraspdBatchAndStream, AuthIsRequired) {
@@ -706,11 +711,7 @@ TEST(GraspdStream, AStreamEndedDuringAnItemCountsTheRequestsItAnswered) {
   context.TryCancel();
   stream->Finish();
   const std::string count = "graspd_batch_items_count{rpc=\"SolveStream\"}";
-  double observed = 0;
-  for (int i = 0; i < 300 && observed != 1; ++i) {
-    observed = MetricValue(HttpGet(server.process().metrics_port(), "/metrics"), count);
-    if (observed != 1) std::this_thread::sleep_for(100ms);
-  }
+  MetricOnceItReads(server.process(), count, 1);
   const std::string metrics = HttpGet(server.process().metrics_port(), "/metrics");
   EXPECT_EQ(MetricValue(metrics, count), 1) << metrics;
   EXPECT_EQ(MetricValue(metrics, "graspd_batch_items_sum{rpc=\"SolveStream\"}"), 3) << metrics;

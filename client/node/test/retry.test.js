@@ -38,53 +38,46 @@ async function refusing(refusals, final = false) {
   return { address: `127.0.0.1:${port}`, attempts, stop: () => server.forceShutdown() };
 }
 
-test('a Solve refused at capacity is sent again until answered', async () => {
-  const s = await refusing(2);
-  const client = new GraspClient(s.address);
+// fn(client, attempts) against a stand-in refusing `refusals` times; both
+// are closed after.
+async function against(refusals, final, options, fn) {
+  const s = await refusing(refusals, final);
+  const client = new GraspClient(s.address, options);
   try {
-    assert.equal((await client.solve(request)).status, 'OPTIMAL');
-    assert.equal(s.attempts.Solve, 3);
+    await fn(client, s.attempts);
   } finally {
     client.close();
     s.stop();
   }
+}
+
+const atCapacity = (err) => err.code === grpc.status.RESOURCE_EXHAUSTED;
+
+test('a Solve refused at capacity is sent again until answered', async () => {
+  await against(2, false, {}, async (client, attempts) => {
+    assert.equal((await client.solve(request)).status, 'OPTIMAL');
+    assert.equal(attempts.Solve, 3);
+  });
 });
 
 test('a SolveBatch refused at capacity is sent again; five attempts at most', async () => {
-  const s = await refusing(3);
-  const client = new GraspClient(s.address);
-  try {
+  await against(3, false, {}, async (client, attempts) => {
     const answers = await client.solveMany([request, request]);
     assert.deepEqual(answers.map((a) => a.status), ['OPTIMAL', 'OPTIMAL']);
-    assert.equal(s.attempts.SolveBatch, 4);
-  } finally {
-    client.close();
-    s.stop();
-  }
-  const always = await refusing(100);
-  const persistent = new GraspClient(always.address);
-  try {
-    await assert.rejects(persistent.solve(request),
-      (err) => err.code === grpc.status.RESOURCE_EXHAUSTED);
-    assert.equal(always.attempts.Solve, 5);
-  } finally {
-    persistent.close();
-    always.stop();
-  }
+    assert.equal(attempts.SolveBatch, 4);
+  });
+  await against(100, false, {}, async (client, attempts) => {
+    await assert.rejects(client.solve(request), atCapacity);
+    assert.equal(attempts.Solve, 5);
+  });
 });
 
 test('retries: 0 surfaces the refusal; a refusal marked final is not sent again', async () => {
-  for (const [refusals, final, options] of [[1, false, { retries: 0 }], [1, true, {}]]) {
-    const s = await refusing(refusals, final);
-    const client = new GraspClient(s.address, options);
-    try {
-      await assert.rejects(client.solve(request),
-        (err) => err.code === grpc.status.RESOURCE_EXHAUSTED);
-      assert.equal(s.attempts.Solve, 1);
-    } finally {
-      client.close();
-      s.stop();
-    }
+  for (const [final, options] of [[false, { retries: 0 }], [true, {}]]) {
+    await against(1, final, options, async (client, attempts) => {
+      await assert.rejects(client.solve(request), atCapacity);
+      assert.equal(attempts.Solve, 1);
+    });
   }
   for (const retries of [-1, 5, 1.5, '2']) {
     assert.throws(() => new GraspClient('127.0.0.1:1', { retries }),
