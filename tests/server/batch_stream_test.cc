@@ -244,42 +244,55 @@ TEST(GraspdBatch, BatchesTakeNoSolvePlace) {
   ASSERT_TRUE(server.started());
   SolveBatchRequest long_batch;
   for (int i = 0; i < 50; ++i) *long_batch.add_requests() = LongFlow();
-  grpc::ClientContext held;
-  held.set_deadline(std::chrono::system_clock::now() + 60s);
-  SolveBatchResponse held_response;
-  grpc::Status held_status;
-  std::promise<void> held_done;
-  server.stub()->async()->SolveBatch(&held, &long_batch, &held_response, [&](grpc::Status s) {
-    held_status = std::move(s);
-    held_done.set_value();
-  });
-  // In flight (and so admitted: nothing else is) before the next call.
-  for (int i = 0; i < 300; ++i) {
-    if (MetricValue(HttpGet(server.process().metrics_port(), "/metrics"),
-                    "graspd_inflight_requests") >= 1) {
-      break;
-    }
-    std::this_thread::sleep_for(10ms);
-  }
   SolveBatchRequest one;
   *one.add_requests() = Feasible("second-batch");
-  SolveBatchResponse second_response;
-  const grpc::Status second = server.Batch(one, &second_response);
-  EXPECT_EQ(second.error_code(), grpc::RESOURCE_EXHAUSTED);
-  EXPECT_NE(second.error_message().find("(1 batches in flight, --max-batches)"), std::string::npos)
-      << second.error_message();
-  // The only unary place is Solve's: answered behind the batch's current item.
-  for (int i = 0; i < 3; ++i) {
-    SolveResponse ok;
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + 30s);
-    const grpc::Status status = server.stub()->Solve(&context, Feasible("solve"), &ok);
-    EXPECT_TRUE(status.ok()) << status.error_message();
-    EXPECT_EQ(ok.status(), grasp::v1::OPTIMAL);
+  // The inflight gauge counts a call from its arrival, before admission, so
+  // the short batch can still overtake the long one: then the long one is
+  // the refused call, and the round is run again.
+  for (int round = 0; round < 10; ++round) {
+    grpc::ClientContext held;
+    held.set_deadline(std::chrono::system_clock::now() + 60s);
+    SolveBatchResponse held_response;
+    grpc::Status held_status;
+    std::promise<void> held_done;
+    server.stub()->async()->SolveBatch(&held, &long_batch, &held_response, [&](grpc::Status s) {
+      held_status = std::move(s);
+      held_done.set_value();
+    });
+    for (int i = 0; i < 300; ++i) {
+      if (MetricValue(HttpGet(server.process().metrics_port(), "/metrics"),
+                      "graspd_inflight_requests") >= 1) {
+        break;
+      }
+      std::this_thread::sleep_for(10ms);
+    }
+    SolveBatchResponse second_response;
+    const grpc::Status second = server.Batch(one, &second_response);
+    if (second.ok()) {
+      held_done.get_future().wait();
+      EXPECT_EQ(held_status.error_code(), grpc::RESOURCE_EXHAUSTED) << held_status.error_message();
+      std::cerr << "round " << round << ": the short batch was admitted first\n";
+      continue;
+    }
+    EXPECT_EQ(second.error_code(), grpc::RESOURCE_EXHAUSTED);
+    EXPECT_NE(second.error_message().find("(1 batches in flight, --max-batches)"),
+              std::string::npos)
+        << second.error_message();
+    // The only unary place is Solve's: answered behind the batch's current item.
+    for (int i = 0; i < 3; ++i) {
+      SolveResponse ok;
+      grpc::ClientContext context;
+      context.set_deadline(std::chrono::system_clock::now() + 30s);
+      const grpc::Status status = server.stub()->Solve(&context, Feasible("solve"), &ok);
+      EXPECT_TRUE(status.ok()) << status.error_message();
+      EXPECT_EQ(ok.status(), grasp::v1::OPTIMAL);
+    }
+    held.TryCancel();
+    held_done.get_future().wait();
+    EXPECT_EQ(held_status.error_code(), grpc::CANCELLED) << held_status.error_message();
+    return;
   }
-  held.TryCancel();
-  held_done.get_future().wait();
-  EXPECT_EQ(held_status.error_code(), grpc::CANCELLED) << held_status.error_message();
+  ADD_FAILURE() << "the long batch was never admitted before the short one";
 }
 
 TEST(GraspdBatch, UndecodableBatchIsInvalidArgument) {
