@@ -113,9 +113,13 @@ int Run(const graspd::Config& config) {
                                config.cache_ttl_seconds);
   cache.SetObserver(
       [&metrics](size_t entries, size_t bytes) { metrics.SetCacheSize(entries, bytes); });
-  // Expired entries go even when no request comes to push them out.
-  metrics.OnScrape([&cache] { cache.PurgeExpired(); });
   graspd::SolveService solver(config, &metrics, &cache, token);
+  // Expired entries go even when no request comes to push them out; the
+  // admission gauges are read from the pools themselves.
+  metrics.OnScrape([&cache, &solver] {
+    cache.PurgeExpired();
+    solver.ReportAdmission();
+  });
   graspd::GraspService service(&solver);
   graspd::HttpServer http(config, &metrics, &solver);
   int metrics_port = 0;

@@ -92,7 +92,17 @@ Metrics::Metrics()
       items_(prometheus::BuildCounter()
                  .Name("graspd_batch_items_total")
                  .Help("SolveBatch and SolveStream answers by RPC and grasp.v1 status")
-                 .Register(*registry_)) {
+                 .Register(*registry_)),
+      admitted_(prometheus::BuildGauge()
+                    .Name("graspd_admitted_calls")
+                    .Help("Calls holding a place in an admission pool (unary: Solve; stream: "
+                          "StreamIterations, SolveStream and the live view; batch: SolveBatch)")
+                    .Register(*registry_)),
+      admission_limit_(prometheus::BuildGauge()
+                           .Name("graspd_admission_limit")
+                           .Help("Each admission pool's size (--max-inflight, --max-streams, "
+                                 "--max-batches): past it a call is refused at once")
+                           .Register(*registry_)) {
   stream_events_ = &prometheus::BuildCounter()
                         .Name("graspd_stream_events_total")
                         .Help("SolveEvent messages sent by StreamIterations")
@@ -130,7 +140,7 @@ Metrics::Metrics()
                       .Add({});
   inflight_ = &prometheus::BuildGauge()
                    .Name("graspd_inflight_requests")
-                   .Help("Requests being served")
+                   .Help("Requests being served, from their arrival (admitted or not)")
                    .Register(*registry_)
                    .Add({});
   for (const char* r : {"hit", "miss", "rejected"}) warm_start_series_.Get({r});
@@ -177,6 +187,11 @@ void Metrics::SetTraceWatchers(int watchers) { trace_watchers_->Set(watchers); }
 void Metrics::SetCacheSize(size_t entries, size_t bytes) {
   cache_entries_->Set(static_cast<double>(entries));
   cache_bytes_->Set(static_cast<double>(bytes));
+}
+
+void Metrics::SetAdmission(std::string_view pool, int admitted, int limit) {
+  admitted_series_.Get({pool}).Set(admitted);
+  admission_limit_series_.Get({pool}).Set(limit);
 }
 
 void Metrics::OnScrape(std::function<void()> hook) { on_scrape_ = std::move(hook); }

@@ -46,6 +46,9 @@ class Metrics {
   void CountTraceEventDropped();
   void SetTraceWatchers(int watchers);
   void SetCacheSize(size_t entries, size_t bytes);
+  // Calls holding a place in an admission pool ("unary", "stream" or
+  // "batch"), and that pool's limit.
+  void SetAdmission(std::string_view pool, int admitted, int limit);
   // Runs before every scrape (e.g. to purge expired cache entries, so that
   // the cache gauges are true even without traffic).
   void OnScrape(std::function<void()> hook);
@@ -91,6 +94,10 @@ class Metrics {
   prometheus::Gauge* cache_bytes_;
   std::function<void()> on_scrape_;
   prometheus::Gauge* inflight_;
+  prometheus::Family<prometheus::Gauge>& admitted_;
+  prometheus::Family<prometheus::Gauge>& admission_limit_;
+  Series<prometheus::Gauge> admitted_series_{admitted_, {"pool"}};
+  Series<prometheus::Gauge> admission_limit_series_{admission_limit_, {"pool"}};
   Series<prometheus::Histogram> solve_series_{solve_seconds_, {"rpc", "method", "outcome"}};
   Series<prometheus::Histogram> iteration_series_{iterations_, {"phase"}};
   Series<prometheus::Histogram> margin_series_{min_margin_, {}};

@@ -7,6 +7,7 @@
 #include <cctype>
 #include <chrono>
 #include <optional>
+#include <utility>
 
 #include "convert/conversion.h"
 #include "convert/grpc_status.h"
@@ -216,6 +217,15 @@ Admission::Ticket SolveService::Admit(const CallInfo& call, Admission::Pool pool
                                                               admission_.limit(pool), what));
   }
   return ticket;
+}
+
+void SolveService::ReportAdmission() const {
+  using Pool = Admission::Pool;
+  for (const auto& [pool, name] :
+       {std::pair{Pool::kUnary, "unary"}, std::pair{Pool::kStream, "stream"},
+        std::pair{Pool::kBatch, "batch"}}) {
+    metrics_->SetAdmission(name, admission_.admitted(pool), admission_.limit(pool));
+  }
 }
 
 std::string SolveService::ItemLimitError(const grasp::v1::SolveRequest& request) const {

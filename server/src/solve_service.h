@@ -146,6 +146,9 @@ class SolveService {
   TraceHub* traces() { return &traces_; }
   bool draining() const { return admission_.draining(); }
   int admitted() const { return admission_.admitted(); }
+  // The admission gauges (graspd_admitted_calls, graspd_admission_limit),
+  // set before each scrape.
+  void ReportAdmission() const;
   int workers() const { return workers_; }
   const Config& config() const { return config_; }
   Metrics* metrics() const { return metrics_; }

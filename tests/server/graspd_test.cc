@@ -267,7 +267,8 @@ TEST_F(GraspdTest, MetricsAreValidPrometheusText) {
   for (const char* name :
        {"graspd_solve_duration_seconds_bucket", "graspd_solve_iterations_bucket",
         "graspd_answer_min_margin_bucket", "graspd_requests_total", "graspd_warm_starts_total",
-        "graspd_cache_entries", "graspd_inflight_requests", "graspd_stream_events_total"}) {
+        "graspd_cache_entries", "graspd_inflight_requests", "graspd_stream_events_total",
+        "graspd_admitted_calls{pool=\"unary\"}", "graspd_admission_limit{pool=\"batch\"}"}) {
     EXPECT_NE(text.find(name), std::string::npos) << name;
   }
   EXPECT_NE(text.find("graspd_requests_total{code=\"OK\",rpc=\"Solve\"}"), std::string::npos)
@@ -428,7 +429,10 @@ TEST(GraspdDrain, SigtermUnderLoadDrains) {
       }
     });
   }
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  // Under load first (a slow machine may take more than a moment to connect).
+  for (int i = 0; i < 3000 && ok.load() <= 10; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
   const int before = ok.load();
   const int code = server.Terminate(10.0);
   stop = true;

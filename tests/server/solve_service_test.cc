@@ -153,5 +153,34 @@ TEST_F(SolveServiceTest, RecordCountsTheCall) {
       << text;
 }
 
+// The admission gauges count the places held per pool (not the calls
+// refused there), beside each pool's limit: tests wait on them to know a
+// call was admitted, where the inflight gauge counts arrivals.
+TEST_F(SolveServiceTest, AdmissionGaugesCountThePlacesHeld) {
+  config_.max_batches = 2;
+  SolveService service(config_, &metrics_, &cache_, "");
+  const auto gauge = [this, &service](const std::string& series) {
+    service.ReportAdmission();
+    const std::string text = metrics_.Scrape();
+    const size_t at = text.find(series + " ");
+    return at == std::string::npos ? -1.0 : std::stod(text.substr(at + series.size() + 1));
+  };
+  EXPECT_EQ(gauge("graspd_admission_limit{pool=\"unary\"}"), 1.0);
+  EXPECT_EQ(gauge("graspd_admission_limit{pool=\"batch\"}"), 2.0);
+  EXPECT_EQ(gauge("graspd_admitted_calls{pool=\"unary\"}"), 0.0);
+  Outcome refused;
+  {
+    const Admission::Ticket unary = service.Admit(CallInfo{}, Admission::Pool::kUnary, &refused);
+    const Admission::Ticket batch = service.Admit(CallInfo{}, Admission::Pool::kBatch, &refused);
+    ASSERT_TRUE(unary && batch);
+    EXPECT_FALSE(service.Admit(CallInfo{}, Admission::Pool::kUnary, &refused));
+    EXPECT_EQ(gauge("graspd_admitted_calls{pool=\"unary\"}"), 1.0);
+    EXPECT_EQ(gauge("graspd_admitted_calls{pool=\"batch\"}"), 1.0);
+    EXPECT_EQ(gauge("graspd_admitted_calls{pool=\"stream\"}"), 0.0);
+  }
+  EXPECT_EQ(gauge("graspd_admitted_calls{pool=\"unary\"}"), 0.0);
+  EXPECT_EQ(gauge("graspd_admitted_calls{pool=\"batch\"}"), 0.0);
+}
+
 }  // namespace
 }  // namespace graspd
