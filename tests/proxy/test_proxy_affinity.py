@@ -167,9 +167,11 @@ def scrape(server):
 def stack():
     with contextlib.ExitStack() as stack:
         # A long drain, so that a draining replica can be watched (last test).
-        # No solve budget: the drain test holds a long call in flight on purpose.
+        # No solve budget, and no stall timeout within the test: the drain
+        # test holds a long call in flight, unread, on purpose.
         replicas = [stack.enter_context(running_graspd("--drain-timeout=60",
-                                                       "--max-solve-seconds=0"))
+                                                       "--max-solve-seconds=0",
+                                                       "--stall-timeout=600"))
                     for _ in range(3)]
         reference = stack.enter_context(running_graspd("--cache-capacity=0"))
         tmp = stack.enter_context(tempfile.TemporaryDirectory())

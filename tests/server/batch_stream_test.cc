@@ -56,18 +56,6 @@ SolveRequest Unreachable(const std::string& id) {
   return r;
 }
 
-// The metric `series` once it reads `value` (scraped every 100 ms for up
-// to 30 s: graspd records a call after its client has seen it end), else
-// its last reading.
-double MetricOnceItReads(GraspdProcess& process, const std::string& series, double value) {
-  double read = -1;
-  for (int i = 0; i < 300 && read != value; ++i) {
-    read = MetricValue(HttpGet(process.metrics_port(), "/metrics"), series);
-    if (read != value) std::this_thread::sleep_for(100ms);
-  }
-  return read;
-}
-
 // A flow of seconds: a million steps on 200 contacts (a sphere).
 SolveRequest SlowFlow() {
   SolveRequest slow = Feasible("slow");
@@ -244,55 +232,42 @@ TEST(GraspdBatch, BatchesTakeNoSolvePlace) {
   ASSERT_TRUE(server.started());
   SolveBatchRequest long_batch;
   for (int i = 0; i < 50; ++i) *long_batch.add_requests() = LongFlow();
+  grpc::ClientContext held;
+  held.set_deadline(std::chrono::system_clock::now() + 60s);
+  SolveBatchResponse held_response;
+  grpc::Status held_status;
+  std::promise<void> held_done;
+  server.stub()->async()->SolveBatch(&held, &long_batch, &held_response, [&](grpc::Status s) {
+    held_status = std::move(s);
+    held_done.set_value();
+  });
+  // Admitted before the next call (the inflight gauge counts arrivals: CI
+  // once saw the second batch overtake the first between the two).
+  EXPECT_EQ(MetricOnceItReads(server.process().metrics_port(),
+                              "graspd_admitted_calls{pool=\"batch\"}", 1.0),
+            1.0);
+  EXPECT_EQ(MetricValue(HttpGet(server.process().metrics_port(), "/metrics"),
+                        "graspd_admission_limit{pool=\"batch\"}"),
+            1.0);
   SolveBatchRequest one;
   *one.add_requests() = Feasible("second-batch");
-  // The inflight gauge counts a call from its arrival, before admission, so
-  // the short batch can still overtake the long one: then the long one is
-  // the refused call, and the round is run again.
-  for (int round = 0; round < 10; ++round) {
-    grpc::ClientContext held;
-    held.set_deadline(std::chrono::system_clock::now() + 60s);
-    SolveBatchResponse held_response;
-    grpc::Status held_status;
-    std::promise<void> held_done;
-    server.stub()->async()->SolveBatch(&held, &long_batch, &held_response, [&](grpc::Status s) {
-      held_status = std::move(s);
-      held_done.set_value();
-    });
-    for (int i = 0; i < 300; ++i) {
-      if (MetricValue(HttpGet(server.process().metrics_port(), "/metrics"),
-                      "graspd_inflight_requests") >= 1) {
-        break;
-      }
-      std::this_thread::sleep_for(10ms);
-    }
-    SolveBatchResponse second_response;
-    const grpc::Status second = server.Batch(one, &second_response);
-    if (second.ok()) {
-      held_done.get_future().wait();
-      EXPECT_EQ(held_status.error_code(), grpc::RESOURCE_EXHAUSTED) << held_status.error_message();
-      std::cerr << "round " << round << ": the short batch was admitted first\n";
-      continue;
-    }
-    EXPECT_EQ(second.error_code(), grpc::RESOURCE_EXHAUSTED);
-    EXPECT_NE(second.error_message().find("(1 batches in flight, --max-batches)"),
-              std::string::npos)
-        << second.error_message();
-    // The only unary place is Solve's: answered behind the batch's current item.
-    for (int i = 0; i < 3; ++i) {
-      SolveResponse ok;
-      grpc::ClientContext context;
-      context.set_deadline(std::chrono::system_clock::now() + 30s);
-      const grpc::Status status = server.stub()->Solve(&context, Feasible("solve"), &ok);
-      EXPECT_TRUE(status.ok()) << status.error_message();
-      EXPECT_EQ(ok.status(), grasp::v1::OPTIMAL);
-    }
-    held.TryCancel();
-    held_done.get_future().wait();
-    EXPECT_EQ(held_status.error_code(), grpc::CANCELLED) << held_status.error_message();
-    return;
+  SolveBatchResponse second_response;
+  const grpc::Status second = server.Batch(one, &second_response);
+  EXPECT_EQ(second.error_code(), grpc::RESOURCE_EXHAUSTED);
+  EXPECT_NE(second.error_message().find("(1 batches in flight, --max-batches)"), std::string::npos)
+      << second.error_message();
+  // The only unary place is Solve's: answered behind the batch's current item.
+  for (int i = 0; i < 3; ++i) {
+    SolveResponse ok;
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + 30s);
+    const grpc::Status status = server.stub()->Solve(&context, Feasible("solve"), &ok);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    EXPECT_EQ(ok.status(), grasp::v1::OPTIMAL);
   }
-  ADD_FAILURE() << "the long batch was never admitted before the short one";
+  held.TryCancel();
+  held_done.get_future().wait();
+  EXPECT_EQ(held_status.error_code(), grpc::CANCELLED) << held_status.error_message();
 }
 
 TEST(GraspdBatch, UndecodableBatchIsInvalidArgument) {
@@ -319,7 +294,9 @@ TEST(GraspdBatch, DeadlineMidBatchEndsTheCallAndFreesTheWorkers) {
   SolveBatchRequest batch;
   for (int i = 0; i < 50; ++i) *batch.add_requests() = LongFlow();
   SolveBatchResponse response;
-  const grpc::Status status = server.Batch(batch, &response, 500ms);
+  // 2 s of the batch's ~5: graspd's own deadline check needs 250 ms left
+  // when the call starts, or a slow start would end it as a client cancel.
+  const grpc::Status status = server.Batch(batch, &response, 2s);
   EXPECT_EQ(status.error_code(), grpc::DEADLINE_EXCEEDED);
   // graspd stopped computing the rest: a Solve is answered, and the batch
   // is counted as ended by its deadline.
@@ -328,7 +305,7 @@ TEST(GraspdBatch, DeadlineMidBatchEndsTheCallAndFreesTheWorkers) {
   context.set_deadline(std::chrono::system_clock::now() + 30s);
   EXPECT_TRUE(server.stub()->Solve(&context, Feasible("after"), &ok).ok());
   EXPECT_EQ(
-      MetricOnceItReads(server.process(),
+      MetricOnceItReads(server.process().metrics_port(),
                         "graspd_requests_total{code=\"DEADLINE_EXCEEDED\",rpc=\"SolveBatch\"}", 1),
       1);
   // The latency histogram tells a deadline from a client's cancel.
@@ -433,25 +410,18 @@ TEST(GraspdStream, AStreamWithoutRequestsIsEndedAfterTheIdleTimeout) {
   // Ended by graspd (CANCELLED), not by the client's deadline.
   EXPECT_EQ(idle->Finish().error_code(), grpc::CANCELLED);
   // Its place is free once graspd's handler has returned, which can be a
-  // moment after the client saw the cancel: a refusal at capacity is
-  // retried for up to 5 s.
-  bool answered = false;
-  for (int attempt = 0; attempt < 250 && !answered; ++attempt) {
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + 30s);
-    auto next = server.stub()->SolveStream(&context);
-    if (next->Write(Feasible("after")) && next->Read(&answer)) {
-      EXPECT_EQ(answer.status(), grasp::v1::OPTIMAL);
-      ASSERT_TRUE(next->WritesDone());
-      EXPECT_TRUE(next->Finish().ok());
-      answered = true;
-    } else {
-      const grpc::Status refused = next->Finish();
-      ASSERT_EQ(refused.error_code(), grpc::RESOURCE_EXHAUSTED) << refused.error_message();
-      std::this_thread::sleep_for(20ms);
-    }
-  }
-  EXPECT_TRUE(answered);
+  // moment after the client saw the cancel.
+  EXPECT_EQ(MetricOnceItReads(server.process().metrics_port(),
+                              "graspd_admitted_calls{pool=\"stream\"}", 0.0),
+            0.0);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + 30s);
+  auto next = server.stub()->SolveStream(&context);
+  ASSERT_TRUE(next->Write(Feasible("after")));
+  ASSERT_TRUE(next->Read(&answer)) << next->Finish().error_message();
+  EXPECT_EQ(answer.status(), grasp::v1::OPTIMAL);
+  ASSERT_TRUE(next->WritesDone());
+  EXPECT_TRUE(next->Finish().ok());
   EXPECT_NE(server.process().Log().find("no request for 0.5 s (--stream-idle-timeout)"),
             std::string::npos)
       << server.process().Log();
@@ -595,7 +565,7 @@ TEST(GraspdStream, CancelMidStreamStopsTheSolve) {
   grpc::ClientContext solve;
   solve.set_deadline(std::chrono::system_clock::now() + 30s);
   EXPECT_TRUE(server.stub()->Solve(&solve, Feasible("after"), &ok).ok());
-  EXPECT_EQ(MetricOnceItReads(server.process(),
+  EXPECT_EQ(MetricOnceItReads(server.process().metrics_port(),
                               "graspd_requests_total{code=\"CANCELLED\",rpc=\"SolveStream\"}", 1),
             1);
 }
@@ -647,11 +617,10 @@ TEST(GraspdBatchAndStream, DrainRefusesNewCallsAndEndsOpenStreams) {
     SolveResponse r;
     return server.stub()->Solve(&c, SlowFlow(), &r).error_code();
   });
-  for (int i = 0; i < 600 && MetricValue(HttpGet(server.process().metrics_port(), "/metrics"),
-                                         "graspd_inflight_requests") < 2;
-       ++i) {
-    std::this_thread::sleep_for(10ms);
-  }
+  // Admitted (the inflight gauge would count it on arrival) before SIGTERM.
+  EXPECT_EQ(MetricOnceItReads(server.process().metrics_port(),
+                              "graspd_admitted_calls{pool=\"unary\"}", 1.0),
+            1.0);
   auto exit_code =
       std::async(std::launch::async, [&server] { return server.process().Terminate(60.0); });
   // Wait until graspd refuses new batches as draining.
@@ -724,7 +693,7 @@ TEST(GraspdStream, AStreamEndedDuringAnItemCountsTheRequestsItAnswered) {
   context.TryCancel();
   stream->Finish();
   const std::string count = "graspd_batch_items_count{rpc=\"SolveStream\"}";
-  MetricOnceItReads(server.process(), count, 1);
+  MetricOnceItReads(server.process().metrics_port(), count, 1);
   const std::string metrics = HttpGet(server.process().metrics_port(), "/metrics");
   EXPECT_EQ(MetricValue(metrics, count), 1) << metrics;
   EXPECT_EQ(MetricValue(metrics, "graspd_batch_items_sum{rpc=\"SolveStream\"}"), 3) << metrics;

@@ -80,9 +80,12 @@ TEST_F(CallbackSolveTest, ShortSolvesStayOnTheCallbackThreadOthersGoToThePool) {
   SolveResponse with_quality;
   ASSERT_TRUE(Solve(quality, &with_quality).ok());
   EXPECT_TRUE(with_quality.has_quality());
+  // (A pooled call is counted after it is queued, so a worker can answer it
+  // before the count moves.)
+  EXPECT_EQ(MetricOnceItReads(server_->metrics_port(), kOnPool, MetricValue(before, kOnPool) + 2),
+            MetricValue(before, kOnPool) + 2);
   now = Metrics();
   EXPECT_EQ(MetricValue(now, kOnCallback), MetricValue(before, kOnCallback) + 1);
-  EXPECT_EQ(MetricValue(now, kOnPool), MetricValue(before, kOnPool) + 2);
 }
 
 // A Solve's request is parsed into an arena that starts in a 4 KiB block of
@@ -103,26 +106,36 @@ TEST_F(CallbackSolveTest, ARequestBiggerThanTheFirstArenaBlockIsAnswered) {
 }
 
 // gRPC's callback threads serve Health/Check too: with both workers busy
-// in long solves (about a second each), a Check is answered at once. (Two
-// workers: gRPC 1.51 has two callback threads here, which two long solves
-// run on them would both hold.)
+// in long solves (about two seconds each), a Check is answered at once.
+// (Two workers: gRPC 1.51 has two callback threads here, which two long
+// solves run on them would both hold.)
 TEST(GraspdCallbackSolve, HealthIsAnsweredWhileLongSolvesHoldTheWorkers) {
   GraspdProcess server({"--workers=2", "--max-inflight=8"});
   std::string error;
   ASSERT_TRUE(server.Start(&error)) << error;
+  // Connected and answered once before the solves, so that the timed
+  // checks below measure only waiting for a thread.
+  auto channel = grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials());
+  ASSERT_TRUE(channel->WaitForConnected(std::chrono::system_clock::now() + 30s));
+  auto health = grpc::health::v1::Health::NewStub(channel);
+  {
+    grpc::ClientContext context;
+    grpc::health::v1::HealthCheckRequest request;
+    grpc::health::v1::HealthCheckResponse response;
+    ASSERT_TRUE(health->Check(&context, request, &response).ok());
+  }
   std::atomic<int> solved{0};
   std::vector<std::thread> solvers;
   for (int i = 0; i < 4; ++i) {
     solvers.emplace_back([&] {
       SolveResponse response;
-      const grpc::Status s = SolveOn(server.address(), SlowFlow(5), &response);
+      const grpc::Status s = SolveOn(server.address(), SlowFlow(10), &response);
       EXPECT_TRUE(s.ok()) << s.error_message();
       if (s.ok()) ++solved;
     });
   }
-  std::this_thread::sleep_for(200ms);
-  auto health = grpc::health::v1::Health::NewStub(
-      grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  EXPECT_EQ(MetricOnceItReads(server.metrics_port(), "graspd_admitted_calls{pool=\"unary\"}", 4.0),
+            4.0);
   Clock::duration slowest{};
   int checks = 0;
   for (; checks < 20 && solved.load() == 0; ++checks) {
@@ -139,9 +152,9 @@ TEST(GraspdCallbackSolve, HealthIsAnsweredWhileLongSolvesHoldTheWorkers) {
   for (std::thread& t : solvers) t.join();
   EXPECT_EQ(solved.load(), 4);
   EXPECT_GE(checks, 5) << "the solves ended before the checks: make them longer";
-  // A Check held behind a solve would take most of a second; 250 ms allows
-  // for a loaded shared machine.
-  EXPECT_LT(slowest, 250ms) << std::chrono::duration<double>(slowest).count() << " s";
+  // A Check held behind a solve would take most of two seconds; 600 ms
+  // allows for a loaded shared machine.
+  EXPECT_LT(slowest, 600ms) << std::chrono::duration<double>(slowest).count() << " s";
   const std::string metrics = HttpGet(server.metrics_port(), "/metrics");
   EXPECT_EQ(MetricValue(metrics, kOnPool), 4);
   EXPECT_EQ(server.Terminate(10.0), 0);
@@ -215,7 +228,9 @@ TEST(GraspdCallbackSolve, DrainLetsAPooledSolveFinish) {
   grpc::Status status;
   SolveResponse response;
   std::thread solver([&] { status = SolveOn(server.address(), SlowFlow(5), &response); });  // ~1 s
-  std::this_thread::sleep_for(300ms);
+  // Admitted before SIGTERM (a call that arrives after it is refused).
+  EXPECT_EQ(MetricOnceItReads(server.metrics_port(), "graspd_admitted_calls{pool=\"unary\"}", 1.0),
+            1.0);
   const int code = server.Terminate(30.0);
   solver.join();
   EXPECT_TRUE(status.ok()) << status.error_code() << ": " << status.error_message();

@@ -295,13 +295,15 @@ TEST_F(GraspdRequests, CacheStaysWithinItsByteBound) {
 }
 
 TEST_F(GraspdRequests, CacheGaugeFollowsExpiryAndStaleEntries) {
-  Start({"--cache-ttl=1"});
+  // A TTL of 5 s: the scrape right after the solve finds the entry even on
+  // a machine that stalls for a second or two.
+  Start({"--cache-ttl=5"});
   SolveRequest request = LoadRequest("paper_gravity_margin20.json");
   request.mutable_grasp()->set_id("expiring");
   ASSERT_TRUE(Solve(request).ok());
   EXPECT_EQ(MetricValue(Metrics(), "graspd_cache_entries"), 1.0);
   // Expired entries leave without another request touching them.
-  std::this_thread::sleep_for(2500ms);
+  std::this_thread::sleep_for(6500ms);
   EXPECT_EQ(MetricValue(Metrics(), "graspd_cache_entries"), 0.0);
   EXPECT_EQ(MetricValue(Metrics(), "graspd_cache_bytes"), 0.0);
   // A failed solve on a changed grasp drops the stale entry and stores

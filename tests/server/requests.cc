@@ -2,10 +2,13 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <fstream>
 #include <sstream>
+#include <thread>
 
 #include "convert/conversion.h"
+#include "graspd_process.h"
 
 namespace graspd::testing {
 
@@ -34,6 +37,15 @@ double MetricValue(const std::string& text, const std::string& series) {
     if (line.rfind(series + " ", 0) == 0) return std::stod(line.substr(series.size() + 1));
   }
   return -1.0;
+}
+
+double MetricOnceItReads(int metrics_port, const std::string& series, double value) {
+  double read = -1;
+  for (int i = 0; i < 300 && read != value; ++i) {
+    read = MetricValue(HttpGet(metrics_port, "/metrics"), series);
+    if (read != value) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  return read;
 }
 
 }  // namespace graspd::testing

@@ -13,5 +13,10 @@ grasp::v1::SolveRequest LoadRequest(const std::string& name);
 grasp::v1::SolveRequest LongFlow();
 // A metric's value from the text exposition (-1 when absent).
 double MetricValue(const std::string& text, const std::string& series);
+// The metric `series` on graspd's metrics port once it reads `value`
+// (scraped every 100 ms for up to 30 s), else its last reading. For what
+// graspd records after the client saw it (a call's end), or what a test
+// must see before it goes on (a call admitted).
+double MetricOnceItReads(int metrics_port, const std::string& series, double value);
 
 }  // namespace graspd::testing

@@ -90,8 +90,10 @@ class Watch {
     thread_.join();
   }
   // Waits for a result for this grasp id; false if the watch ended first.
+  // Whether the result of a call for `id` arrives (within 60 s).
   bool WaitForResult(const std::string& id) {
-    for (;;) {
+    const auto until = Clock::now() + 60s;
+    while (Clock::now() < until) {
       {
         std::lock_guard<std::mutex> lock(mutex_);
         for (const TraceEvent& e : events_) {
@@ -101,6 +103,7 @@ class Watch {
       }
       std::this_thread::sleep_for(5ms);
     }
+    return false;
   }
   bool WaitForEnd() {
     const auto until = Clock::now() + 60s;
@@ -216,11 +219,14 @@ TEST(GraspdWatchTraces, SamplesAFractionOfCallsEachWhole) {
     Watch all(server, "", 0);
     ASSERT_TRUE(WaitForWatchers(server, 2));
     auto planner = NewStub(server);
+    // One call at a time through the watchers: twelve cold calls (88
+    // events each) at once would be more than a watcher's queue of 1 024
+    // holds, should its reader be slow to start.
     for (int i = 0; i < 12; ++i) {
       SolveResponse r;
       ASSERT_TRUE(Solve(planner.get(), Request("s-" + std::to_string(i)), &r).ok());
+      ASSERT_TRUE(all.WaitForResult("s-" + std::to_string(i)));
     }
-    ASSERT_TRUE(all.WaitForResult("s-11"));
     ASSERT_TRUE(quarter.WaitForResult("s-11"));
     std::vector<std::string> sampled;
     for (const auto& [call_id, events] : ByCall(quarter.events())) {
