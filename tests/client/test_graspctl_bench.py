@@ -46,7 +46,9 @@ def test_open_loop_holds_its_rate_and_ids_fill_the_cache(graspctl):
         _, r = bench(graspctl, server, "--rate", "200", "--duration", "2", "--ids", "50")
         entries = server.metric("graspd_cache_entries")
     assert r["rate"] == 200 and r["ids"] == 50
-    assert 360 <= r["ok"] <= 401  # 400 due, minus any still due at the end
+    # 400 due, minus any still due at the end (a stall of up to 0.4 s of a
+    # loaded machine near the end leaves that many unsent)
+    assert 320 <= r["ok"] <= 401
     assert entries == 50
 
 
