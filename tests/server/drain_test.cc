@@ -37,7 +37,8 @@ TEST(GraspdDrainTraffic, RefusedCallsDoNotHoldTheDrain) {
       std::this_thread::sleep_for(50ms);
     }
   });
-  std::this_thread::sleep_for(500ms);
+  // Answered once before SIGTERM (a slow machine may take a while to connect).
+  for (int i = 0; i < 3000 && ok.load() == 0; ++i) std::this_thread::sleep_for(10ms);
   const auto start = Clock::now();
   const int code = server.Terminate(60.0);
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();

@@ -320,29 +320,39 @@ TEST(GraspdCapacity, OverCapacityIsResourceExhausted) {
   GraspdProcess server({"--workers=1", "--max-inflight=1"});
   std::string error;
   ASSERT_TRUE(server.Start(&error)) << error;
+  // A flow of about 2 s (the paper's grasp, its contacts repeated tenfold):
+  // the calls below arrive while it holds the only place.
   SolveRequest slow = LoadRequest("paper_gravity_margin20.json");
   slow.mutable_options()->set_method(grasp::v1::GRADIENT_FLOW);
-  slow.mutable_options()->set_max_iterations(1000000);  // ~0.2 s: the calls overlap
-  std::atomic<int> ok{0}, exhausted{0}, other{0};
-  std::vector<std::thread> clients;
-  for (int t = 0; t < 4; ++t) {
-    clients.emplace_back([&] {
-      auto stub = grasp::v1::GraspForceOptimizer::NewStub(
-          grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
-      grpc::ClientContext context;
-      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
-      SolveResponse response;
-      const grpc::Status s = stub->Solve(&context, slow, &response);
-      if (s.ok()) {
-        ++ok;
-      } else if (s.error_code() == grpc::RESOURCE_EXHAUSTED) {
-        ++exhausted;
-      } else {
-        ++other;
-        ADD_FAILURE() << s.error_code() << ": " << s.error_message();
-      }
-    });
+  slow.mutable_options()->set_max_iterations(1000000);
+  slow.mutable_options()->set_cold_start(true);
+  const int k = slow.grasp().contacts_size();
+  for (int c = 1; c < 10; ++c) {
+    for (int i = 0; i < k; ++i) *slow.mutable_grasp()->add_contacts() = slow.grasp().contacts(i);
   }
+  std::atomic<int> ok{0}, exhausted{0}, other{0};
+  const auto call = [&] {
+    auto stub = grasp::v1::GraspForceOptimizer::NewStub(
+        grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    SolveResponse response;
+    const grpc::Status s = stub->Solve(&context, slow, &response);
+    if (s.ok()) {
+      ++ok;
+    } else if (s.error_code() == grpc::RESOURCE_EXHAUSTED) {
+      ++exhausted;
+    } else {
+      ++other;
+      ADD_FAILURE() << s.error_code() << ": " << s.error_message();
+    }
+  };
+  std::vector<std::thread> clients;
+  clients.emplace_back(call);
+  // Admitted first (the inflight gauge would count it on arrival).
+  EXPECT_EQ(MetricOnceItReads(server.metrics_port(), "graspd_admitted_calls{pool=\"unary\"}", 1.0),
+            1.0);
+  for (int t = 0; t < 3; ++t) clients.emplace_back(call);
   for (std::thread& t : clients) t.join();
   EXPECT_GE(ok.load(), 1);
   EXPECT_GE(exhausted.load(), 1);
