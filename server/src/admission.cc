@@ -14,11 +14,14 @@ Admission::Ticket::~Ticket() {
 Admission::Ticket Admission::Admit(Pool pool) {
   if (draining_) return {};
   std::atomic<int>* count = &counts_[Index(pool)];
-  // Counted before the check so that concurrent callers never overshoot.
-  if (count->fetch_add(1) >= limit(pool)) {
-    count->fetch_sub(1);
-    return {};
-  }
+  // A place is taken only while one is free (compare and swap), so that a
+  // refused caller never counts, even for an instant: concurrent callers
+  // never overshoot, a caller is never refused by another's refusal, and
+  // the count is exact whenever it is read.
+  int held = count->load();
+  do {
+    if (held >= limit(pool)) return {};
+  } while (!count->compare_exchange_weak(held, held + 1));
   admitted_.fetch_add(1);
   return Ticket(count, &admitted_);
 }

@@ -43,12 +43,8 @@ class Admission {
   bool draining() const { return draining_; }
   // Calls holding a ticket (refused calls never count).
   int admitted() const { return admitted_.load(); }
-  // Calls holding a place in one pool (a call being refused may be counted
-  // for an instant: never above the limit).
-  int admitted(Pool pool) const {
-    const int n = counts_[Index(pool)].load();
-    return n < limit(pool) ? n : limit(pool);
-  }
+  // Calls holding a place in one pool.
+  int admitted(Pool pool) const { return counts_[Index(pool)].load(); }
 
  private:
   static constexpr int kPools = 3;

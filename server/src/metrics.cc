@@ -96,7 +96,8 @@ Metrics::Metrics()
       admitted_(prometheus::BuildGauge()
                     .Name("graspd_admitted_calls")
                     .Help("Calls holding a place in an admission pool (unary: Solve; stream: "
-                          "StreamIterations, SolveStream and the live view; batch: SolveBatch)")
+                          "StreamIterations, SolveStream and POST /live/solve; batch: "
+                          "SolveBatch)")
                     .Register(*registry_)),
       admission_limit_(prometheus::BuildGauge()
                            .Name("graspd_admission_limit")
@@ -197,6 +198,9 @@ void Metrics::SetAdmission(std::string_view pool, int admitted, int limit) {
 void Metrics::OnScrape(std::function<void()> hook) { on_scrape_ = std::move(hook); }
 
 std::string Metrics::Scrape() {
+  // One scrape at a time, so that one never serves the values another's
+  // hook set before its own (the admission gauges are set by the hook).
+  const std::lock_guard<std::mutex> lock(scrape_mutex_);
   if (on_scrape_) on_scrape_();
   return prometheus::TextSerializer().Serialize(registry_->Collect());
 }

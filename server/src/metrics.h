@@ -93,6 +93,7 @@ class Metrics {
   prometheus::Gauge* cache_entries_;
   prometheus::Gauge* cache_bytes_;
   std::function<void()> on_scrape_;
+  std::mutex scrape_mutex_;
   prometheus::Gauge* inflight_;
   prometheus::Family<prometheus::Gauge>& admitted_;
   prometheus::Family<prometheus::Gauge>& admission_limit_;
