@@ -236,6 +236,8 @@ TEST(GraspdCallbackSolve, DrainLetsAPooledSolveFinish) {
   EXPECT_TRUE(status.ok()) << status.error_code() << ": " << status.error_message();
   EXPECT_EQ(response.iterations(), 1000000);
   EXPECT_EQ(code, 0) << server.Log();
+  // The drain began with the solve in flight (not after it ended).
+  EXPECT_NE(server.Log().find("draining (1 in flight"), std::string::npos) << server.Log();
   EXPECT_NE(server.Log().find("drained; exiting"), std::string::npos);
 }
 

@@ -309,6 +309,7 @@ TEST_F(GraspdRequests, CacheGaugeFollowsExpiryAndStaleEntries) {
   // A failed solve on a changed grasp drops the stale entry and stores
   // nothing: the gauge says so.
   ASSERT_TRUE(Solve(request).ok());
+  EXPECT_EQ(MetricValue(Metrics(), "graspd_cache_entries"), 1.0);
   request.mutable_options()->set_initial_margin(0.99);  // MARGIN_UNREACHABLE
   request.mutable_grasp()->mutable_contacts(0)->mutable_position()->set_x(1.0);
   EXPECT_EQ(Solve(request).error_code(), grpc::FAILED_PRECONDITION);

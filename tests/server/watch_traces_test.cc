@@ -89,8 +89,8 @@ class Watch {
     context_.TryCancel();
     thread_.join();
   }
-  // Waits for a result for this grasp id; false if the watch ended first.
-  // Whether the result of a call for `id` arrives (within 60 s).
+  // Waits for a result for this grasp id (up to 60 s); false if the watch
+  // ended or the time ran out first.
   bool WaitForResult(const std::string& id) {
     const auto until = Clock::now() + 60s;
     while (Clock::now() < until) {
