@@ -180,9 +180,10 @@ add_executable(server_unit_tests
   server/status_table_test.cc
   server/trace_hub_test.cc
   server/warm_start_cache_test.cc)
-target_link_libraries(server_unit_tests PRIVATE graspd_lib grasp_test_support GTest::gtest_main)
-target_compile_definitions(server_unit_tests PRIVATE
-  TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+# (graspd_test_support for its parsing of the metrics text; it also sets
+# TEST_DATA_DIR.)
+target_link_libraries(server_unit_tests PRIVATE graspd_lib grasp_test_support graspd_test_support
+  GTest::gtest_main)
 gtest_discover_tests(server_unit_tests TEST_PREFIX "server." DISCOVERY_TIMEOUT 60
   PROPERTIES TIMEOUT 60)
 

@@ -26,18 +26,6 @@ using grasp::v1::SolveResponse;
 constexpr char kOnCallback[] = "graspd_unary_solves_total{thread=\"callback\"}";
 constexpr char kOnPool[] = "graspd_unary_solves_total{thread=\"pool\"}";
 
-// A cold gradient flow of a million steps (the most a request may ask)
-// on the paper's grasp with its contacts repeated `copies` times: about
-// 0.2 s per copy here.
-SolveRequest SlowFlow(int copies) {
-  SolveRequest r = LongFlow();
-  const int k = r.grasp().contacts_size();
-  for (int c = 1; c < copies; ++c) {
-    for (int i = 0; i < k; ++i) *r.mutable_grasp()->add_contacts() = r.grasp().contacts(i);
-  }
-  return r;
-}
-
 grpc::Status SolveOn(const std::string& address, const SolveRequest& request,
                      SolveResponse* response, grpc::ClientContext* context = nullptr) {
   auto stub = grasp::v1::GraspForceOptimizer::NewStub(
@@ -129,7 +117,7 @@ TEST(GraspdCallbackSolve, HealthIsAnsweredWhileLongSolvesHoldTheWorkers) {
   for (int i = 0; i < 4; ++i) {
     solvers.emplace_back([&] {
       SolveResponse response;
-      const grpc::Status s = SolveOn(server.address(), SlowFlow(10), &response);
+      const grpc::Status s = SolveOn(server.address(), LongFlow(10), &response);
       EXPECT_TRUE(s.ok()) << s.error_message();
       if (s.ok()) ++solved;
     });
@@ -171,7 +159,7 @@ TEST(GraspdCallbackSolve, CancellingAPooledSolveFreesTheWorker) {
   grpc::Status cancelled;
   std::thread solver([&] {
     SolveResponse response;
-    cancelled = SolveOn(server.address(), SlowFlow(50), &response, &context);  // ~10 s
+    cancelled = SolveOn(server.address(), LongFlow(50), &response, &context);  // ~10 s
   });
   std::this_thread::sleep_for(300ms);
   const auto start = Clock::now();
@@ -195,7 +183,7 @@ TEST(GraspdCallbackSolve, ASolveIsAnsweredBetweenABatchsItems) {
   std::string error;
   ASSERT_TRUE(server.Start(&error)) << error;
   grasp::v1::SolveBatchRequest batch;
-  for (int i = 0; i < 10; ++i) *batch.add_requests() = SlowFlow(1);  // ~0.2 s each
+  for (int i = 0; i < 10; ++i) *batch.add_requests() = LongFlow();  // ~0.2 s each
   grasp::v1::SolveBatchResponse batch_response;
   grpc::Status batch_status;
   Clock::time_point batch_end;
@@ -227,7 +215,7 @@ TEST(GraspdCallbackSolve, DrainLetsAPooledSolveFinish) {
   ASSERT_TRUE(server.Start(&error)) << error;
   grpc::Status status;
   SolveResponse response;
-  std::thread solver([&] { status = SolveOn(server.address(), SlowFlow(5), &response); });  // ~1 s
+  std::thread solver([&] { status = SolveOn(server.address(), LongFlow(5), &response); });  // ~1 s
   // Admitted before SIGTERM (a call that arrives after it is refused).
   EXPECT_EQ(MetricOnceItReads(server.metrics_port(), "graspd_admitted_calls{pool=\"unary\"}", 1.0),
             1.0);

@@ -320,16 +320,8 @@ TEST(GraspdCapacity, OverCapacityIsResourceExhausted) {
   GraspdProcess server({"--workers=1", "--max-inflight=1"});
   std::string error;
   ASSERT_TRUE(server.Start(&error)) << error;
-  // A flow of about 2 s (the paper's grasp, its contacts repeated tenfold):
-  // the calls below arrive while it holds the only place.
-  SolveRequest slow = LoadRequest("paper_gravity_margin20.json");
-  slow.mutable_options()->set_method(grasp::v1::GRADIENT_FLOW);
-  slow.mutable_options()->set_max_iterations(1000000);
-  slow.mutable_options()->set_cold_start(true);
-  const int k = slow.grasp().contacts_size();
-  for (int c = 1; c < 10; ++c) {
-    for (int i = 0; i < k; ++i) *slow.mutable_grasp()->add_contacts() = slow.grasp().contacts(i);
-  }
+  // A flow of about 2 s: the calls below arrive while it holds the only place.
+  const SolveRequest slow = LongFlow(10);
   std::atomic<int> ok{0}, exhausted{0}, other{0};
   const auto call = [&] {
     auto stub = grasp::v1::GraspForceOptimizer::NewStub(

@@ -22,11 +22,17 @@ grasp::v1::SolveRequest LoadRequest(const std::string& name) {
   return r;
 }
 
-grasp::v1::SolveRequest LongFlow() {
+grasp::v1::SolveRequest LongFlow(int copies) {
   grasp::v1::SolveRequest request = LoadRequest("paper_gravity_margin20.json");
   request.mutable_options()->set_cold_start(true);
   request.mutable_options()->set_method(grasp::v1::GRADIENT_FLOW);
   request.mutable_options()->set_max_iterations(1000000);
+  const int k = request.grasp().contacts_size();
+  for (int c = 1; c < copies; ++c) {
+    for (int i = 0; i < k; ++i) {
+      *request.mutable_grasp()->add_contacts() = request.grasp().contacts(i);
+    }
+  }
   return request;
 }
 

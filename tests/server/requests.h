@@ -8,9 +8,11 @@
 namespace graspd::testing {
 
 grasp::v1::SolveRequest LoadRequest(const std::string& name);
-// A gradient flow of up to a million traced steps: a stream that goes on
-// long enough to fill any reader's buffers.
-grasp::v1::SolveRequest LongFlow();
+// A cold gradient flow of up to a million traced steps on the paper's grasp
+// with its contacts repeated `copies` times (about 0.2 s per copy here): a
+// stream that goes on long enough to fill any reader's buffers, or a call
+// that holds a place for as long as a test needs.
+grasp::v1::SolveRequest LongFlow(int copies = 1);
 // A metric's value from the text exposition (-1 when absent).
 double MetricValue(const std::string& text, const std::string& series);
 // The metric `series` on graspd's metrics port once it reads `value`

@@ -5,22 +5,15 @@
 
 #include <gtest/gtest.h>
 
-#include <fstream>
-#include <sstream>
 #include <string>
 
-#include "convert/conversion.h"
+#include "requests.h"
 
 namespace graspd {
 namespace {
 
 grasp::v1::SolveRequest PaperRequest(const std::string& id) {
-  std::ifstream in(std::string(TEST_DATA_DIR) + "/paper_gravity_margin20.json");
-  std::stringstream s;
-  s << in.rdbuf();
-  grasp::v1::SolveRequest r;
-  std::string error;
-  EXPECT_TRUE(grasp::convert::ParseJson(s.str(), &r, &error)) << error;
+  grasp::v1::SolveRequest r = testing::LoadRequest("paper_gravity_margin20.json");
   r.mutable_grasp()->set_id(id);
   return r;
 }
@@ -161,9 +154,7 @@ TEST_F(SolveServiceTest, AdmissionGaugesCountThePlacesHeld) {
   SolveService service(config_, &metrics_, &cache_, "");
   const auto gauge = [this, &service](const std::string& series) {
     service.ReportAdmission();
-    const std::string text = metrics_.Scrape();
-    const size_t at = text.find(series + " ");
-    return at == std::string::npos ? -1.0 : std::stod(text.substr(at + series.size() + 1));
+    return testing::MetricValue(metrics_.Scrape(), series);
   };
   EXPECT_EQ(gauge("graspd_admission_limit{pool=\"unary\"}"), 1.0);
   EXPECT_EQ(gauge("graspd_admission_limit{pool=\"batch\"}"), 2.0);

@@ -53,14 +53,7 @@ grpc::Status Solve(GraspForceOptimizer::Stub* stub, const SolveRequest& request,
 // Waits until graspd reports this many watchers (a watch is subscribed once
 // its handler runs, a moment after the client starts the call).
 bool WaitForWatchers(const GraspdProcess& server, double n) {
-  const auto until = Clock::now() + 60s;
-  while (Clock::now() < until) {
-    if (MetricValue(HttpGet(server.metrics_port(), "/metrics"), "graspd_trace_watchers") == n) {
-      return true;
-    }
-    std::this_thread::sleep_for(20ms);
-  }
-  return false;
+  return MetricOnceItReads(server.metrics_port(), "graspd_trace_watchers", n) == n;
 }
 
 // A watch read on a thread of its own, collecting every event.
